@@ -1,0 +1,49 @@
+# hgeo-sim: `make demo` runs the generator on the default preset, `make test` runs the suite.
+# Both create .venv when it is missing and install what they need, once.
+
+PYTHON ?= $(shell command -v python3.11 || command -v python3)
+VENV   := .venv
+PY     := $(VENV)/bin/python
+STAMP  := $(VENV)/.installed
+LLVM19 := /usr/lib/x86_64-linux-gnu/libLLVM-19.so
+DEMO   ?= demo_out
+
+.PHONY: all install system-deps demo test lint clean
+
+all: test
+
+install: $(STAMP)
+
+# Debian's libLLVM 19 for Mitsuba's llvm variant (the base image's LLVM 14/15 abort in the JIT).
+# Installed only when running as root and absent; otherwise the renderer falls back to scalar_rgb.
+system-deps:
+	@if [ ! -e $(LLVM19) ] && [ "$$(id -u)" = "0" ] && command -v apt-get >/dev/null; then \
+	  echo ">> apt-get install libllvm19"; \
+	  DEBIAN_FRONTEND=noninteractive apt-get update -qq && \
+	  DEBIAN_FRONTEND=noninteractive apt-get install -y -qq libllvm19 >/dev/null || \
+	  echo "!! libllvm19 could not be installed; rendering will fall back to scalar_rgb"; \
+	fi
+
+$(STAMP): pyproject.toml
+	@$(MAKE) --no-print-directory system-deps
+	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q torch==2.13.0
+	$(PY) -m pip install -q -e '.[dev]'
+	@touch $(STAMP)
+
+demo: $(STAMP)
+	$(VENV)/bin/simdata generate default --out $(DEMO) --frames 8 --segments 2 --seed 0 --split train
+	$(VENV)/bin/simdata generate default --out $(DEMO) --frames 8 --segments 1 --seed 1 --split val
+	$(VENV)/bin/simdata validate $(DEMO)
+	$(VENV)/bin/simdata preview $(DEMO) --out $(DEMO)/preview.png
+	@echo ">> wrote $(DEMO)/ (OpenLane-V2 layout) and $(DEMO)/preview.png"
+
+test: $(STAMP)
+	$(VENV)/bin/python -m pytest -q -n 2 tests
+
+lint: $(STAMP)
+	$(VENV)/bin/ruff check simdata hgeo tests benchmarks
+
+clean:
+	rm -rf $(DEMO) .pytest_cache .ruff_cache
