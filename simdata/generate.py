@@ -1,0 +1,194 @@
+"""`simdata generate`: scene preset -> SUMO network -> drive -> OpenLane-V2 frames on disk.
+
+One segment is one drive through one freshly built network. Segments are independent: each has
+its own seed, derived from (run seed, split, segment index) and nothing else, so the bytes written
+do not depend on the number of workers or on the order in which segments finish.
+
+A segment is assembled in a hidden temporary folder next to its final place and renamed into
+place when it is complete, so an error or an interrupt never leaves a half-written segment.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import platform
+import shutil
+import tempfile
+import warnings
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass
+from importlib import metadata
+from multiprocessing import get_context
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from simdata import config as scene_config
+from simdata import writer
+from simdata.drive import drive
+from simdata.frame import annotate
+from simdata.network import build_network
+from simdata.rig import Rig
+from simdata.roadmap import extract_roadmap
+
+SPLITS = ("train", "val", "test")
+#: first timestamp of segment 0, microseconds (2020-09-13); segments are 1000 s apart
+BASE_TIMESTAMP_US = 1_600_000_000_000_000
+SEGMENT_SPACING_US = 1_000_000_000
+
+
+class GenerateError(RuntimeError):
+    """A segment could not be generated; the message names the segment and the cause."""
+
+
+@dataclass(frozen=True)
+class GenerateJob:
+    """One `simdata generate` run.
+
+    Attributes:
+        scene: a preset name (``scenes/<name>.toml``) or the path of a preset file.
+        out: output root (OpenLane-V2 ``DATA`` folder).
+        split: train, val or test.
+        frames: frames per segment (2 Hz).
+        segments: number of segments.
+        seed: run seed.
+        workers: worker processes (1 = one worker process; the result does not depend on it).
+        render: render camera images (requires the render extra).
+        subset: subset name in the data_dict / collection file names.
+    """
+
+    scene: str
+    out: Path
+    split: str
+    frames: int
+    segments: int
+    seed: int
+    workers: int = 1
+    render: bool = True
+    subset: str = writer.DEFAULT_SUBSET
+
+    def __post_init__(self):
+        if self.split not in SPLITS:
+            raise ValueError(f"--split: expected one of {SPLITS}, got {self.split!r}")
+        for name in ("frames", "segments", "workers"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"--{name}: expected an integer >= 1, got {getattr(self, name)}")
+
+
+def segment_seed(seed: int, split: str, index: int) -> int:
+    """A 32-bit seed for one segment, from the run seed, the split and the index only."""
+    digest = hashlib.sha256(f"{seed}/{split}/{index}".encode()).digest()
+    return int.from_bytes(digest[:4], "little") & 0x7FFFFFFF
+
+
+def segment_id(index: int) -> str:
+    return f"{index:05d}"
+
+
+def _build_segment(job: GenerateJob, index: int) -> tuple[str, list[str], dict]:
+    """Build segment ``index`` into ``out/split/<id>`` (atomically). Runs in a worker process.
+
+    Returns:
+        (segment id, frame file names, segment record for the manifest)
+    """
+    cfg = scene_config.load_scene(job.scene)
+    seg_id = segment_id(index)
+    seed = segment_seed(job.seed, job.split, index)
+    rng = np.random.default_rng(seed)
+    params = scene_config.sample_segment(cfg, rng)
+    split_dir = job.out / job.split
+    split_dir.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(dir=split_dir, prefix=f".{seg_id}."))
+    try:
+        sumo_dir = tmp / "sumo"
+        sumo_dir.mkdir()
+        net_path = build_network(params, sumo_dir)
+        roadmap = extract_roadmap(net_path)
+        ego_frames = drive(
+            net_path, seed=seed, n_frames=job.frames, hz=cfg.frames.hz,
+            n_vehicles=params.traffic.vehicles, ego_speed_factor=params.traffic.ego_speed_factor,
+            base_timestamp_us=BASE_TIMESTAMP_US + index * SEGMENT_SPACING_US, workdir=sumo_dir,
+        )
+        if not ego_frames:
+            raise GenerateError(f"segment {seg_id}: the ego drive produced no frames ({net_path.name})")
+        width, height = cfg.rig.image_size
+        rig = Rig.nuscenes(width=width, height=height)
+        names = []
+        for ego in ego_frames:
+            ann = annotate(roadmap, ego, rig)
+            sensor = rig.sensor_block(
+                lambda cam, ts=ego.timestamp: f"{job.split}/{seg_id}/image/{cam}/{ts}.jpg")
+            cl_path, ls_path = writer.info_paths(tmp, ego.timestamp)
+            for path, block in ((cl_path, ann.centerline), (ls_path, ann.lanesegment)):
+                record = writer.frame_record(segment_id=seg_id, timestamp=ego.timestamp, sensor=sensor,
+                                             world_SE3_ego=ego.world_SE3_ego, annotation=block)
+                writer.atomic_write_json(path, record)
+            names.append(cl_path.name)
+        final = split_dir / seg_id
+        if final.exists():
+            shutil.rmtree(final)
+        tmp.rename(final)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return seg_id, names, {"segment_id": seg_id, "seed": seed, "frames": len(names),
+                           "params": params.to_dict()}
+
+
+def _versions() -> dict[str, str]:
+    out = {"python": platform.python_version()}
+    for dist in ("hgeo-sim", "eclipse-sumo", "sumolib", "libsumo", "numpy", "shapely", "mitsuba", "drjit"):
+        try:
+            out[dist] = metadata.version(dist)
+        except metadata.PackageNotFoundError:
+            pass
+    return out
+
+
+def _write_manifest(job: GenerateJob, cfg, segments: list[dict]) -> None:
+    path = job.out / "manifest.json"
+    manifest = json.loads(path.read_text()) if path.exists() else {}
+    manifest["format"] = "OpenLane-V2 " + writer.JSON_VERSION
+    manifest["subset"] = job.subset
+    manifest["versions"] = _versions()
+    manifest.setdefault("splits", {})[job.split] = {
+        "scene": job.scene,
+        "config": cfg.to_dict(),
+        "seed": job.seed,
+        "frames_per_segment": job.frames,
+        "rendered": False,
+        "segments": segments,
+    }
+    writer.atomic_write_json(path, manifest, indent=1)
+
+
+def generate(job: GenerateJob, progress: bool = True) -> dict:
+    """Run a whole job; returns the split's data_dict entry ``{segment_id: [frame files]}``."""
+    cfg = scene_config.load_scene(job.scene)  # fail fast on a bad preset, before any work
+    if job.render:
+        warnings.warn("rendering is not part of this build yet: writing ground truth and calibration "
+                      "only (pass --no-render to silence this)", stacklevel=2)
+    job.out.mkdir(parents=True, exist_ok=True)
+    results: dict[int, tuple[str, list[str], dict]] = {}
+    bar = tqdm(total=job.segments, desc=f"{job.split} segments", unit="seg", disable=not progress)
+    try:
+        with ProcessPoolExecutor(max_workers=job.workers, mp_context=get_context("spawn")) as pool:
+            futures = {pool.submit(_build_segment, job, i): i for i in range(job.segments)}
+            try:
+                for fut in as_completed(futures):
+                    results[futures[fut]] = fut.result()
+                    bar.update(1)
+            except BaseException:
+                for f in futures:
+                    f.cancel()
+                raise
+    finally:
+        bar.close()
+    ordered = [results[i] for i in range(job.segments)]
+    segments = {seg: names for seg, names, _ in ordered}
+    writer.update_data_dict(job.out, job.split, segments, job.subset)
+    writer.collect(job.out, job.split, job.subset)
+    _write_manifest(job, cfg, [rec for _, _, rec in ordered])
+    return segments

@@ -1,0 +1,163 @@
+"""`simdata preview DIR [--frame TOKEN] --out PNG`: look at one frame's ground truth.
+
+Left: bird's-eye view in the ego frame — centerlines with arrows for direction (connectors
+dashed), lclc topology edges, lanelines by type, pedestrian crossings, road boundaries, stop lines,
+and the lanes each traffic element is linked to (lcte), in that element's colour.
+Right: CAM_FRONT — the rendered image when there is one — with the traffic-element boxes and the
+centerlines projected through the written calibration (a visual check of the calibration).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from simdata.records import AreaCategory, LanelineType, TEAttribute  # noqa: E402
+from simdata.writer import info_paths  # noqa: E402
+
+TE_COLOURS = {
+    TEAttribute.RED: "#e41a1c", TEAttribute.GREEN: "#2ca02c", TEAttribute.YELLOW: "#ffbf00",
+    TEAttribute.UNKNOWN: "#7f7f7f",
+}
+SIGN_COLOUR = "#1f77b4"
+
+
+class PreviewError(ValueError):
+    """The frame asked for is not in the folder."""
+
+
+def find_frame(root: Path, token: str | None = None) -> tuple[str, str, str]:
+    """(split, segment_id, timestamp) for ``token`` — a timestamp or ``split/segment/timestamp``;
+    the first frame of the folder when ``token`` is None."""
+    root = Path(root)
+    dicts = sorted(root.glob("data_dict_*.json"))
+    if not dicts:
+        raise PreviewError(f"{root}: no data_dict_*.json found")
+    for dd in dicts:
+        for split, segments in json.loads(dd.read_text()).items():
+            for seg, frames in segments.items():
+                for name in frames:
+                    ts = name[: -len(".json")]
+                    if token is None or token in (ts, f"{split}/{seg}/{ts}"):
+                        return split, seg, ts
+    raise PreviewError(f"{root}: no frame {token!r} (give a timestamp or split/segment/timestamp)")
+
+
+def _project(points_ego: np.ndarray, cam: dict) -> tuple[np.ndarray, np.ndarray]:
+    R = np.asarray(cam["extrinsic"]["rotation"])
+    t = np.asarray(cam["extrinsic"]["translation"])
+    K = np.asarray(cam["intrinsic"]["K"])
+    p_cam = (points_ego - t) @ R  # R^-1 (p - t) for row vectors
+    z = p_cam[:, 2]
+    uv = (p_cam @ K.T)[:, :2] / np.where(np.abs(z) < 1e-9, 1e-9, z)[:, None]
+    return uv, z
+
+
+def _te_colour(te: dict) -> str:
+    return TE_COLOURS.get(TEAttribute(te["attribute"]), SIGN_COLOUR) if te["category"] == 1 else SIGN_COLOUR
+
+
+def _draw_bev(ax, cl: dict, ls: dict) -> None:
+    ann_cl, ann_ls = cl["annotation"], ls["annotation"]
+    for area in ann_ls.get("area", []):
+        pts = np.asarray(area["points"])
+        if area["category"] == AreaCategory.PEDESTRIAN_CROSSING:
+            ax.fill(pts[:, 0], pts[:, 1], facecolor="#ffd8a8", edgecolor="#e8590c", lw=0.8, zorder=1)
+        else:
+            ax.plot(pts[:, 0], pts[:, 1], color="#343a40", lw=1.6, zorder=2)
+    for seg in ann_ls.get("lane_segment", []):
+        for side in ("left", "right"):
+            kind = seg[f"{side}_laneline_type"]
+            if kind == LanelineType.NONE:
+                continue
+            pts = np.asarray(seg[f"{side}_laneline"])
+            ax.plot(pts[:, 0], pts[:, 1], color="#868e96", lw=0.8, zorder=2,
+                    ls="-" if kind == LanelineType.SOLID else (0, (4, 4)))
+    for stop in ann_ls.get("stop_line", []):
+        pts = np.asarray(stop["points"])
+        ax.plot(pts[:, 0], pts[:, 1], color="#c92a2a", lw=2.5, zorder=4, solid_capstyle="butt")
+    lanes = [np.asarray(lane["points"]) for lane in ann_cl["lane_centerline"]]
+    for lane, pts in zip(ann_cl["lane_centerline"], lanes):
+        conn = lane["is_intersection_or_connector"]
+        ax.plot(pts[:, 0], pts[:, 1], color="#4dabf7" if conn else "#1864ab", lw=1.0, zorder=3,
+                ls=(0, (3, 2)) if conn else "-")
+        mid = len(pts) // 2
+        a, b = pts[max(mid - 2, 0), :2], pts[min(mid + 2, len(pts) - 1), :2]
+        if np.linalg.norm(b - a) > 1e-6:
+            ax.annotate("", xy=b, xytext=a, zorder=5,
+                        arrowprops=dict(arrowstyle="-|>", color="#1864ab", lw=0.8, mutation_scale=9))
+    lclc = np.asarray(ann_cl["topology_lclc"])
+    for i, j in zip(*np.nonzero(lclc)) if lclc.size else ():
+        ax.plot(*lanes[i][-1, :2], "o", ms=2.5, color="#f76707", zorder=6)
+        ax.annotate("", xy=lanes[j][len(lanes[j]) // 4, :2], xytext=lanes[i][-len(lanes[i]) // 4, :2],
+                    zorder=5, arrowprops=dict(arrowstyle="->", color="#f76707", lw=0.6,
+                                              connectionstyle="arc3,rad=0.25", alpha=0.7))
+    lcte = np.asarray(ann_cl["topology_lcte"])
+    for k, te in enumerate(ann_cl["traffic_element"]):
+        linked = np.nonzero(lcte[:, k])[0] if lcte.size else []
+        for i in linked:
+            ax.plot(lanes[i][:, 0], lanes[i][:, 1], color=_te_colour(te), lw=4, alpha=0.35, zorder=2)
+            m = lanes[i][len(lanes[i]) // 2]
+            ax.text(m[0], m[1], f"T{k}", fontsize=6, color=_te_colour(te), zorder=7)
+    ax.plot([0], [0], marker=(3, 0, -90), ms=12, color="k", zorder=8)
+    ax.set_xlim(-52, 52)
+    ax.set_ylim(-26.5, 26.5)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x forward (m)")
+    ax.set_ylabel("y left (m)")
+    ax.grid(alpha=0.2)
+
+
+def _draw_front(ax, root: Path, cl: dict) -> None:
+    cam = cl["sensor"]["CAM_FRONT"]
+    K = np.asarray(cam["intrinsic"]["K"])
+    width, height = 2 * K[0, 2], 2 * K[1, 2]
+    image = root / cam["image_path"]
+    if image.exists():
+        ax.imshow(plt.imread(image), extent=(0, width, height, 0))
+    else:
+        ax.set_facecolor("#f1f3f5")
+    for lane in cl["annotation"]["lane_centerline"]:
+        uv, z = _project(np.asarray(lane["points"], dtype=float), cam)
+        keep = z > 0.5
+        if keep.sum() >= 2:
+            ax.plot(uv[keep, 0], uv[keep, 1], color="#1864ab", lw=1.0)
+    for k, te in enumerate(cl["annotation"]["traffic_element"]):
+        (x1, y1), (x2, y2) = np.asarray(te["points"])
+        ax.add_patch(plt.Rectangle((x1, y1), x2 - x1, y2 - y1, fill=False, lw=1.5, ec=_te_colour(te)))
+        ax.text(x1, y1 - 6, f"T{k} {TEAttribute(te['attribute']).name.lower()}", fontsize=6,
+                color=_te_colour(te))
+    ax.set_xlim(0, width)
+    ax.set_ylim(height, 0)
+    ax.set_aspect("equal")
+    ax.set_title("CAM_FRONT: traffic elements, projected centerlines", fontsize=9)
+    ax.set_xticks([])
+    ax.set_yticks([])
+
+
+def preview(root: Path, out: Path, token: str | None = None, title: str | None = None) -> Path:
+    """Draw one frame of ``root`` to the PNG ``out``; returns ``out``."""
+    root, out = Path(root), Path(out)
+    split, seg, ts = find_frame(root, token)
+    cl_path, ls_path = info_paths(root / split / seg, ts)
+    cl, ls = json.loads(cl_path.read_text()), json.loads(ls_path.read_text())
+    fig, (ax_bev, ax_cam) = plt.subplots(1, 2, figsize=(15, 4.6), gridspec_kw={"width_ratios": [1.9, 1]})
+    _draw_bev(ax_bev, cl, ls)
+    n_l, n_t = len(cl["annotation"]["lane_centerline"]), len(cl["annotation"]["traffic_element"])
+    ax_bev.set_title(title or f"{split}/{seg}/{ts}: {n_l} centerlines, "
+                              f"{int(np.asarray(cl['annotation']['topology_lclc']).sum())} lclc edges, "
+                              f"{n_t} traffic elements", fontsize=9)
+    _draw_front(ax_cam, root, cl)
+    fig.tight_layout()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(f".{out.name}.tmp.png")
+    fig.savefig(tmp, dpi=110)
+    plt.close(fig)
+    tmp.replace(out)
+    return out

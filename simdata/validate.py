@@ -1,0 +1,287 @@
+"""`simdata validate DIR`: check a generated (or any) OpenLane-V2 folder and list what is wrong.
+
+Checks, per frame: the JSON schema, shapes and finite values; ids unique across lanes and traffic
+elements; topology-matrix shapes against the lists; for every lclc edge, that the end of lane i
+lies within ``CONNECT_TOL`` of the start of lane j; lane ends that touch a lane start in the same
+direction without an edge (a connection the matrix misses); traffic-element boxes inside the image.
+Per split: that the collected .pkl files hold exactly the frames of the data_dict.
+
+Every problem is one line that names the file.
+"""
+
+from __future__ import annotations
+
+import json
+import pickle
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from simdata.records import AreaCategory, LanelineType, TEAttribute, TECategory
+from simdata.writer import collection_path, info_paths
+
+CAMERAS = ("CAM_FRONT", "CAM_FRONT_RIGHT", "CAM_FRONT_LEFT", "CAM_BACK", "CAM_BACK_LEFT", "CAM_BACK_RIGHT")
+#: metres: an lclc edge must join the end of lane i to the start of lane j within this distance
+CONNECT_TOL = 0.5
+#: metres: an end and a start this close, heading the same way, should be connected
+MISSED_TOL = 0.05
+#: radians: "heading the same way" for the missed-connection check
+MISSED_ANGLE = np.deg2rad(30.0)
+
+
+@dataclass
+class Report:
+    """Problems found, one line each."""
+
+    problems: list[str] = field(default_factory=list)
+    frames: int = 0
+
+    def add(self, where: Path | str, what: str) -> None:
+        self.problems.append(f"{where}: {what}")
+
+    @property
+    def ok(self) -> bool:
+        return not self.problems
+
+
+def _points(value, shape_tail: tuple[int, ...], min_rows: int = 2) -> np.ndarray | None:
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        return None
+    if arr.ndim != 1 + len(shape_tail) or arr.shape[1:] != shape_tail or arr.shape[0] < min_rows:
+        return None
+    return arr
+
+
+def _check_matrix(rep: Report, where, ann: dict, key: str, shape: tuple[int, int]) -> np.ndarray | None:
+    if key not in ann:
+        rep.add(where, f"annotation.{key} is missing")
+        return None
+    mat = np.asarray(ann[key])
+    if mat.size == 0:
+        mat = mat.reshape(shape) if int(np.prod(shape)) == 0 else mat
+    if mat.shape != shape:
+        rep.add(where, f"annotation.{key} has shape {mat.shape}, expected {shape} from the lists")
+        return None
+    if not np.isin(mat, (0, 1)).all():
+        rep.add(where, f"annotation.{key} holds values other than 0 and 1")
+    return mat
+
+
+def _check_sensor_pose(rep: Report, where, meta: dict) -> dict[str, tuple[float, float]]:
+    """Sensor block and pose; returns CAM -> (width, height) guessed from the principal point."""
+    sizes = {}
+    sensor = meta.get("sensor")
+    if not isinstance(sensor, dict):
+        rep.add(where, "sensor block is missing")
+        return sizes
+    missing = [c for c in CAMERAS if c not in sensor]
+    if missing:
+        rep.add(where, f"sensor is missing cameras {missing}")
+    for cam, block in sensor.items():
+        try:
+            rot = np.asarray(block["extrinsic"]["rotation"], dtype=float)
+            trans = np.asarray(block["extrinsic"]["translation"], dtype=float)
+            K = np.asarray(block["intrinsic"]["K"], dtype=float)
+        except (KeyError, TypeError, ValueError):
+            rep.add(where, f"sensor.{cam}: expected extrinsic.rotation, extrinsic.translation and intrinsic.K")
+            continue
+        if rot.shape != (3, 3) or trans.shape != (3,) or K.shape != (3, 3):
+            rep.add(where, f"sensor.{cam}: shapes rotation {rot.shape}, translation {trans.shape}, K {K.shape}; "
+                           "expected (3, 3), (3,), (3, 3)")
+            continue
+        if not np.allclose(rot @ rot.T, np.eye(3), atol=1e-5) or np.linalg.det(rot) < 0:
+            rep.add(where, f"sensor.{cam}.extrinsic.rotation is not a rotation")
+        sizes[cam] = (2.0 * K[0, 2], 2.0 * K[1, 2])
+    pose = meta.get("pose", {})
+    rot = np.asarray(pose.get("rotation", np.zeros((0,))), dtype=float)
+    trans = np.asarray(pose.get("translation", np.zeros((0,))), dtype=float)
+    if rot.shape != (3, 3) or trans.shape != (3,) or not np.all(np.isfinite(trans)):
+        rep.add(where, f"pose: expected rotation (3, 3) and finite translation (3,), got {rot.shape}, {trans.shape}")
+    elif not np.allclose(rot @ rot.T, np.eye(3), atol=1e-5):
+        rep.add(where, "pose.rotation is not a rotation")
+    return sizes
+
+
+def _check_traffic_elements(rep: Report, where, ann: dict, image_size) -> list:
+    tes = ann.get("traffic_element")
+    if not isinstance(tes, list):
+        rep.add(where, "annotation.traffic_element is missing")
+        return []
+    for k, te in enumerate(tes):
+        box = _points(te.get("points"), (2,), min_rows=2)
+        if box is None or box.shape != (2, 2) or not np.all(np.isfinite(box)):
+            rep.add(where, f"traffic_element[{k}] (id {te.get('id')}): points must be finite (2, 2)")
+            continue
+        if te.get("category") not in {c.value for c in TECategory}:
+            rep.add(where, f"traffic_element[{k}]: category {te.get('category')!r} not in {[c.value for c in TECategory]}")
+        if te.get("attribute") not in {a.value for a in TEAttribute}:
+            rep.add(where, f"traffic_element[{k}]: attribute {te.get('attribute')!r} not in 0..12")
+        (x1, y1), (x2, y2) = box
+        if not (x1 < x2 and y1 < y2):
+            rep.add(where, f"traffic_element[{k}] (id {te['id']}): box corners not ordered top-left, bottom-right")
+        if image_size is not None:
+            w, h = image_size
+            if x1 < -0.5 or y1 < -0.5 or x2 > w + 0.5 or y2 > h + 0.5:
+                rep.add(where, f"traffic_element[{k}] (id {te['id']}): box {box.tolist()} outside the "
+                               f"{w:.0f}x{h:.0f} image")
+    return tes
+
+
+def _check_ids(rep: Report, where, lanes: list, tes: list) -> None:
+    ids = [x.get("id") for x in lanes] + [x.get("id") for x in tes]
+    if any(i is None for i in ids):
+        rep.add(where, "an element has no id")
+    dup = sorted({str(i) for i in ids if ids.count(i) > 1})
+    if dup:
+        rep.add(where, f"ids not unique across lanes and traffic elements: {dup[:5]}")
+
+
+def _check_connectivity(rep: Report, where, lines: list[np.ndarray], lclc: np.ndarray, what: str) -> None:
+    if not lines:
+        return
+    starts = np.stack([p[0] for p in lines])
+    ends = np.stack([p[-1] for p in lines])
+    for i, j in zip(*np.nonzero(lclc)):
+        gap = float(np.linalg.norm(ends[i] - starts[j]))
+        if gap > CONNECT_TOL:
+            rep.add(where, f"topology edge {what}[{i}] -> [{j}]: end and start are {gap:.2f} m apart "
+                           f"(> {CONNECT_TOL} m)")
+    d_in = np.stack([p[-1] - p[-2] for p in lines])[:, None, :2]
+    d_out = np.stack([p[1] - p[0] for p in lines])[None, :, :2]
+    cos = (d_in * d_out).sum(-1) / (np.linalg.norm(d_in, axis=-1) * np.linalg.norm(d_out, axis=-1) + 1e-12)
+    near = np.linalg.norm(ends[:, None, :] - starts[None, :, :], axis=-1) < MISSED_TOL
+    missed = near & (cos > np.cos(MISSED_ANGLE)) & (lclc == 0)
+    np.fill_diagonal(missed, False)
+    for i, j in zip(*np.nonzero(missed)):
+        rep.add(where, f"{what}[{i}] ends where {what}[{j}] starts, same heading, but topology has no edge")
+
+
+def check_centerline_frame(rep: Report, path: Path, meta: dict, image_size=None) -> None:
+    """Check one ``info/{ts}.json`` dict."""
+    sizes = _check_sensor_pose(rep, path, meta)
+    ann = meta.get("annotation")
+    if not isinstance(ann, dict):
+        rep.add(path, "annotation block is missing")
+        return
+    lanes = ann.get("lane_centerline")
+    if not isinstance(lanes, list):
+        rep.add(path, "annotation.lane_centerline is missing")
+        return
+    lines = []
+    for k, lane in enumerate(lanes):
+        pts = _points(lane.get("points"), (3,))
+        if pts is None or not np.all(np.isfinite(pts)):
+            rep.add(path, f"lane_centerline[{k}] (id {lane.get('id')}): points must be finite (n>=2, 3)")
+            pts = np.zeros((2, 3))
+        if not isinstance(lane.get("is_intersection_or_connector"), bool):
+            rep.add(path, f"lane_centerline[{k}]: is_intersection_or_connector must be true or false")
+        lines.append(pts)
+    tes = _check_traffic_elements(rep, path, ann, image_size or sizes.get("CAM_FRONT"))
+    _check_ids(rep, path, lanes, tes)
+    lclc = _check_matrix(rep, path, ann, "topology_lclc", (len(lanes), len(lanes)))
+    _check_matrix(rep, path, ann, "topology_lcte", (len(lanes), len(tes)))
+    if lclc is not None:
+        _check_connectivity(rep, path, lines, lclc, "lane_centerline")
+
+
+def check_lanesegment_frame(rep: Report, path: Path, meta: dict, image_size=None) -> None:
+    """Check one ``info/{ts}-ls.json`` dict."""
+    sizes = _check_sensor_pose(rep, path, meta)
+    ann = meta.get("annotation")
+    if not isinstance(ann, dict) or not isinstance(ann.get("lane_segment"), list):
+        rep.add(path, "annotation.lane_segment is missing")
+        return
+    segs = ann["lane_segment"]
+    lines = []
+    for k, seg in enumerate(segs):
+        for key in ("centerline", "left_laneline", "right_laneline"):
+            pts = _points(seg.get(key), (3,))
+            if pts is None or pts.shape[0] != 10 or not np.all(np.isfinite(pts)):
+                rep.add(path, f"lane_segment[{k}].{key}: expected finite (10, 3)")
+                pts = np.zeros((10, 3))
+            if key == "centerline":
+                lines.append(pts)
+        for key in ("left_laneline_type", "right_laneline_type"):
+            if seg.get(key) not in {t.value for t in LanelineType}:
+                rep.add(path, f"lane_segment[{k}].{key}: expected 0, 1 or 2, got {seg.get(key)!r}")
+    for k, area in enumerate(ann.get("area", [])):
+        pts = _points(area.get("points"), (3,))
+        if pts is None or pts.shape[0] != 20 or not np.all(np.isfinite(pts)):
+            rep.add(path, f"area[{k}].points: expected finite (20, 3)")
+        if area.get("category") not in {c.value for c in AreaCategory}:
+            rep.add(path, f"area[{k}].category: expected 1 or 2, got {area.get('category')!r}")
+    tes = _check_traffic_elements(rep, path, ann, image_size or sizes.get("CAM_FRONT"))
+    _check_ids(rep, path, segs, tes)
+    lsls = _check_matrix(rep, path, ann, "topology_lsls", (len(segs), len(segs)))
+    _check_matrix(rep, path, ann, "topology_lste", (len(segs), len(tes)))
+    if lsls is not None:
+        _check_connectivity(rep, path, lines, lsls, "lane_segment")
+
+
+def _load_json(rep: Report, path: Path):
+    try:
+        return json.loads(path.read_text())
+    except FileNotFoundError:
+        rep.add(path, "file is missing")
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        rep.add(path, f"not valid JSON ({exc})")
+    return None
+
+
+def _image_size_from_manifest(root: Path):
+    try:
+        manifest = json.loads((root / "manifest.json").read_text())
+        for split in manifest.get("splits", {}).values():
+            w, h = split["config"]["rig"]["image_size"]
+            return float(w), float(h)
+    except (OSError, KeyError, TypeError, ValueError):
+        return None
+    return None
+
+
+def validate(root: Path) -> Report:
+    """Validate every frame listed by the data_dict files under ``root``."""
+    root = Path(root)
+    rep = Report()
+    dicts = sorted(root.glob("data_dict_*.json"))
+    if not dicts:
+        rep.add(root, "no data_dict_*.json found (is this an OpenLane-V2 folder?)")
+        return rep
+    image_size = _image_size_from_manifest(root)
+    for dd_path in dicts:
+        subset = dd_path.stem[len("data_dict_"):]
+        data_dict = _load_json(rep, dd_path)
+        if not isinstance(data_dict, dict):
+            continue
+        for split, segments in data_dict.items():
+            keys = set()
+            for seg, frames in segments.items():
+                for name in frames:
+                    ts = name[: -len(".json")]
+                    keys.add((split, seg, ts))
+                    cl_path, ls_path = info_paths(root / split / seg, ts)
+                    meta = _load_json(rep, cl_path)
+                    if meta is not None:
+                        check_centerline_frame(rep, cl_path, meta, image_size)
+                    meta = _load_json(rep, ls_path)
+                    if meta is not None:
+                        check_lanesegment_frame(rep, ls_path, meta, image_size)
+                    rep.frames += 1
+            for ls in (False, True):
+                pkl = collection_path(root, split, subset, lanesegment=ls)
+                try:
+                    with open(pkl, "rb") as f:
+                        got = set(pickle.load(f))
+                except FileNotFoundError:
+                    rep.add(pkl, "collection file is missing")
+                    continue
+                except Exception as exc:  # any unpickling failure is a finding, not a crash
+                    rep.add(pkl, f"cannot be read ({type(exc).__name__}: {exc})")
+                    continue
+                if got != keys:
+                    rep.add(pkl, f"holds {len(got)} frames, the data_dict lists {len(keys)}; "
+                                 f"{len(got ^ keys)} differ")
+    return rep
