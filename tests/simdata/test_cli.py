@@ -1,0 +1,45 @@
+"""The `simdata` command line: exit codes, clear errors, preview PNG."""
+
+import json
+import shutil
+import subprocess
+import sys
+
+from simdata.cli import main
+
+
+def test_validate_ok(tiny_dataset, capsys):
+    assert main(["validate", str(tiny_dataset)]) == 0
+    assert "no problems" in capsys.readouterr().out
+
+
+def test_validate_corrupt_exits_1(tiny_dataset, tmp_path, capsys):
+    root = tmp_path / "d"
+    shutil.copytree(tiny_dataset, root)
+    next((root / "val").glob("*/info/[0-9]*[0-9].json")).write_text("{")
+    assert main(["validate", str(root)]) == 1
+    assert "not valid JSON" in capsys.readouterr().out
+
+
+def test_preview_writes_png(tiny_dataset, tmp_path):
+    out = tmp_path / "p.png"
+    assert main(["preview", str(tiny_dataset), "--out", str(out)]) == 0
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    dd = json.loads((tiny_dataset / "data_dict_subset_B.json").read_text())
+    ts = dd["val"]["00001"][-1][:-5]
+    assert main(["preview", str(tiny_dataset), "--frame", f"val/00001/{ts}", "--out", str(out)]) == 0
+
+
+def test_preview_unknown_frame(tiny_dataset, tmp_path, capsys):
+    assert main(["preview", str(tiny_dataset), "--frame", "123", "--out", str(tmp_path / "p.png")]) == 2
+    assert "no frame '123'" in capsys.readouterr().err
+
+
+def test_generate_bad_preset_is_one_line(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text('[scene]\nname = "x"\nfamily = "crossroad"\n[road]\nlanes = "many"\n')
+    proc = subprocess.run([sys.executable, "-m", "simdata.cli", "generate", str(bad), "--out", str(tmp_path / "o"),
+                           "--no-render"], capture_output=True, text=True)
+    assert proc.returncode == 2
+    assert "Traceback" not in proc.stderr
+    assert str(bad) in proc.stderr and "road.lanes" in proc.stderr

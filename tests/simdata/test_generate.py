@@ -1,0 +1,96 @@
+"""End-to-end generation: layout, official formats, determinism, atomicity."""
+
+import json
+import pickle
+
+import numpy as np
+import pytest
+
+from simdata.generate import GenerateJob, generate, segment_seed
+from simdata.rig import Rig
+
+from .conftest import make_dataset
+
+
+def _tree_bytes(root):
+    return {str(p.relative_to(root)): p.read_bytes() for p in sorted(root.rglob("*")) if p.is_file()}
+
+
+class TestLayout:
+    def test_openlane_v2_layout(self, tiny_dataset):
+        dd = json.loads((tiny_dataset / "data_dict_subset_B.json").read_text())
+        assert list(dd) == ["val"]
+        assert sorted(dd["val"]) == ["00000", "00001"]
+        for seg, frames in dd["val"].items():
+            assert len(frames) == 4
+            for name in frames:
+                ts = name[:-5]
+                assert (tiny_dataset / "val" / seg / "info" / f"{ts}.json").is_file()
+                assert (tiny_dataset / "val" / seg / "info" / f"{ts}-ls.json").is_file()
+        assert (tiny_dataset / "data_dict_subset_B_val.pkl").is_file()
+        assert (tiny_dataset / "data_dict_subset_B_val_lanesegnet.pkl").is_file()
+
+    def test_frame_json_fields(self, tiny_dataset):
+        path = next((tiny_dataset / "val").glob("*/info/[0-9]*[0-9].json"))
+        meta = json.loads(path.read_text())
+        assert set(meta) >= {"version", "segment_id", "meta_data", "timestamp", "sensor", "pose", "annotation"}
+        assert list(meta["sensor"]) == [c.name for c in Rig.nuscenes().cameras]
+        ann = meta["annotation"]
+        n, k = len(ann["lane_centerline"]), len(ann["traffic_element"])
+        assert n > 0
+        assert np.asarray(ann["topology_lclc"]).reshape(n, n).shape == (n, n)
+        assert all(np.asarray(lane["points"]).shape == (201, 3) for lane in ann["lane_centerline"])
+        assert np.asarray(ann["topology_lcte"]).size == n * k
+        assert all(isinstance(lane["id"], str) for lane in ann["lane_centerline"])
+
+    def test_collection_dtypes_and_subsampling(self, tiny_dataset):
+        with open(tiny_dataset / "data_dict_subset_B_val.pkl", "rb") as f:
+            data = pickle.load(f)
+        (split, seg, ts), frame = next(iter(data.items()))
+        assert split == "val" and frame["timestamp"] == ts
+        assert frame["pose"]["rotation"].dtype == np.float64
+        assert frame["sensor"]["CAM_FRONT"]["intrinsic"]["K"].dtype == np.float64
+        lanes = frame["annotation"]["lane_centerline"]
+        assert all(lane["points"].dtype == np.float32 and lane["points"].shape == (11, 3) for lane in lanes)
+        assert frame["annotation"]["topology_lclc"].dtype == np.int8
+        with open(tiny_dataset / "data_dict_subset_B_val_lanesegnet.pkl", "rb") as f:
+            ls = pickle.load(f)
+        seg0 = ls[(split, seg, ts)]["annotation"]["lane_segment"][0]
+        assert seg0["centerline"].shape == (10, 3) and seg0["left_laneline"].dtype == np.float32
+
+    def test_manifest(self, tiny_dataset):
+        manifest = json.loads((tiny_dataset / "manifest.json").read_text())
+        run = manifest["splits"]["val"]
+        assert run["seed"] == 7 and run["scene"] == "tiny"
+        assert [s["segment_id"] for s in run["segments"]] == ["00000", "00001"]
+        assert "eclipse-sumo" in manifest["versions"]
+
+    def test_no_temporary_files_left(self, tiny_dataset):
+        assert not [p for p in tiny_dataset.rglob(".*")]
+
+
+class TestDeterminism:
+    def test_same_seed_same_bytes_any_worker_count(self, tmp_path):
+        a = make_dataset(tmp_path / "a", workers=1, segments=2, frames=3, seed=3)
+        b = make_dataset(tmp_path / "b", workers=2, segments=2, frames=3, seed=3)
+        ta, tb = _tree_bytes(a), _tree_bytes(b)
+        assert ta.keys() == tb.keys()
+        assert [k for k in ta if ta[k] != tb[k]] == []
+
+    def test_segment_seed_depends_on_index_and_split_only(self):
+        assert segment_seed(0, "train", 0) == segment_seed(0, "train", 0)
+        assert len({segment_seed(0, s, i) for s in ("train", "val") for i in range(50)}) == 100
+
+
+class TestFailures:
+    def test_bad_split(self, tmp_path):
+        with pytest.raises(ValueError, match="--split"):
+            GenerateJob(scene="tiny", out=tmp_path, split="dev", frames=1, segments=1, seed=0)
+
+    def test_bad_preset_writes_nothing(self, tmp_path):
+        bad = tmp_path / "bad.toml"
+        bad.write_text('[scene]\nname = "x"\nfamily = "moebius"\n')
+        with pytest.raises(ValueError, match="family"):
+            generate(GenerateJob(scene=str(bad), out=tmp_path / "out", split="train", frames=1, segments=1,
+                                 seed=0, render=False), progress=False)
+        assert not (tmp_path / "out").exists()

@@ -1,0 +1,92 @@
+"""`simdata validate` passes generated data and catches corruption, naming the file."""
+
+import json
+import shutil
+
+import numpy as np
+
+from simdata.validate import validate
+
+
+def _copy(src, tmp_path):
+    dst = tmp_path / "data"
+    shutil.copytree(src, dst)
+    return dst
+
+
+def _first_frame(root):
+    return sorted((root / "val").glob("*/info/[0-9]*[0-9].json"))[0]
+
+
+def test_generated_data_is_valid(tiny_dataset):
+    rep = validate(tiny_dataset)
+    assert rep.problems == []
+    assert rep.frames == 8
+
+
+def test_catches_broken_topology_edge(tiny_dataset, tmp_path):
+    root = _copy(tiny_dataset, tmp_path)
+    path = _first_frame(root)
+    meta = json.loads(path.read_text())
+    lanes = meta["annotation"]["lane_centerline"]
+    n = len(lanes)
+    lclc = np.asarray(meta["annotation"]["topology_lclc"]).reshape(n, n)
+    ends, starts = np.array([l["points"][-1] for l in lanes]), np.array([l["points"][0] for l in lanes])
+    gap = np.linalg.norm(ends[:, None] - starts[None], axis=-1)
+    i, j = np.unravel_index(np.argmax(gap), gap.shape)
+    lclc[i, j] = 1
+    meta["annotation"]["topology_lclc"] = lclc.tolist()
+    path.write_text(json.dumps(meta))
+    rep = validate(root)
+    assert any(str(path) in p and "apart" in p for p in rep.problems)
+
+
+def test_catches_shape_and_duplicate_ids(tiny_dataset, tmp_path):
+    root = _copy(tiny_dataset, tmp_path)
+    path = _first_frame(root)
+    meta = json.loads(path.read_text())
+    lanes = meta["annotation"]["lane_centerline"]
+    lanes[0]["points"] = lanes[0]["points"][0]  # a single point, not (n, 3)
+    lanes[1]["id"] = lanes[2]["id"] if len(lanes) > 2 else lanes[0]["id"]
+    meta["annotation"]["topology_lcte"] = [[1, 2, 3]]
+    path.write_text(json.dumps(meta))
+    problems = "\n".join(validate(root).problems)
+    assert f"{path}: lane_centerline[0]" in problems
+    assert "ids not unique" in problems
+    assert "topology_lcte has shape" in problems
+
+
+def test_catches_missed_connection_and_truncated_file(tiny_dataset, tmp_path):
+    root = _copy(tiny_dataset, tmp_path)
+    path = _first_frame(root)
+    meta = json.loads(path.read_text())
+    lclc = np.asarray(meta["annotation"]["topology_lclc"])
+    assert lclc.sum() > 0, "the tiny preset must have connected lanes in view"
+    i, j = map(int, np.argwhere(lclc)[0])
+    lclc[i, j] = 0
+    meta["annotation"]["topology_lclc"] = lclc.tolist()
+    path.write_text(json.dumps(meta))
+    ls_path = path.with_name(path.stem + "-ls.json")
+    ls_path.write_text(ls_path.read_text()[:100])
+    problems = "\n".join(validate(root).problems)
+    assert f"lane_centerline[{i}] ends where lane_centerline[{j}] starts" in problems
+    assert f"{ls_path}: not valid JSON" in problems
+
+
+def test_catches_box_outside_image(tiny_dataset, tmp_path):
+    root = _copy(tiny_dataset, tmp_path)
+    path = _first_frame(root)
+    meta = json.loads(path.read_text())
+    meta["annotation"]["traffic_element"].append(
+        {"id": "999999", "category": 1, "attribute": 1, "points": [[1500.0, 10.0], [1700.0, 60.0]]})
+    n = len(meta["annotation"]["lane_centerline"])
+    meta["annotation"]["topology_lcte"] = (
+        np.c_[np.asarray(meta["annotation"]["topology_lcte"]).reshape(n, -1), np.zeros(n, int)].tolist())
+    path.write_text(json.dumps(meta))
+    problems = "\n".join(validate(root).problems)
+    assert "outside the" in problems and str(path) in problems
+
+
+def test_not_a_dataset(tmp_path):
+    rep = validate(tmp_path)
+    assert not rep.ok and "data_dict" in rep.problems[0]
