@@ -1,0 +1,220 @@
+"""The nuScenes-style six-camera rig (OpenLane-V2 subset_B).
+
+Frames:
+    * ego: x forward, y left, z up (origin: see :mod:`simdata.drive`).
+    * camera: OpenCV, x right, y down, z forward (optical axis).
+
+``Camera.ego_SE3_cam`` is exactly the OpenLane-V2 ``extrinsic`` (camera -> ego), so
+``p_cam = R^-1 (p_ego - t)`` and ``uv = (K p_cam)[:2] / z``.
+
+Image coordinates are continuous: pixel ``(col, row)`` covers ``[col, col+1) x [row, row+1)``
+and its centre is ``(col + 0.5, row + 0.5)``. The principal point is the image centre,
+``(W/2, H/2)``; a renderer must place its optical axis there.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from simdata.geometry import inverse_se3, se3, transform_points
+
+#: Reference image size the nuScenes intrinsics refer to.
+REFERENCE_SIZE = (1600, 900)
+#: Horizontal FOV (degrees) at the reference size: fx = 800 / tan(hfov / 2).
+HFOV_DEG = {"standard": 64.56, "CAM_BACK": 89.33}  # fx ~ 1266.0 and ~ 809.2 at 1600 px
+#: Camera height above the ego origin (ground), metres.
+CAMERA_HEIGHT = 1.55
+
+# name -> (yaw deg, positive left; lever arm x, y in the ego frame, metres). The lever arms
+# are the rounded nuScenes ones (there measured from the rear axle; here from the ego origin).
+_LAYOUT = (
+    ("CAM_FRONT", 0.0, 1.70, 0.00),
+    ("CAM_FRONT_RIGHT", -55.0, 1.55, -0.49),
+    ("CAM_FRONT_LEFT", 55.0, 1.52, 0.49),
+    ("CAM_BACK", 180.0, 0.03, 0.00),
+    ("CAM_BACK_LEFT", 110.0, 1.04, 0.48),
+    ("CAM_BACK_RIGHT", -110.0, 1.02, -0.48),
+)
+
+
+def ego_R_cam_from_yaw(yaw: float) -> np.ndarray:
+    """Rotation of a level OpenCV camera looking along ego yaw ``yaw`` (radians, positive left).
+
+    Columns are the camera axes in the ego frame: x (right), y (down), z (optical axis).
+
+    Shape:
+        - output: :math:`(3, 3)`
+    """
+    c, s = math.cos(yaw), math.sin(yaw)
+    forward = np.array([c, s, 0.0])
+    right = np.array([s, -c, 0.0])
+    down = np.array([0.0, 0.0, -1.0])
+    return np.stack([right, down, forward], axis=1)
+
+
+def intrinsics_from_hfov(hfov_deg: float, width: int, height: int) -> np.ndarray:
+    """Pinhole K with square pixels at the reference size, scaled to ``width`` x ``height``.
+
+    ``fx = (W_ref / 2) / tan(hfov / 2) * W / W_ref``, ``fy = fx_ref * H / H_ref``,
+    principal point at the image centre.
+
+    Args:
+        hfov_deg: horizontal field of view at the reference size, degrees.
+        width: image width, pixels.
+        height: image height, pixels.
+
+    Returns:
+        the camera matrix.
+
+    Shape:
+        - output: :math:`(3, 3)`
+    """
+    ref_w, ref_h = REFERENCE_SIZE
+    f_ref = 0.5 * ref_w / math.tan(math.radians(hfov_deg) / 2)
+    return np.array([[f_ref * width / ref_w, 0.0, width / 2],
+                     [0.0, f_ref * height / ref_h, height / 2],
+                     [0.0, 0.0, 1.0]])
+
+
+@dataclass(frozen=True)
+class Camera:
+    """One pinhole camera, no distortion.
+
+    Attributes:
+        name: nuScenes channel name.
+        K: (3, 3) intrinsics.
+        ego_SE3_cam: (4, 4) camera -> ego (the OpenLane-V2 extrinsic).
+        width: image width, pixels.
+        height: image height, pixels.
+    """
+
+    name: str
+    K: np.ndarray
+    ego_SE3_cam: np.ndarray
+    width: int
+    height: int
+
+    @property
+    def cam_SE3_ego(self) -> np.ndarray:
+        """(4, 4) ego -> camera."""
+        return inverse_se3(self.ego_SE3_cam)
+
+    @property
+    def position_ego(self) -> np.ndarray:
+        """(3,) camera centre in the ego frame."""
+        return self.ego_SE3_cam[:3, 3].copy()
+
+    def project(self, points_ego: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Project ego-frame points into the image.
+
+        Points behind the camera get a negative depth; their ``uv`` is still computed
+        (and meaningless): filter on ``depth > 0``.
+
+        Args:
+            points_ego: points in the ego frame.
+
+        Returns:
+            ``uv`` pixel coordinates and ``depth`` (camera z, metres).
+
+        Shape:
+            - points_ego: :math:`(N, 3)`
+            - uv: :math:`(N, 2)`
+            - depth: :math:`(N,)`
+        """
+        points_ego = np.asarray(points_ego, dtype=np.float64)
+        if points_ego.ndim != 2 or points_ego.shape[1] != 3:
+            raise ValueError(f"Camera.project: expected points_ego (N, 3), got {points_ego.shape}")
+        points_cam = transform_points(self.cam_SE3_ego, points_ego)
+        depth = points_cam[:, 2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            uvw = points_cam @ self.K.T
+            uv = uvw[:, :2] / uvw[:, 2:3]
+        return uv, depth
+
+    def unproject(self, uv: np.ndarray, depth: np.ndarray) -> np.ndarray:
+        """Lift pixels with known camera depth back to the ego frame.
+
+        Args:
+            uv: pixel coordinates.
+            depth: camera z, metres.
+
+        Returns:
+            points in the ego frame.
+
+        Shape:
+            - uv: :math:`(N, 2)`
+            - depth: :math:`(N,)`
+            - output: :math:`(N, 3)`
+        """
+        uv = np.asarray(uv, dtype=np.float64)
+        depth = np.asarray(depth, dtype=np.float64)
+        if uv.ndim != 2 or uv.shape[1] != 2 or depth.shape != (len(uv),):
+            raise ValueError(f"Camera.unproject: expected uv (N, 2) and depth (N,), got "
+                             f"{uv.shape} and {depth.shape}")
+        rays = np.column_stack([uv, np.ones(len(uv))]) @ np.linalg.inv(self.K).T
+        return transform_points(self.ego_SE3_cam, rays * depth[:, None])
+
+    def sensor_entry(self, image_path: str) -> dict:
+        """This camera's entry of the OpenLane-V2 ``sensor`` block (numpy arrays)."""
+        return {
+            "image_path": image_path,
+            "extrinsic": {"rotation": self.ego_SE3_cam[:3, :3].copy(),
+                          "translation": self.ego_SE3_cam[:3, 3].copy()},
+            "intrinsic": {"K": self.K.copy(), "distortion": np.zeros(5)},
+        }
+
+
+@dataclass(frozen=True)
+class Rig:
+    """An ordered set of cameras; ``cameras[0]`` is CAM_FRONT."""
+
+    cameras: tuple[Camera, ...]
+
+    @classmethod
+    def nuscenes(cls, width: int = 1600, height: int = 900) -> Rig:
+        """The six subset_B cameras, in OpenLane-V2 order, level, at 1.55 m.
+
+        Args:
+            width: image width, pixels (K scales with it).
+            height: image height, pixels.
+        """
+        cameras = []
+        for name, yaw_deg, x, y in _LAYOUT:
+            hfov = HFOV_DEG.get(name, HFOV_DEG["standard"])
+            rotation = ego_R_cam_from_yaw(math.radians(yaw_deg))
+            cameras.append(Camera(name=name, K=intrinsics_from_hfov(hfov, width, height),
+                                  ego_SE3_cam=se3(rotation, np.array([x, y, CAMERA_HEIGHT])),
+                                  width=width, height=height))
+        return cls(tuple(cameras))
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return tuple(c.name for c in self.cameras)
+
+    @property
+    def front(self) -> Camera:
+        """CAM_FRONT, the camera traffic elements are annotated in."""
+        return self.camera("CAM_FRONT")
+
+    def camera(self, name: str) -> Camera:
+        for cam in self.cameras:
+            if cam.name == name:
+                return cam
+        raise KeyError(f"no camera {name!r} in rig {self.names}")
+
+    def sensor_block(self, image_path_fn: Callable[[str], str]) -> dict:
+        """The OpenLane-V2 ``sensor`` block.
+
+        Args:
+            image_path_fn: camera name -> relative image path (e.g.
+                ``lambda cam: f"{split}/{seg}/image/{cam}/{ts}.jpg"``).
+
+        Returns:
+            ``{CAM: {image_path, extrinsic {rotation, translation}, intrinsic {K, distortion}}}``
+            with numpy arrays, in rig order.
+        """
+        return {cam.name: cam.sensor_entry(image_path_fn(cam.name)) for cam in self.cameras}
