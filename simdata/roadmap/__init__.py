@@ -1,0 +1,52 @@
+"""World-frame ground truth of a SUMO network: ``extract_roadmap(net_path) -> RoadMap``.
+
+Modules, by job:
+
+* :mod:`~simdata.roadmap.lanes` -- vehicle lanes, centerlines, lanelines and their types;
+* :mod:`~simdata.roadmap.topology` -- lane -> via-lane(s) -> lane successor graph;
+* :mod:`~simdata.roadmap.areas` -- pedestrian crossings and road boundaries;
+* :mod:`~simdata.roadmap.stop_lines` -- stop lines at signalised / yielding lane ends;
+* :mod:`~simdata.roadmap.traffic_elements` -- light heads, road signs, ``light_attribute``.
+
+Every output is sorted by id, so two extractions of the same file are equal.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import sumolib
+
+from simdata.records import RoadMap
+from simdata.roadmap.areas import boundary_areas, crossing_areas
+from simdata.roadmap.lanes import build_lane, is_degenerate, vehicle_lanes
+from simdata.roadmap.stop_lines import build_stop_lines
+from simdata.roadmap.topology import bypass_lanes, lane_edge_pairs, successor_graph
+from simdata.roadmap.traffic_elements import build_lights, build_signs, light_attribute
+
+__all__ = ["extract_roadmap", "light_attribute", "read_net"]
+
+
+def read_net(net_path: Path):
+    """Parse a ``.net.xml`` with internal lanes and pedestrian connections."""
+    return sumolib.net.readNet(str(net_path), withInternal=True, withPedestrianConnections=True)
+
+
+def extract_roadmap(net_path: Path) -> RoadMap:
+    """Everything static about a SUMO network, in the world frame, deterministically ordered."""
+    net = read_net(net_path)
+    sumo_lanes = vehicle_lanes(net)
+    dropped = {lane_id for lane_id, sumo_lane in sumo_lanes.items() if is_degenerate(sumo_lane)}
+    lanes = {lane_id: build_lane(sumo_lanes[lane_id]) for lane_id in sorted(sumo_lanes) if lane_id not in dropped}
+    graph = bypass_lanes(successor_graph(sumo_lanes), dropped)
+    lane_list = [lanes[lane_id] for lane_id in sorted(lanes)]
+    lane_index = {lane.id: i for i, lane in enumerate(lane_list)}
+    areas = sorted(crossing_areas(net), key=lambda a: a.id) + boundary_areas(net, lane_list)
+    elements = sorted(build_lights(net, lanes) + build_signs(net, lanes), key=lambda te: te.id)
+    return RoadMap(
+        lanes=tuple(lane_list),
+        lane_edges=lane_edge_pairs(graph, lane_index),
+        areas=tuple(sorted(areas, key=lambda a: a.id)),
+        stop_lines=tuple(build_stop_lines(sumo_lanes, lanes)),
+        traffic_elements=tuple(elements),
+    )
