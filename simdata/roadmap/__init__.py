@@ -19,7 +19,7 @@ import sumolib
 
 from simdata.records import RoadMap
 from simdata.roadmap.areas import boundary_areas, crossing_areas
-from simdata.roadmap.lanes import build_lane, is_degenerate, vehicle_lanes
+from simdata.roadmap.lanes import build_lane, centerline_world, is_degenerate, joint_normals, vehicle_lanes
 from simdata.roadmap.stop_lines import build_stop_lines
 from simdata.roadmap.topology import bypass_lanes, lane_edge_pairs, successor_graph
 from simdata.roadmap.traffic_elements import build_lights, build_signs, light_attribute
@@ -37,8 +37,11 @@ def extract_roadmap(net_path: Path) -> RoadMap:
     net = read_net(net_path)
     sumo_lanes = vehicle_lanes(net)
     dropped = {lane_id for lane_id, sumo_lane in sumo_lanes.items() if is_degenerate(sumo_lane)}
-    lanes = {lane_id: build_lane(sumo_lanes[lane_id]) for lane_id in sorted(sumo_lanes) if lane_id not in dropped}
     graph = bypass_lanes(successor_graph(sumo_lanes), dropped)
+    centerlines = {lane_id: centerline_world(sumo_lanes[lane_id]) for lane_id in graph}
+    starts, ends = joint_normals(centerlines, graph)
+    lanes = {lane_id: build_lane(sumo_lanes[lane_id], starts.get(lane_id), ends.get(lane_id))
+             for lane_id in sorted(graph)}
     lane_list = [lanes[lane_id] for lane_id in sorted(lanes)]
     lane_index = {lane.id: i for i, lane in enumerate(lane_list)}
     areas = sorted(crossing_areas(net), key=lambda a: a.id) + boundary_areas(net, lane_list)

@@ -35,24 +35,44 @@ def _segment_left_normals(points_world: np.ndarray) -> np.ndarray:
     return np.stack([-d[:, 1], d[:, 0]], axis=1)
 
 
-def offset_polyline(points_world: np.ndarray, offset: float) -> np.ndarray:
+def start_normal(points_world: np.ndarray) -> np.ndarray:
+    """(2,) unit left normal of the first segment."""
+    return _segment_left_normals(points_world[:2])[0]
+
+
+def end_normal(points_world: np.ndarray) -> np.ndarray:
+    """(2,) unit left normal of the last segment."""
+    return _segment_left_normals(points_world[-2:])[0]
+
+
+def mitre_normals(normals_a: np.ndarray, normals_b: np.ndarray) -> np.ndarray:
+    """(K, 2) vertex offsets joining segments with unit left normals ``a`` then ``b``.
+
+    The bisector, scaled so both segments end up exactly one unit away (capped at
+    ``_MAX_MITER`` for very sharp kinks).
+    """
+    normals_a, normals_b = np.atleast_2d(normals_a), np.atleast_2d(normals_b)
+    bisector = normals_a + normals_b
+    norm = np.linalg.norm(bisector, axis=1, keepdims=True)
+    bisector = np.where(norm > 1e-9, bisector / np.maximum(norm, 1e-12), normals_a)
+    cos_half = np.sum(bisector * normals_a, axis=1, keepdims=True)
+    return bisector * np.minimum(1.0 / np.maximum(cos_half, 1e-9), _MAX_MITER)
+
+
+def offset_polyline(points_world: np.ndarray, offset: float, first_normal: np.ndarray | None = None,
+                    last_normal: np.ndarray | None = None) -> np.ndarray:
     """Offset a polyline sideways by ``offset`` metres (positive = left of the driving direction).
 
-    Mitre offset with one output point per input point: the vertex moves along the
-    bisector of the adjacent segment normals, scaled so both adjacent segments end up
-    exactly ``offset`` away (capped at ``_MAX_MITER`` for very sharp kinks). z is kept.
+    Mitre offset with one output point per input point (see ``mitre_normals``). The end
+    points move along ``first_normal`` / ``last_normal`` when given (so a lane's borders
+    can meet its neighbour's borders exactly), else along their segment's normal. z is kept.
     """
     normals = _segment_left_normals(points_world)
     vertex_normals = np.empty((len(points_world), 2))
-    vertex_normals[0] = normals[0]
-    vertex_normals[-1] = normals[-1]
+    vertex_normals[0] = normals[0] if first_normal is None else first_normal
+    vertex_normals[-1] = normals[-1] if last_normal is None else last_normal
     if len(points_world) > 2:
-        bisector = normals[:-1] + normals[1:]
-        norm = np.linalg.norm(bisector, axis=1, keepdims=True)
-        bisector = np.where(norm > 1e-9, bisector / np.maximum(norm, 1e-12), normals[:-1])
-        cos_half = np.sum(bisector * normals[:-1], axis=1, keepdims=True)
-        scale = np.minimum(1.0 / np.maximum(cos_half, 1e-9), _MAX_MITER)
-        vertex_normals[1:-1] = bisector * scale
+        vertex_normals[1:-1] = mitre_normals(normals[:-1], normals[1:])
     out = points_world.copy()
     out[:, :2] += offset * vertex_normals
     return out
