@@ -224,8 +224,18 @@ def clip_polyline_to_rect(points: np.ndarray, x_range, y_range) -> list[Piece]:
     n_seg = len(points) - 1
     if n_seg < 1:
         return []
+    x, y = points[:, 0], points[:, 1]
+    if x.max() < x_range[0] or x.min() > x_range[1] or y.max() < y_range[0] or y.min() > y_range[1]:
+        return []  # wholly outside one side: no segment can reach the rectangle
     seg_len = np.linalg.norm(np.diff(points, axis=0), axis=1)
     s_vertex = np.concatenate([[0.0], np.cumsum(seg_len)])
+
+    inside = (x.min() >= x_range[0]) & (x.max() <= x_range[1]) & (y.min() >= y_range[0]) & (y.max() <= y_range[1])
+    if inside:
+        arr = _dedupe(points)
+        if len(arr) < 2 or s_vertex[-1] < _EPS_LENGTH:
+            return []
+        return [Piece(arr, True, True, (0.0, float(s_vertex[-1])))]
 
     pieces: list[Piece] = []
     current: list[np.ndarray] = []
@@ -235,7 +245,7 @@ def clip_polyline_to_rect(points: np.ndarray, x_range, y_range) -> list[Piece]:
         if current:
             arr = _dedupe(np.array(current))
             if len(arr) >= 2 and polyline_length(arr) >= _EPS_LENGTH:
-                pieces.append(Piece(arr, meta["start"], meta["end"], (meta["s0"], meta["s1"])))
+                pieces.append(Piece(arr, meta["start"], meta["end"], (float(meta["s0"]), float(meta["s1"]))))
         current.clear()
 
     connected = False  # the previous segment's visible part reached its end point

@@ -1,0 +1,263 @@
+"""One frame's OpenLane-V2 annotation, in the ego frame, from the static road map and an ego state.
+
+Conventions:
+    * **Clipping.** Every lane centerline is clipped exactly at the BEV range (see
+      :func:`simdata.geometry.clip_polyline_to_rect`); a lane that leaves and re-enters
+      becomes several lanes ("pieces"), in driving order. Centerlines are resampled to 201
+      points (centerline benchmark) and 10 points (lane-segment benchmark).
+    * **Lanelines** of a lane segment are cut at the same *fraction* of arc length as the
+      centerline piece (piece ``[s0, s1]`` on a centerline of length ``L`` keeps
+      ``[s0/L, s1/L]`` of each laneline), then resampled to 10 points. The three lines stay
+      paired point by point; a laneline's cut end may lie slightly outside the range when
+      the lane crosses the boundary obliquely.
+    * **Topology.** A road-map edge ``i -> j`` survives between the piece holding the end of
+      ``i`` and the piece holding the start of ``j``, only when both exist (the connection
+      point is inside the range). ``topology_lsls`` equals ``topology_lclc`` (same pieces).
+      A piece links to a kept traffic element when its lane's id is in ``te.lane_ids``.
+    * **Traffic elements** (CAM_FRONT only) are kept when all four panel corners are more
+      than 0.5 m in front of the camera, the panel faces the camera
+      (``normal . (camera - centre) > 0``), its centre is within 80 m of the camera, and its
+      projected box meets the image; the box is clipped to the image and dropped when a side
+      is under 4 px. Occlusion is not modelled. Lights take their colour from the frame's TLS
+      state via :func:`simdata.roadmap.light_attribute`.
+    * **Ids** are decimal strings of a 63-bit BLAKE2b hash of ``"<kind>:<source id>:<piece>"``
+      (kind ``lane``, ``te``, ``area``, ``stop``): deterministic, independent of list order,
+      and checked unique within the frame. A lane piece has the same id in both blocks.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from dataclasses import dataclass
+
+import numpy as np
+
+from simdata.geometry import (
+    Piece,
+    clip_polygon_to_rect,
+    clip_polyline_to_rect,
+    inverse_se3,
+    polyline_length,
+    resample_polyline,
+    slice_polyline,
+    transform_points,
+)
+from simdata.records import AreaCategory, EgoFrame, RoadMap, TECategory, TrafficElement
+from simdata.rig import Camera, Rig
+from simdata.roadmap import light_attribute
+
+CENTERLINE_POINTS = 201
+LANE_SEGMENT_POINTS = 10
+AREA_POINTS = 20
+TE_MIN_DEPTH = 0.5
+TE_MAX_DISTANCE = 80.0
+TE_MIN_BOX_PX = 4.0
+
+
+@dataclass(frozen=True)
+class FrameAnnotation:
+    """The two ``annotation`` blocks of a frame (numpy arrays; the writer converts them).
+
+    Attributes:
+        centerline: ``annotation`` of ``info/{ts}.json``: ``lane_centerline``,
+            ``traffic_element``, ``topology_lclc``, ``topology_lcte``.
+        lanesegment: ``annotation`` of ``info/{ts}-ls.json``: ``lane_segment``, ``area``,
+            ``traffic_element``, ``topology_lsls``, ``topology_lste``, ``stop_line``.
+    """
+
+    centerline: dict
+    lanesegment: dict
+
+
+def stable_id(kind: str, source_id: str, piece: int = 0) -> str:
+    """Deterministic decimal-string id of one annotated element."""
+    digest = hashlib.blake2b(f"{kind}:{source_id}:{piece}".encode(), digest_size=8).digest()
+    return str(int.from_bytes(digest, "big") >> 1)
+
+
+@dataclass(frozen=True)
+class _LanePiece:
+    lane_index: int
+    piece_index: int
+    piece: Piece
+
+
+def _clip_lanes(roadmap: RoadMap, ego_SE3_world, x_range, y_range):
+    pieces, centerlines_ego = [], []
+    for i, lane in enumerate(roadmap.lanes):
+        centerline_ego = transform_points(ego_SE3_world, lane.centerline)
+        centerlines_ego.append(centerline_ego)
+        for k, piece in enumerate(clip_polyline_to_rect(centerline_ego, x_range, y_range)):
+            pieces.append(_LanePiece(i, k, piece))
+    return pieces, centerlines_ego
+
+
+def _lane_topology(roadmap: RoadMap, pieces: list[_LanePiece]) -> np.ndarray:
+    start_of, end_of = {}, {}
+    for p, lp in enumerate(pieces):
+        if lp.piece.starts_at_start:
+            start_of[lp.lane_index] = p
+        if lp.piece.ends_at_end:
+            end_of[lp.lane_index] = p
+    topo = np.zeros((len(pieces), len(pieces)), dtype=np.int8)
+    for i, j in roadmap.lane_edges:
+        if i in end_of and j in start_of:
+            topo[end_of[i], start_of[j]] = 1
+    return topo
+
+
+def project_traffic_element(te: TrafficElement, ego_SE3_world: np.ndarray, cam: Camera) -> np.ndarray | None:
+    """The clipped 2-D box of a panel in ``cam``, or ``None`` when it is not kept.
+
+    Args:
+        te: the traffic element (world frame).
+        ego_SE3_world: world -> ego.
+        cam: the camera (CAM_FRONT for OpenLane-V2).
+
+    Returns:
+        ``[[u_min, v_min], [u_max, v_max]]`` in pixels, or ``None``.
+
+    Shape:
+        - output: :math:`(2, 2)`
+    """
+    corners_ego = transform_points(ego_SE3_world, te.corners())
+    uv, depth = cam.project(corners_ego)
+    if not np.all(depth > TE_MIN_DEPTH):
+        return None
+    centre_ego = transform_points(ego_SE3_world, te.center[None])[0]
+    normal_ego = ego_SE3_world[:3, :3] @ te.normal
+    to_camera = cam.position_ego - centre_ego
+    if normal_ego @ to_camera <= 0.0 or np.linalg.norm(to_camera) > TE_MAX_DISTANCE:
+        return None
+    lo = np.maximum(uv.min(axis=0), 0.0)
+    hi = np.minimum(uv.max(axis=0), [cam.width, cam.height])
+    if np.any(hi - lo < TE_MIN_BOX_PX):
+        return None  # outside the image, or too small once clipped
+    return np.stack([lo, hi])
+
+
+def _traffic_elements(roadmap: RoadMap, ego: EgoFrame, ego_SE3_world, cam: Camera):
+    kept, entries = [], []
+    for te in roadmap.traffic_elements:
+        box = project_traffic_element(te, ego_SE3_world, cam)
+        if box is None:
+            continue
+        if te.category == TECategory.TRAFFIC_LIGHT:
+            attribute = light_attribute(te, ego.tls_states.get(te.tls_id, ""))
+        else:
+            attribute = te.attribute
+        kept.append(te)
+        entries.append({"id": stable_id("te", te.id), "category": int(te.category),
+                        "attribute": int(attribute), "points": box})
+    return kept, entries
+
+
+def _lane_te_topology(roadmap: RoadMap, pieces: list[_LanePiece], kept: list[TrafficElement]) -> np.ndarray:
+    topo = np.zeros((len(pieces), len(kept)), dtype=np.int8)
+    for t, te in enumerate(kept):
+        linked = set(te.lane_ids)
+        for p, lp in enumerate(pieces):
+            if roadmap.lanes[lp.lane_index].id in linked:
+                topo[p, t] = 1
+    return topo
+
+
+def _laneline_part(laneline_ego: np.ndarray, piece: Piece, centerline_length: float) -> np.ndarray:
+    total = polyline_length(laneline_ego)
+    s0, s1 = piece.s_range
+    f0, f1 = (s0 / centerline_length, s1 / centerline_length) if centerline_length > 0 else (0.0, 1.0)
+    return resample_polyline(slice_polyline(laneline_ego, f0 * total, f1 * total), LANE_SEGMENT_POINTS)
+
+
+def _lane_segments(roadmap: RoadMap, pieces, centerlines_ego, ids, ego_SE3_world) -> list[dict]:
+    out = []
+    for lp, lane_id in zip(pieces, ids, strict=True):
+        lane = roadmap.lanes[lp.lane_index]
+        length = polyline_length(centerlines_ego[lp.lane_index])
+        out.append({
+            "id": lane_id,
+            "centerline": resample_polyline(lp.piece.points, LANE_SEGMENT_POINTS),
+            "left_laneline": _laneline_part(transform_points(ego_SE3_world, lane.left_laneline), lp.piece, length),
+            "left_laneline_type": int(lane.left_type),
+            "right_laneline": _laneline_part(transform_points(ego_SE3_world, lane.right_laneline),
+                                             lp.piece, length),
+            "right_laneline_type": int(lane.right_type),
+            "is_intersection_or_connector": bool(lane.is_intersection_or_connector),
+        })
+    return out
+
+
+def _areas(roadmap: RoadMap, ego_SE3_world, x_range, y_range) -> list[dict]:
+    out = []
+    for area in roadmap.areas:
+        points_ego = transform_points(ego_SE3_world, area.points)
+        if area.category == AreaCategory.PEDESTRIAN_CROSSING:
+            parts = clip_polygon_to_rect(points_ego, x_range, y_range)
+        else:
+            parts = [p.points for p in clip_polyline_to_rect(points_ego, x_range, y_range)]
+        for k, part in enumerate(parts):
+            out.append({"id": stable_id("area", area.id, k), "category": int(area.category),
+                        "points": resample_polyline(part, AREA_POINTS)})
+    return out
+
+
+def _stop_lines(roadmap: RoadMap, ego_SE3_world, x_range, y_range) -> list[dict]:
+    out = []
+    for stop in roadmap.stop_lines:
+        points_ego = transform_points(ego_SE3_world, stop.points)
+        for k, piece in enumerate(clip_polyline_to_rect(points_ego, x_range, y_range)):
+            out.append({"id": stable_id("stop", stop.id, k), "points": resample_polyline(piece.points, 2)})
+    return out
+
+
+def _check_unique(*groups: list[dict]) -> None:
+    ids = [entry["id"] for group in groups for entry in group]
+    if len(set(ids)) != len(ids):
+        raise RuntimeError("annotate: id collision within a frame")
+
+
+def annotate(roadmap: RoadMap, ego: EgoFrame, rig: Rig, *, x_range=(-51.2, 51.2),
+             y_range=(-25.6, 25.6)) -> FrameAnnotation:
+    """Both OpenLane-V2 annotation blocks of one frame.
+
+    Args:
+        roadmap: static world-frame ground truth.
+        ego: the ego state (pose, TLS states) at this frame.
+        rig: the camera rig; traffic elements are boxed in its CAM_FRONT.
+        x_range: BEV range along ego x, metres.
+        y_range: BEV range along ego y, metres.
+
+    Returns:
+        the annotation (see the module docstring for the conventions).
+
+    Shape:
+        - lane_centerline points: :math:`(201, 3)`; lane_segment lines: :math:`(10, 3)`
+        - area points: :math:`(20, 3)`; stop_line points: :math:`(2, 3)`
+        - traffic_element points: :math:`(2, 2)`
+        - topology_lclc / lsls: :math:`(n, n)`; topology_lcte / lste: :math:`(n, k)`, int8
+    """
+    world_SE3_ego = np.asarray(ego.world_SE3_ego, dtype=np.float64)
+    if world_SE3_ego.shape != (4, 4):
+        raise ValueError(f"annotate: expected world_SE3_ego (4, 4), got {world_SE3_ego.shape}")
+    ego_SE3_world = inverse_se3(world_SE3_ego)
+
+    pieces, centerlines_ego = _clip_lanes(roadmap, ego_SE3_world, x_range, y_range)
+    ids = [stable_id("lane", roadmap.lanes[lp.lane_index].id, lp.piece_index) for lp in pieces]
+    lclc = _lane_topology(roadmap, pieces)
+    kept, te_entries = _traffic_elements(roadmap, ego, ego_SE3_world, rig.front)
+    lcte = _lane_te_topology(roadmap, pieces, kept)
+
+    centerlines = [{"id": lane_id, "points": resample_polyline(lp.piece.points, CENTERLINE_POINTS),
+                    "is_intersection_or_connector": bool(roadmap.lanes[lp.lane_index].is_intersection_or_connector)}
+                   for lp, lane_id in zip(pieces, ids, strict=True)]
+    segments = _lane_segments(roadmap, pieces, centerlines_ego, ids, ego_SE3_world)
+    areas = _areas(roadmap, ego_SE3_world, x_range, y_range)
+    stops = _stop_lines(roadmap, ego_SE3_world, x_range, y_range)
+    _check_unique(centerlines, te_entries, areas, stops)
+
+    centerline_block = {"lane_centerline": centerlines, "traffic_element": te_entries,
+                        "topology_lclc": lclc, "topology_lcte": lcte}
+    lanesegment_block = {"lane_segment": segments, "area": areas,
+                         "traffic_element": [dict(te) for te in te_entries],
+                         "topology_lsls": lclc.copy(), "topology_lste": lcte.copy(), "stop_line": stops}
+    return FrameAnnotation(centerline=centerline_block, lanesegment=lanesegment_block)
