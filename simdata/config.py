@@ -128,7 +128,8 @@ class _Table:
                   integer: bool = False) -> Range:
         value = self._raw(name, default)
         kind = "an integer" if integer else "a number"
-        expected = f"{kind} or [min, max] in [{lo:g}, {hi:g}]"
+        bounds = f"[{int(lo)}, {int(hi)}]" if integer else f"[{float(lo)!r}, {float(hi)!r}]"
+        expected = f"{kind} or [min, max] in {bounds}"
         pair = value if isinstance(value, list) else [value, value]
         if len(pair) != 2:
             raise self.fail(self.key(name), expected, value)
@@ -138,7 +139,7 @@ class _Table:
                 key = self.key(name) + (f"[{i}]" if isinstance(value, list) else "")
                 raise self.fail(key, expected, v)
         if pair[0] > pair[1]:
-            raise self.fail(self.key(name), f"[min, max] with min <= max in [{lo:g}, {hi:g}]", value)
+            raise self.fail(self.key(name), f"[min, max] with min <= max in {bounds}", value)
         return Range(pair[0], pair[1], integer)
 
     def get_choice(self, name: str, default: str | list | dict, allowed: tuple[str, ...]) -> Choice:
@@ -177,8 +178,8 @@ class _Table:
         value = self._raw(name, default)
         ok = isinstance(value, int) and not isinstance(value, bool) if integer else _is_number(value)
         if not ok or not lo <= value <= hi:
-            raise self.fail(self.key(name), f"{'an integer' if integer else 'a number'} in "
-                                            f"[{lo:g}, {hi:g}]", value)
+            bounds = f"[{int(lo)}, {int(hi)}]" if integer else f"[{float(lo)!r}, {float(hi)!r}]"
+            raise self.fail(self.key(name), f"{'an integer' if integer else 'a number'} in {bounds}", value)
         return int(value) if integer else float(value)
 
     def get_str(self, name: str, default: str, allowed: tuple[str, ...] | None = None) -> str:

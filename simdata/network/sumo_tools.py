@@ -35,7 +35,7 @@ def tool_path(name: str) -> Path:
 def run_tool(name: str, args: list[str], cwd: Path) -> None:
     """Run SUMO tool ``name`` with ``args`` in ``cwd``; raise :class:`NetworkBuildError` on failure."""
     cmd = [str(tool_path(name)), *args]
-    proc = subprocess.run(cmd, cwd=cwd, capture_output=True, text=True)
+    proc = subprocess.run(cmd, check=False, cwd=cwd, capture_output=True, text=True)
     if proc.returncode != 0:
         raise NetworkBuildError(f"{name} failed (exit {proc.returncode}) in {cwd}\n"
                                 f"command: {' '.join(cmd)}\n{proc.stderr.strip() or proc.stdout.strip()}")
