@@ -1,0 +1,195 @@
+"""Load OpenLane-V2 ground truth (collected .pkl or dataset directory) and submissions.
+
+GT comes back as `{token: frame}` with `token = (split, segment_id, timestamp)` and
+`frame['annotation']` holding numpy arrays, the way the devkit's collector
+writes them: lane and box points float32, topology int8. For a dataset
+directory the centerline points are subsampled with `point_interval`
+(default 20, what the val/test collection keeps: 11 of 201 points); the
+lane-segment files are used as they are (their curves are already resampled).
+"""
+
+from __future__ import annotations
+
+import glob
+import json
+import os
+import pickle
+
+import numpy as np
+
+
+class GroundTruthError(ValueError):
+    """Unreadable or malformed ground truth; the message names the file or token and field."""
+
+
+def _load_pickle(path: str, what: str):
+    try:
+        with open(path, 'rb') as f:
+            return pickle.load(f)
+    except FileNotFoundError:
+        raise GroundTruthError(f'{what} file not found: {path}') from None
+    except (OSError, pickle.UnpicklingError, EOFError, AttributeError, ImportError, ValueError) as e:
+        raise GroundTruthError(f'cannot read {what} pickle {path}: {e}') from None
+
+
+def load_submission(source) -> dict:
+    """Load a submission pickle (or pass a dict through).
+
+    Args:
+        source: path to a `.pkl` written with `pickle.dump`, or the dict itself.
+
+    Returns:
+        The submission dict (validate it with `check_submission`).
+
+    Raises:
+        GroundTruthError: when the file cannot be read (the CLI reports it as a bad file).
+    """
+    if isinstance(source, dict):
+        return source
+    return _load_pickle(os.fspath(source), 'prediction')
+
+
+def _frame_from_json(path: str, point_interval: int, lanesegment: bool) -> dict:
+    try:
+        with open(path) as f:
+            frame = json.load(f)
+    except (OSError, ValueError) as e:
+        raise GroundTruthError(f'cannot read GT frame {path}: {e}') from None
+    ann = frame.get('annotation')
+    if not isinstance(ann, dict):
+        raise GroundTruthError(f'{path}: no annotation')
+    try:
+        if lanesegment:
+            for seg in ann['lane_segment']:
+                for key in ('centerline', 'left_laneline', 'right_laneline'):
+                    seg[key] = np.array(seg[key], dtype=np.float32)
+            for area in ann['area']:
+                area['points'] = np.array(area['points'], dtype=np.float32)
+            topo = ('topology_lsls', 'topology_lste')
+        else:
+            for lane in ann['lane_centerline']:
+                lane['points'] = np.array(lane['points'][::point_interval], dtype=np.float32)
+            topo = ('topology_lclc', 'topology_lcte')
+        for te in ann['traffic_element']:
+            te['points'] = np.array(te['points'], dtype=np.float32)
+        for key in topo:
+            ann[key] = np.array(ann[key], dtype=np.int8)
+    except (KeyError, TypeError, ValueError) as e:
+        raise GroundTruthError(f'{path}: malformed annotation ({type(e).__name__}: {e})') from None
+    return {'annotation': ann}
+
+
+def _load_directory(root: str, benchmark: str, point_interval: int) -> dict:
+    dicts = sorted(glob.glob(os.path.join(root, 'data_dict_*.json')))
+    preferred = [d for d in dicts if os.path.basename(d) == 'data_dict_subset_B.json']
+    if preferred:
+        dicts = preferred
+    if len(dicts) != 1:
+        raise GroundTruthError(f'expected one data_dict_*.json in {root}, found {len(dicts)}')
+    try:
+        with open(dicts[0]) as f:
+            index = json.load(f)
+    except (OSError, ValueError) as e:
+        raise GroundTruthError(f'cannot read {dicts[0]}: {e}') from None
+    lanesegment = benchmark != 'centerline'
+    out = {}
+    for split, segments in index.items():
+        for segment_id, timestamps in segments.items():
+            for name in timestamps:
+                ts = str(name).split('.')[0]
+                suffix = '-ls.json' if lanesegment else '.json'
+                path = os.path.join(root, split, segment_id, 'info', ts + suffix)
+                out[(split, segment_id, ts)] = _frame_from_json(path, point_interval, lanesegment)
+    return out
+
+
+def load_ground_truth(source, benchmark: str = 'centerline', point_interval: int = 20) -> dict:
+    """Load GT as `{token: frame}`.
+
+    Args:
+        source: collected `.pkl` path, dataset directory, or an already loaded dict.
+        benchmark: 'centerline' reads `{ts}.json`; 'lanesegment'/'vectormap' read `{ts}-ls.json`.
+        point_interval: centerline subsampling for a directory (20 = the val/test collection).
+
+    Returns:
+        dict token -> frame with `frame['annotation']`.
+
+    Raises:
+        GroundTruthError: unreadable file or directory.
+    """
+    if isinstance(source, dict):
+        gt = source
+    else:
+        path = os.fspath(source)
+        if os.path.isdir(path):
+            gt = _load_directory(path, benchmark, point_interval)
+        else:
+            gt = _load_pickle(path, 'GT')
+    if not isinstance(gt, dict):
+        raise GroundTruthError(f'GT must be a dict of frames, got {type(gt).__name__}')
+    return gt
+
+
+def _ann(gt: dict, token, keys: tuple) -> dict:
+    frame = gt[token]
+    ann = frame.get('annotation') if isinstance(frame, dict) else None
+    if not isinstance(ann, dict):
+        raise GroundTruthError(f'GT {token}: no annotation')
+    for key in keys:
+        if key not in ann:
+            raise GroundTruthError(f'GT {token}/annotation/{key}: missing')
+    return ann
+
+
+def _topology(ann: dict, key: str, shape: tuple, token) -> np.ndarray:
+    arr = np.asarray(ann[key])
+    if arr.size == 0 and 0 in shape:
+        return np.zeros(shape, dtype=np.int8)
+    if arr.shape != shape:
+        raise GroundTruthError(f'GT {token}/annotation/{key}: expected shape {shape}, got {arr.shape}')
+    return arr
+
+
+def _gt_points(value, token, field: str, dims: tuple) -> np.ndarray:
+    arr = np.asarray(value)
+    if arr.ndim != 2 or arr.shape[0] < 1 or arr.shape[1] not in dims:
+        raise GroundTruthError(f'GT {token}/annotation/{field}: bad shape {arr.shape}')
+    return arr
+
+
+def _gt_traffic_elements(ann: dict, token) -> dict:
+    tes = ann['traffic_element']
+    boxes = [_gt_points(t['points'], token, f'traffic_element[{i}].points', (2,)) for i, t in enumerate(tes)]
+    return {
+        'te_boxes': np.array(boxes, dtype=np.float64).reshape(-1, 2, 2),
+        'te_attr': np.array([t['attribute'] for t in tes], dtype=np.int64),
+    }
+
+
+def centerline_gt(gt: dict, token) -> dict:
+    """Normalized centerline GT of one frame: lanes, te_boxes, te_attr, topology_lclc, topology_lcte."""
+    ann = _ann(gt, token, ('lane_centerline', 'traffic_element', 'topology_lclc', 'topology_lcte'))
+    out = _gt_traffic_elements(ann, token)
+    out['lanes'] = [_gt_points(x['points'], token, f'lane_centerline[{i}].points', (3,))
+                    for i, x in enumerate(ann['lane_centerline'])]
+    n, k = len(out['lanes']), len(out['te_attr'])
+    out['topology_lclc'] = _topology(ann, 'topology_lclc', (n, n), token)
+    out['topology_lcte'] = _topology(ann, 'topology_lcte', (n, k), token)
+    return out
+
+
+def lanesegment_gt(gt: dict, token) -> dict:
+    """Normalized lane-segment GT of one frame: segments, areas, area_cat, te_*, topology_lsls/lste."""
+    ann = _ann(gt, token, ('lane_segment', 'area', 'traffic_element', 'topology_lsls', 'topology_lste'))
+    out = _gt_traffic_elements(ann, token)
+    out['segments'] = [
+        {k: _gt_points(s[k], token, f'lane_segment[{i}].{k}', (3,)) for k in ('centerline', 'left_laneline', 'right_laneline')}
+        for i, s in enumerate(ann['lane_segment'])
+    ]
+    out['segment_types'] = [(s.get('left_laneline_type', 0), s.get('right_laneline_type', 0)) for s in ann['lane_segment']]
+    out['areas'] = [_gt_points(a['points'], token, f'area[{i}].points', (3,)) for i, a in enumerate(ann['area'])]
+    out['area_cat'] = np.array([a['category'] for a in ann['area']], dtype=np.int64)
+    n, k = len(out['segments']), len(out['te_attr'])
+    out['topology_lsls'] = _topology(ann, 'topology_lsls', (n, n), token)
+    out['topology_lste'] = _topology(ann, 'topology_lste', (n, k), token)
+    return out

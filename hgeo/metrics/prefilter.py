@@ -1,0 +1,169 @@
+"""Devkit-equivalent distance matrices with a cheap lossless prefilter.
+
+The devkit computes, for every (GT, prediction) pair, the relaxed Chamfer
+distance of the centerlines and evaluates the expensive distance only where it
+is below 3 m, writing 1024 elsewhere. We reproduce that mask exactly, but avoid
+computing the Chamfer distance of obviously distant pairs: the distance between
+the two axis-aligned bounding boxes is a true lower bound of every
+nearest-point distance, hence of the Chamfer mean, so a pair whose relaxed box
+distance is clearly >= 3 m would be masked by the devkit too.
+
+For centerlines the devkit's mask loses nothing (Chamfer <= Fréchet). For lane
+segments it does lose pairs (0.5 * (Fréchet + 2 Chamfer) can be < 3 m while the
+centerline Chamfer is >= 3 m); we reproduce that loss on purpose, to give the
+devkit's numbers.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .distances import (
+    CHUNK_PAIRS,
+    chamfer_from_distances,
+    closed_ring,
+    frechet_from_distances,
+    pack_polylines,
+    point_distances,
+)
+
+MASKED = 1024.0
+MARGIN = 1e-6
+
+
+def relaxation_factors(gt_lines: list) -> np.ndarray:
+    """Ego-distance relaxation `max(0.5, 1 - 5e-3 * min_k ||gt_k||)` per GT.
+
+    Args:
+        gt_lines: G arrays (n, 3); the norm is taken in the GT's dtype (float32 in the
+            collected pkl), like the devkit's `scipy.spatial.distance.euclidean`.
+
+    Returns:
+        float64 (G,).
+    """
+    out = np.empty(len(gt_lines))
+    for i, line in enumerate(gt_lines):
+        pts = np.asarray(line)
+        ego = np.sqrt(np.sum(pts * pts, axis=-1)).min()
+        out[i] = max(0.5, 1 - 5e-3 * float(ego))
+    return out
+
+
+def box_lower_bound(a: np.ndarray, la: np.ndarray, b: np.ndarray, lb: np.ndarray) -> np.ndarray:
+    """Distance between the bounding boxes of every pair of packed polylines.
+
+    Args:
+        a: (G, L, D) packed GT; la: (G,) lengths (padding repeats real points, so unused).
+        b: (P, M, D) packed predictions; lb: (P,).
+
+    Returns:
+        float64 (G, P), a lower bound of every point-to-point distance of the pair.
+    """
+    lo_a, hi_a = a.min(axis=1), a.max(axis=1)
+    lo_b, hi_b = b.min(axis=1), b.max(axis=1)
+    gap = np.maximum(0.0, np.maximum(lo_b[None] - hi_a[:, None], lo_a[:, None] - hi_b[None]))
+    return np.sqrt(np.sum(gap * gap, axis=-1))
+
+
+def _chamfer_rows(a: np.ndarray, la: np.ndarray) -> np.ndarray:
+    return la - (closed_ring(a, la) & (la > 1))
+
+
+def _candidates(a, la, b, lb, relax, threshold):
+    lower = box_lower_bound(a, la, b, lb) * relax[:, None]
+    return np.nonzero(lower < threshold * (1 + MARGIN) + MARGIN)
+
+
+def centerline_matrix(gts: list, preds: list, threshold: float = 3.0) -> np.ndarray:
+    """Relaxed Fréchet matrix exactly as the devkit builds it (1024 where masked).
+
+    Args:
+        gts: G GT centerlines (n, 3).
+        preds: P predicted centerlines (m, 3).
+        threshold: Chamfer mask threshold (the largest Fréchet threshold, 3 m).
+
+    Returns:
+        float64 (G, P).
+    """
+    out = np.full((len(gts), len(preds)), MASKED)
+    if len(gts) == 0 or len(preds) == 0:
+        return out
+    relax = relaxation_factors(gts)
+    a, la = pack_polylines(gts)
+    b, lb = pack_polylines(preds)
+    rows = _chamfer_rows(a, la)
+    gi, pj = _candidates(a, la, b, lb, relax, threshold)
+    for s in range(0, len(gi), CHUNK_PAIRS):
+        sg, sp = gi[s:s + CHUNK_PAIRS], pj[s:s + CHUNK_PAIRS]
+        d = point_distances(a[sg], b[sp])
+        keep = chamfer_from_distances(d, rows[sg], lb[sp]) * relax[sg] < threshold
+        sg, sp = sg[keep], sp[keep]
+        out[sg, sp] = frechet_from_distances(d[keep]) * relax[sg]
+    return out
+
+
+def lane_segment_matrix(gts: list, preds: list, threshold: float = 3.0) -> np.ndarray:
+    """Relaxed lane-segment distance matrix as the devkit builds it (lossy mask kept).
+
+    Args:
+        gts: G dicts with 'centerline', 'left_laneline', 'right_laneline' (n, 3).
+        preds: P dicts with the same keys.
+        threshold: mask threshold on the relaxed centerline Chamfer distance.
+
+    Returns:
+        float64 (G, P): 0.5 * (Fréchet(center) + Chamfer(left) + Chamfer(right)) * relax,
+        1024 where the centerline Chamfer mask fails.
+    """
+    out = np.full((len(gts), len(preds)), MASKED)
+    if len(gts) == 0 or len(preds) == 0:
+        return out
+    relax = relaxation_factors([g['centerline'] for g in gts])
+    a, la = pack_polylines([g['centerline'] for g in gts])
+    b, lb = pack_polylines([p['centerline'] for p in preds])
+    sides = []
+    for key in ('left_laneline', 'right_laneline'):
+        sa, sla = pack_polylines([g[key] for g in gts])
+        sb, slb = pack_polylines([p[key] for p in preds])
+        sides.append((sa, _chamfer_rows(sa, sla), sb, slb))
+    rows = _chamfer_rows(a, la)
+    gi, pj = _candidates(a, la, b, lb, relax, threshold)
+    for s in range(0, len(gi), CHUNK_PAIRS):
+        sg, sp = gi[s:s + CHUNK_PAIRS], pj[s:s + CHUNK_PAIRS]
+        d = point_distances(a[sg], b[sp])
+        keep = chamfer_from_distances(d, rows[sg], lb[sp]) * relax[sg] < threshold
+        sg, sp = sg[keep], sp[keep]
+        frechet = frechet_from_distances(d[keep])
+        side_c = [
+            chamfer_from_distances(point_distances(sa[sg], sb[sp]), srows[sg], slb[sp])
+            for sa, srows, sb, slb in sides
+        ]
+        out[sg, sp] = 0.5 * (frechet + side_c[0] + side_c[1]) * relax[sg]
+    return out
+
+
+def chamfer_matrix(gts: list, preds: list, cutoff: float) -> np.ndarray:
+    """Unrelaxed Chamfer matrix (areas), computed only where it can be below `cutoff`.
+
+    Pairs whose box lower bound is >= cutoff get +inf instead of their true
+    distance. Matching is unchanged: such a pair can be neither a match nor the
+    nearest GT of a prediction that has a match (its distance exceeds the match).
+
+    Args:
+        gts: G polylines (n, D).
+        preds: P polylines (m, D).
+        cutoff: largest distance threshold that will be used.
+
+    Returns:
+        float64 (G, P).
+    """
+    out = np.full((len(gts), len(preds)), np.inf)
+    if len(gts) == 0 or len(preds) == 0:
+        return out
+    a, la = pack_polylines(gts)
+    b, lb = pack_polylines(preds)
+    rows = _chamfer_rows(a, la)
+    gi, pj = _candidates(a, la, b, lb, np.ones(len(gts)), cutoff)
+    for s in range(0, len(gi), CHUNK_PAIRS):
+        sg, sp = gi[s:s + CHUNK_PAIRS], pj[s:s + CHUNK_PAIRS]
+        out[sg, sp] = chamfer_from_distances(point_distances(a[sg], b[sp]), rows[sg], lb[sp])
+    return out

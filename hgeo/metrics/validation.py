@@ -1,0 +1,221 @@
+"""`check_results`-style validation of a submission, with errors that name token and field.
+
+A submission is `{'method': str, 'results': {token: {'predictions': {...}}}}`.
+Every check failure raises `SubmissionError` whose message starts with the
+path of the offending value, e.g.
+`results/('val', '10000', '315967376899927209')/predictions/lane_centerline[3].points: ...`.
+Validated frames come back normalized (float64 points, numpy topology,
+confidence arrays built with `np.asarray` like the devkit).
+"""
+
+from __future__ import annotations
+
+import numbers
+
+import numpy as np
+
+VECTOR_CATEGORIES = ('ped_crossing', 'divider', 'boundary')
+LIST_KEYS = {
+    'centerline': ('lane_centerline', 'traffic_element'),
+    'lanesegment': ('lane_segment', 'area', 'traffic_element'),
+    'vectormap': ('vectors',),
+}
+
+
+class SubmissionError(ValueError):
+    """A malformed submission; the message names the token and the field."""
+
+
+def _fail(where: str, problem: str):
+    raise SubmissionError(f'{where}: {problem}')
+
+
+def _real(value, where: str) -> None:
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real) or not np.isfinite(value):
+        _fail(where, f'expected a finite real number, got {value!r}')
+
+
+def _points(value, where: str, dims: tuple, rows: int | None = None) -> np.ndarray:
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        _fail(where, f'expected a numeric array, got {type(value).__name__}')
+    ok = arr.ndim == 2 and arr.shape[1] in dims and arr.shape[0] >= 1 and (rows is None or arr.shape[0] == rows)
+    if not ok:
+        want = f'({rows if rows else "n>=1"}, {"|".join(map(str, dims))})'
+        _fail(where, f'expected shape {want}, got {arr.shape}')
+    if not np.all(np.isfinite(arr)):
+        _fail(where, 'contains NaN or inf')
+    return arr
+
+
+def _matrix(value, where: str, shape: tuple) -> np.ndarray:
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        _fail(where, f'expected a numeric array, got {type(value).__name__}')
+    if arr.size == 0 and arr.ndim <= 2 and 0 in shape:
+        return np.zeros(shape)
+    if arr.shape != shape:
+        _fail(where, f'expected shape {shape}, got {arr.shape}')
+    if not np.all(np.isfinite(arr)):
+        _fail(where, 'contains NaN or inf')
+    return arr
+
+
+def _instances(preds: dict, key: str, where: str) -> list:
+    if key not in preds:
+        _fail(f'{where}/{key}', 'missing')
+    items = preds[key]
+    if not isinstance(items, (list, tuple)):
+        _fail(f'{where}/{key}', f'expected a list, got {type(items).__name__}')
+    for i, item in enumerate(items):
+        if not isinstance(item, dict):
+            _fail(f'{where}/{key}[{i}]', f'expected a dict, got {type(item).__name__}')
+    return list(items)
+
+
+def _field(item: dict, name: str, where: str):
+    if name not in item:
+        _fail(f'{where}.{name}', 'missing')
+    return item[name]
+
+
+def _confidences(items: list, where: str) -> list:
+    out = []
+    for i, item in enumerate(items):
+        conf = _field(item, 'confidence', f'{where}[{i}]')
+        _real(conf, f'{where}[{i}].confidence')
+        out.append(conf)
+    return out
+
+
+def _traffic_elements(preds: dict, where: str) -> dict:
+    items = _instances(preds, 'traffic_element', where)
+    w = f'{where}/traffic_element'
+    boxes = [_points(_field(t, 'points', f'{w}[{i}]'), f'{w}[{i}].points', (2,), rows=2) for i, t in enumerate(items)]
+    attrs = []
+    for i, t in enumerate(items):
+        attr = _field(t, 'attribute', f'{w}[{i}]')
+        if isinstance(attr, (bool, np.bool_)) or not isinstance(attr, numbers.Integral):
+            _fail(f'{w}[{i}].attribute', f'expected an integer, got {attr!r}')
+        attrs.append(int(attr))
+    return {
+        'te_boxes': np.array(boxes).reshape(-1, 2, 2),
+        'te_attr': np.array(attrs, dtype=np.int64),
+        'te_conf': _confidences(items, w),
+    }
+
+
+def _unique_ids(preds: dict, keys: tuple, where: str) -> None:
+    seen = set()
+    for key in keys:
+        for i, item in enumerate(preds[key]):
+            ident = _field(item, 'id', f'{where}/{key}[{i}]')
+            try:
+                hash(ident)
+            except TypeError:
+                _fail(f'{where}/{key}[{i}].id', f'expected a hashable id, got {type(ident).__name__}')
+            if ident in seen:
+                _fail(f'{where}/{key}[{i}].id', f'id {ident!r} is not unique in the frame')
+            seen.add(ident)
+
+
+def _centerline_frame(preds: dict, where: str) -> dict:
+    lanes = _instances(preds, 'lane_centerline', where)
+    out = _traffic_elements(preds, where)
+    _unique_ids(preds, LIST_KEYS['centerline'], where)
+    w = f'{where}/lane_centerline'
+    out['lanes'] = [_points(_field(x, 'points', f'{w}[{i}]'), f'{w}[{i}].points', (3,)) for i, x in enumerate(lanes)]
+    out['lane_conf'] = _confidences(lanes, w)
+    n, k = len(lanes), len(out['te_conf'])
+    for key, shape in (('topology_lclc', (n, n)), ('topology_lcte', (n, k))):
+        out[key] = _matrix(_field(preds, key, where), f'{where}/{key}', shape)
+    return out
+
+
+def _lanesegment_frame(preds: dict, where: str) -> dict:
+    segs = _instances(preds, 'lane_segment', where)
+    areas = _instances(preds, 'area', where)
+    out = _traffic_elements(preds, where)
+    _unique_ids(preds, LIST_KEYS['lanesegment'], where)
+    w = f'{where}/lane_segment'
+    out['segments'] = [
+        {k: _points(_field(s, k, f'{w}[{i}]'), f'{w}[{i}].{k}', (3,))
+         for k in ('centerline', 'left_laneline', 'right_laneline')}
+        for i, s in enumerate(segs)
+    ]
+    out['segment_conf'] = _confidences(segs, w)
+    wa = f'{where}/area'
+    out['areas'] = [_points(_field(a, 'points', f'{wa}[{i}]'), f'{wa}[{i}].points', (3,)) for i, a in enumerate(areas)]
+    out['area_cat'] = np.array([_field(a, 'category', f'{wa}[{i}]') for i, a in enumerate(areas)])
+    out['area_conf'] = _confidences(areas, wa)
+    n, k = len(segs), len(out['te_conf'])
+    for key, shape in (('topology_lsls', (n, n)), ('topology_lste', (n, k))):
+        out[key] = _matrix(_field(preds, key, where), f'{where}/{key}', shape)
+    return out
+
+
+def _vectormap_frame(preds: dict, where: str) -> dict:
+    items = _instances(preds, 'vectors', where)
+    w = f'{where}/vectors'
+    cats = []
+    for i, v in enumerate(items):
+        cat = _field(v, 'category', f'{w}[{i}]')
+        if cat not in VECTOR_CATEGORIES:
+            _fail(f'{w}[{i}].category', f'expected one of {VECTOR_CATEGORIES}, got {cat!r}')
+        cats.append(cat)
+    return {
+        'points': [_points(_field(v, 'points', f'{w}[{i}]'), f'{w}[{i}].points', (2, 3)) for i, v in enumerate(items)],
+        'category': cats,
+        'confidence': _confidences(items, w),
+    }
+
+
+FRAME_CHECKS = {'centerline': _centerline_frame, 'lanesegment': _lanesegment_frame, 'vectormap': _vectormap_frame}
+
+
+def check_submission(submission, tokens, benchmark: str = 'centerline') -> dict:
+    """Validate a submission against the GT tokens and normalize it.
+
+    Args:
+        submission: the loaded submission dict.
+        tokens: the GT tokens (e.g. `(split, segment_id, timestamp)` tuples).
+        benchmark: 'centerline', 'lanesegment' or 'vectormap'.
+
+    Returns:
+        {token: normalized frame dict}, in the order of `tokens`.
+
+    Raises:
+        SubmissionError: naming the token and the field that is wrong.
+    """
+    if benchmark not in FRAME_CHECKS:
+        raise ValueError(f'unknown benchmark {benchmark!r}, expected one of {sorted(FRAME_CHECKS)}')
+    if not isinstance(submission, dict):
+        _fail('submission', f'expected a dict, got {type(submission).__name__}')
+    if 'method' in submission and not isinstance(submission['method'], str):
+        _fail('method', f'expected a str, got {type(submission["method"]).__name__}')
+    results = submission.get('results')
+    if not isinstance(results, dict):
+        _fail('results', 'missing' if results is None else f'expected a dict, got {type(results).__name__}')
+    tokens = list(tokens)
+    missing = [t for t in tokens if t not in results]
+    extra = [t for t in results if t not in set(tokens)]
+    if missing or extra:
+        problem = []
+        if missing:
+            problem.append(f'{len(missing)} GT token(s) missing, e.g. {missing[0]!r}')
+        if extra:
+            problem.append(f'{len(extra)} token(s) not in the GT, e.g. {extra[0]!r}')
+        _fail('results', 'token sets differ: ' + '; '.join(problem))
+    out = {}
+    for token in tokens:
+        where = f'results/{token}'
+        entry = results[token]
+        if not isinstance(entry, dict):
+            _fail(where, f'expected a dict, got {type(entry).__name__}')
+        preds = entry.get('predictions')
+        if not isinstance(preds, dict):
+            _fail(f'{where}/predictions', 'missing' if preds is None else f'expected a dict, got {type(preds).__name__}')
+        out[token] = FRAME_CHECKS[benchmark](preds, f'{where}/predictions')
+    return out
