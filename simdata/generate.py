@@ -10,6 +10,7 @@ place when it is complete, so an error or an interrupt never leaves a half-writt
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import platform
@@ -155,7 +156,7 @@ def _write_manifest(job: GenerateJob, cfg, segments: list[dict]) -> None:
     manifest["versions"] = _versions()
     manifest.setdefault("splits", {})[job.split] = {
         "scene": job.scene,
-        "config": cfg.to_dict(),
+        "config": dataclasses.asdict(cfg),
         "seed": job.seed,
         "frames_per_segment": job.frames,
         "rendered": False,

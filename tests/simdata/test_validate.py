@@ -56,12 +56,18 @@ def test_catches_shape_and_duplicate_ids(tiny_dataset, tmp_path):
     assert "topology_lcte has shape" in problems
 
 
+def _frame_with_edges(root):
+    for path in sorted((root / "val").glob("*/info/[0-9]*[0-9].json")):
+        meta = json.loads(path.read_text())
+        if np.asarray(meta["annotation"]["topology_lclc"]).sum() > 0:
+            return path, meta
+    raise AssertionError("the tiny preset must show connected lanes in some frame")
+
+
 def test_catches_missed_connection_and_truncated_file(tiny_dataset, tmp_path):
     root = _copy(tiny_dataset, tmp_path)
-    path = _first_frame(root)
-    meta = json.loads(path.read_text())
+    path, meta = _frame_with_edges(root)
     lclc = np.asarray(meta["annotation"]["topology_lclc"])
-    assert lclc.sum() > 0, "the tiny preset must have connected lanes in view"
     i, j = map(int, np.argwhere(lclc)[0])
     lclc[i, j] = 0
     meta["annotation"]["topology_lclc"] = lclc.tolist()
