@@ -166,6 +166,19 @@ def _gt_traffic_elements(ann: dict, token) -> dict:
     }
 
 
+def _guarded(build):
+    def wrapper(gt: dict, token) -> dict:
+        try:
+            return build(gt, token)
+        except GroundTruthError:
+            raise
+        except (KeyError, TypeError, ValueError, IndexError) as e:
+            raise GroundTruthError(f'GT {token}: malformed annotation ({type(e).__name__}: {e})') from None
+    wrapper.__doc__ = build.__doc__
+    return wrapper
+
+
+@_guarded
 def centerline_gt(gt: dict, token) -> dict:
     """Normalized centerline GT of one frame: lanes, te_boxes, te_attr, topology_lclc, topology_lcte."""
     ann = _ann(gt, token, ('lane_centerline', 'traffic_element', 'topology_lclc', 'topology_lcte'))
@@ -178,6 +191,7 @@ def centerline_gt(gt: dict, token) -> dict:
     return out
 
 
+@_guarded
 def lanesegment_gt(gt: dict, token) -> dict:
     """Normalized lane-segment GT of one frame: segments, areas, area_cat, te_*, topology_lsls/lste."""
     ann = _ann(gt, token, ('lane_segment', 'area', 'traffic_element', 'topology_lsls', 'topology_lste'))
