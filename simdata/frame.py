@@ -83,10 +83,13 @@ class _LanePiece:
 
 
 def _clip_lanes(roadmap: RoadMap, ego_SE3_world, x_range, y_range):
-    pieces, centerlines_ego = [], []
-    for i, lane in enumerate(roadmap.lanes):
-        centerline_ego = transform_points(ego_SE3_world, lane.centerline)
-        centerlines_ego.append(centerline_ego)
+    pieces = []
+    if not roadmap.lanes:
+        return pieces, []
+    sizes = [len(lane.centerline) for lane in roadmap.lanes]
+    stacked = transform_points(ego_SE3_world, np.concatenate([lane.centerline for lane in roadmap.lanes]))
+    centerlines_ego = np.split(stacked, np.cumsum(sizes)[:-1])
+    for i, centerline_ego in enumerate(centerlines_ego):
         for k, piece in enumerate(clip_polyline_to_rect(centerline_ego, x_range, y_range)):
             pieces.append(_LanePiece(i, k, piece))
     return pieces, centerlines_ego
@@ -138,7 +141,14 @@ def project_traffic_element(te: TrafficElement, ego_SE3_world: np.ndarray, cam: 
 
 def _traffic_elements(roadmap: RoadMap, ego: EgoFrame, ego_SE3_world, cam: Camera):
     kept, entries = [], []
-    for te in roadmap.traffic_elements:
+    if not roadmap.traffic_elements:
+        return kept, entries
+    # cheap pre-cull on the panel centres; the exact rules are in project_traffic_element
+    centres_ego = transform_points(ego_SE3_world, np.stack([te.center for te in roadmap.traffic_elements]))
+    near = np.linalg.norm(centres_ego - cam.position_ego, axis=1) <= TE_MAX_DISTANCE
+    for te, is_near in zip(roadmap.traffic_elements, near, strict=True):
+        if not is_near:
+            continue
         box = project_traffic_element(te, ego_SE3_world, cam)
         if box is None:
             continue
