@@ -46,6 +46,11 @@ def is_signalised(sumo_lane) -> bool:
     return any(c.getTLSID() and c.getTLLinkIndex() >= 0 for c in vehicle_connections(sumo_lane))
 
 
-def must_yield(sumo_lane) -> bool:
-    """True if any vehicle connection of the lane has a minor link state (m / s / w)."""
-    return any(c.getState() in MINOR_STATES for c in vehicle_connections(sumo_lane))
+def approach_yields(edge) -> bool:
+    """True if the edge is a minor approach: some connection yields (m / s / w), none has priority (M).
+
+    Judged per edge, so the major road's left-turn lane (minor only for its turn) is not a
+    yielding approach.
+    """
+    states = {c.getState() for lane in approach_lanes(edge) for c in vehicle_connections(lane)}
+    return bool(states & MINOR_STATES) and "M" not in states

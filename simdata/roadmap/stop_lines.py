@@ -3,9 +3,10 @@
 Rule: a normal vehicle lane gets a stop line at its end if
 
 * any of its connections is controlled by a traffic light (any junction type), or
-* its junction is an intersection (>= 3 legs, >= 2 edges in and out; see
-  ``junctions.is_intersection``) and any of its connections must yield: SUMO state ``m``
-  (minor, priority junctions), ``s`` (stop sign, priority_stop) or ``w`` (allway_stop).
+* it has a connection, its junction is an intersection (>= 3 legs, >= 2 edges in and out;
+  see ``junctions.is_intersection``) and its edge is a yielding approach: some connection
+  has SUMO state ``m`` (minor, priority junctions), ``s`` (stop sign, priority_stop) or
+  ``w`` (allway_stop), and none has ``M`` (so the major road's left-turn lane gets none).
 
 Right-before-left (``=``) junctions get none (they carry no stop markings), nor do
 merges, forks and bends: a minor link there is not a stop.
@@ -14,7 +15,7 @@ merges, forks and bends: a minor link there is not a stop.
 from __future__ import annotations
 
 from simdata.records import Lane, StopLine
-from simdata.roadmap.junctions import is_intersection, is_signalised, must_yield
+from simdata.roadmap.junctions import approach_yields, is_intersection, is_signalised, vehicle_connections
 
 
 def needs_stop_line(sumo_lane) -> bool:
@@ -23,7 +24,8 @@ def needs_stop_line(sumo_lane) -> bool:
         return False
     if is_signalised(sumo_lane):
         return True
-    return must_yield(sumo_lane) and is_intersection(sumo_lane.getEdge().getToNode())
+    edge = sumo_lane.getEdge()
+    return bool(vehicle_connections(sumo_lane)) and is_intersection(edge.getToNode()) and approach_yields(edge)
 
 
 def build_stop_lines(sumo_lanes: dict[str, object], lanes: dict[str, Lane]) -> list[StopLine]:

@@ -12,7 +12,8 @@ while waiting at the stop line):
   in attribute order on a two-column board (0.9 m pitch, second column further right,
   later rows higher), facing the approaching traffic.
 
-Signs exist only at intersections (``junctions.is_intersection``). Arrow attributes come
+Signs exist only at intersections (``junctions.is_intersection``) that are not part of a
+roundabout (arrow signs on a ring would be noise). Arrow attributes come
 from SUMO connection directions; prohibition signs are defined in ``prohibitions``.
 """
 
@@ -227,10 +228,11 @@ def approach_signs(node, edge, lanes: dict[str, Lane]) -> list[TrafficElement]:
 
 
 def build_signs(net, lanes: dict[str, Lane]) -> list[TrafficElement]:
-    """All road signs of the network (intersections only)."""
+    """All road signs of the network (intersections outside roundabouts only)."""
+    ring_nodes = {node_id for ring in net.getRoundabouts() for node_id in ring.getNodes()}
     signs = []
     for node in sorted(net.getNodes(), key=lambda n: n.getID()):
-        if is_intersection(node):
+        if is_intersection(node) and node.getID() not in ring_nodes:
             for edge in incoming_approaches(node):
                 signs.extend(approach_signs(node, edge, lanes))
     return signs

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import subprocess
 import sys
 from pathlib import Path
@@ -37,6 +38,15 @@ STRAIGHT_EDGES = """<edges>
 </edges>"""
 
 
+T_NODES = """<nodes>
+  <node id="C" x="0" y="0" type="priority"/> <node id="W" x="-100" y="0"/> <node id="E" x="100" y="0"/>
+  <node id="S" x="0" y="-100"/>
+</nodes>"""
+T_EDGES = "<edges>" + "".join(
+    f'<edge id="{a}{b}" from="{a}" to="{b}" numLanes="2" priority="{p}"/>'
+    for leg, p in (("W", 2), ("E", 2), ("S", 1)) for a, b in ((leg, "C"), ("C", leg))) + "</edges>"
+
+
 def _run(tool: str, *args: str, cwd: Path) -> None:
     subprocess.run([str(BIN / tool), *args], cwd=cwd, check=True, capture_output=True)
 
@@ -64,6 +74,7 @@ def nets(tmp_path_factory) -> dict[str, Path]:
         "grid": root / "grid" / "net.net.xml",
         "crossroad": _netconvert(root / "crossroad", CROSSROAD_NODES, CROSSROAD_EDGES, CROSSROAD_CONNECTIONS),
         "straight": _netconvert(root / "straight", STRAIGHT_NODES, STRAIGHT_EDGES),
+        "t_priority": _netconvert(root / "t_priority", T_NODES, T_EDGES),
     }
 
 
@@ -122,7 +133,7 @@ def test_left_laneline_is_left(maps, name):
 # ----------------------------------------------------------------------------- topology
 
 
-@pytest.mark.parametrize("name", ["grid", "crossroad", "straight"])
+@pytest.mark.parametrize("name", ["grid", "crossroad", "straight", "t_priority"])
 def test_every_edge_is_geometrically_continuous(maps, name):
     rm = maps[name]
     assert rm.lane_edges
@@ -170,7 +181,7 @@ def test_split_internal_connection_is_chained(nets, maps):
     second = next(c for c in net.getLane(first).getOutgoing()).getViaLaneID()
     assert second, "expected SUMO to split the left turn at an internal junction"
     chain = ["SC_1", first, second, "CW_1"]
-    for a, b in zip(chain, chain[1:], strict=False):
+    for a, b in itertools.pairwise(chain):
         assert (rm.lane_index[a], rm.lane_index[b]) in rm.lane_edges
 
 
@@ -263,6 +274,13 @@ def test_stop_lines_at_signalised_approaches(maps):
     grid_stop_lanes = {s.lane_id for s in maps["grid"].stop_lines}
     grid_lights = [te for te in maps["grid"].traffic_elements if te.category == TECategory.TRAFFIC_LIGHT]
     assert grid_stop_lanes == {i for te in grid_lights for i in te.lane_ids if ":" not in i}
+
+
+def test_stop_lines_only_on_the_yielding_approach(maps):
+    """At a priority T-junction the minor stem stops; the major road (even its left-turn lane) does not."""
+    rm = maps["t_priority"]
+    assert sorted(s.lane_id for s in rm.stop_lines) == ["SC_0", "SC_1"]
+    assert not [te for te in rm.traffic_elements if te.category == TECategory.TRAFFIC_LIGHT]
 
 
 @pytest.mark.parametrize("name", ["grid", "crossroad"])
