@@ -12,7 +12,8 @@ Conventions:
     * **Timestamps**: ``base_timestamp_us + k * round(1e6 / hz)`` for frame ``k``.
 
 Routes: the ego takes, among the longest shortest paths of the network (between fringe
-edges when the network has any), one chosen by the seed; when it reaches the last edge of
+edges when the network has any), one chosen by the seed, and is inserted ``EGO_LEAD_M`` before
+the end of the route's first edge; when it reaches the last edge of
 its route the route is extended by a seeded choice among the successor edges (no U-turns),
 so it keeps driving in networks without dead ends. The drive stops early, returning fewer
 than ``n_frames`` frames, only when the ego reaches a dead end, is teleported by SUMO, or
@@ -37,6 +38,9 @@ STEP_LENGTH = 0.1
 #: Default timestamp origin, microseconds (2024-01-01T00:00:00Z).
 DEFAULT_BASE_TIMESTAMP_US = 1_704_067_200_000_000
 _MAX_PATH_PAIRS = 400
+#: metres: the ego is inserted this far (uniform range) before the end of its first edge, so the
+#: drive reaches the first junction within seconds instead of spending its frames on the approach
+EGO_LEAD_M = (15.0, 45.0)
 _ENTRY_TIMEOUT_S = 300.0
 
 
@@ -107,10 +111,14 @@ def _background_trips(net, rng, n_vehicles: int, horizon_s: float) -> list[tuple
 
 
 def write_routes(path: Path, ego_route: list[str], ego_depart: float, ego_speed_factor: float,
-                 trips: list[tuple[float, list[str]]]) -> Path:
-    """Write the SUMO route file: the ego and the background vehicles, sorted by departure."""
+                 trips: list[tuple[float, list[str]]], ego_depart_pos: float = 0.0) -> Path:
+    """Write the SUMO route file: the ego and the background vehicles, sorted by departure.
+
+    ``ego_depart_pos`` is where on its first edge the ego is inserted, metres from the edge start.
+    """
     vehicles = [(ego_depart, 0, EGO_ID, "ego_type", ego_route)]
     vehicles += [(t, 1, f"bg{k}", "bg_type", r) for k, (t, r) in enumerate(trips)]
+    depart_pos = {EGO_ID: f' departPos="{ego_depart_pos:.2f}"'}
     vehicles.sort(key=lambda v: (v[0], v[1], v[2]))
     lines = ['<routes>',
              (f'  <vType id="ego_type" vClass="passenger" speedFactor="{ego_speed_factor:.6g}" '
@@ -118,7 +126,7 @@ def write_routes(path: Path, ego_route: list[str], ego_depart: float, ego_speed_
              '  <vType id="bg_type" vClass="passenger" speedDev="0.1"/>']
     for depart, _, vid, vtype, route in vehicles:
         lines.append(f'  <vehicle id="{vid}" type="{vtype}" depart="{depart:.1f}" departLane="best" '
-                     f'departSpeed="max">')
+                     f'departSpeed="max"{depart_pos.get(vid, "")}>')
         lines.append(f'    <route edges={quoteattr(" ".join(route))}/>')
         lines.append('  </vehicle>')
     lines.append('</routes>')
@@ -206,7 +214,10 @@ def drive(net_path: Path, *, seed: int, n_frames: int, hz: float = 2.0, n_vehicl
     if not ego_route:
         raise DriveError(f"no drivable ego route in {net_path}")
     trips = _background_trips(net, rng, n_vehicles, warmup_s + 0.5 * n_frames / hz)
-    routes = write_routes(workdir / "routes.rou.xml", ego_route, warmup_s, ego_speed_factor, trips)
+    first_length = net.getEdge(ego_route[0]).getLength()
+    depart_pos = max(0.0, first_length - float(rng.uniform(*EGO_LEAD_M)))
+    routes = write_routes(workdir / "routes.rou.xml", ego_route, warmup_s, ego_speed_factor, trips,
+                          ego_depart_pos=depart_pos)
 
     args = ["sumo", "-n", str(net_path), "-r", str(routes), "--seed", str(int(seed)),
             "--step-length", str(STEP_LENGTH), "--no-step-log", "--no-warnings",

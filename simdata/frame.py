@@ -15,8 +15,8 @@ Conventions:
       point is inside the range). ``topology_lsls`` equals ``topology_lclc`` (same pieces).
       A piece links to a kept traffic element when its lane's id is in ``te.lane_ids``.
     * **Traffic elements** (CAM_FRONT only) are kept when all four panel corners are more
-      than 0.5 m in front of the camera, the panel faces the camera
-      (``normal . (camera - centre) > 0``), its centre is within 80 m of the camera, and its
+      than 0.5 m in front of the camera, the panel faces the camera within 60 degrees
+      (``normal . unit(camera - centre) >= 0.5``; a light seen edge-on addresses cross traffic), its centre is within 80 m of the camera, and its
       projected box meets the image; the box is clipped to the image and dropped when a side
       is under 4 px. Occlusion is not modelled. Lights take their colour from the frame's TLS
       state via :func:`simdata.roadmap.light_attribute`.
@@ -51,6 +51,8 @@ LANE_SEGMENT_POINTS = 10
 AREA_POINTS = 20
 TE_MIN_DEPTH = 0.5
 TE_MAX_DISTANCE = 80.0
+#: a panel is kept only when the camera is within 60 degrees of its facing direction
+TE_MIN_FACING_COS = 0.5
 TE_MIN_BOX_PX = 4.0
 
 
@@ -130,8 +132,9 @@ def project_traffic_element(te: TrafficElement, ego_SE3_world: np.ndarray, cam: 
     centre_ego = transform_points(ego_SE3_world, te.center[None])[0]
     normal_ego = ego_SE3_world[:3, :3] @ te.normal
     to_camera = cam.position_ego - centre_ego
-    if normal_ego @ to_camera <= 0.0 or np.linalg.norm(to_camera) > TE_MAX_DISTANCE:
-        return None
+    distance = float(np.linalg.norm(to_camera))
+    if distance > TE_MAX_DISTANCE or normal_ego @ to_camera < TE_MIN_FACING_COS * distance:
+        return None  # too far, or seen from behind / edge-on (it addresses other traffic)
     lo = np.maximum(uv.min(axis=0), 0.0)
     hi = np.minimum(uv.max(axis=0), [cam.width, cam.height])
     if np.any(hi - lo < TE_MIN_BOX_PX):
