@@ -315,6 +315,28 @@ def test_light_faces_the_approach_from_the_far_side(maps):
     assert (light.width, light.height) == (0.4, 1.1)
 
 
+def _pixels(te: TrafficElement, cam_world: np.ndarray, heading: np.ndarray) -> np.ndarray:
+    """Panel corners in a 1600x900 nuScenes-like front camera (fx = 1266) looking along ``heading``."""
+    left = np.array([-heading[1], heading[0]])
+    rel = te.corners() - cam_world
+    forward = rel[:, :2] @ heading
+    assert np.all(forward > 0)
+    return np.stack([800 - 1266 * (rel[:, :2] @ left) / forward, 450 - 1266 * rel[:, 2] / forward], axis=1)
+
+
+@pytest.mark.parametrize("name", ["grid", "crossroad"])
+def test_front_camera_sees_lights_and_signs(maps, name):
+    """A camera 1.5 m up, 3 m before the stop line sees its light; 30 m before, its signs."""
+    rm = maps[name]
+    for te in rm.traffic_elements:
+        lane = rm.lanes[rm.lane_index[next(i for i in te.lane_ids if ":" not in i)]]
+        heading = _direction(lane.centerline, len(lane.centerline) - 2)
+        setback = 3.0 if te.category == TECategory.TRAFFIC_LIGHT else 30.0
+        cam_world = lane.centerline[-1] + np.append(-setback * heading, 1.5)
+        uv = _pixels(te, cam_world, heading)
+        assert np.all((uv > 0) & (uv < [1600, 900])), (te.id, uv)
+
+
 def _state(te: TrafficElement, chars: str, length: int = 30) -> str:
     state = ["r"] * length
     for i, ch in zip(te.link_indices, chars, strict=True):
