@@ -510,7 +510,7 @@ class RoadConfig:
     junction: Choice = Choice(JUNCTION_TYPES, (1.0, 1.0, 1.0))
     crosswalks: float = 0.5
     grade: Range = Range(0.0, 0.0)
-    length: Range = Range(200.0, 260.0)
+    length: Range = Range(120.0, 200.0)
 
     @classmethod
     def read(cls, t: _Table) -> RoadConfig:
@@ -520,7 +520,7 @@ class RoadConfig:
                    t.get_choice("junction", list(JUNCTION_TYPES), JUNCTION_TYPES),
                    t.get_probability("crosswalks", 0.5),
                    t.get_range("grade", 0.0, -0.1, 0.1),
-                   t.get_range("length", [200.0, 260.0], 80.0, 2000.0))
+                   t.get_range("length", [120.0, 200.0], 80.0, 2000.0))
 
 
 @dataclass(frozen=True)

@@ -16,10 +16,11 @@ from simdata.network.plainxml import Connection, PlainNetwork
 MEDIAN = 1.0
 
 
-def _ramp(start: Point2, heading: float, ramp: RampLayout, turn_sign: float) -> list[Point2]:
-    """Ramp polyline from ``start``: an arc of ``angle`` then a straight, ``ramp_length`` in all."""
+def _ramp(start: Point2, heading: float, ramp: RampLayout, turn_sign: float, tail: float = 0.0) -> list[Point2]:
+    """Ramp polyline from ``start``: an arc of ``angle`` then a straight, ``ramp_length`` in all
+    (plus ``tail`` m more straight)."""
     turn = math.radians(ramp.angle) * turn_sign
-    return walk(start, heading, [(0.6 * ramp.ramp_length, turn), (0.4 * ramp.ramp_length, 0.0)])
+    return walk(start, heading, [(0.6 * ramp.ramp_length, turn), (0.4 * ramp.ramp_length + tail, 0.0)])
 
 
 def _opposite(g: Ground, x_end: float):
@@ -48,7 +49,8 @@ def highway_merge(params: SegmentParams) -> PlainNetwork:
 
 def fork(params: SegmentParams) -> PlainNetwork:
     """``off_ramp``: main road A-P-D-C, a deceleration lane P-D whose lane 0 leaves as the ramp
-    at D. ``split``: road A-D of at least two lanes splits at D into a left and a right branch."""
+    at D. ``split``: road A-D of at least two lanes splits at D into a left and a right branch
+    (each ``ramp_length + road.length / 2`` long)."""
     layout: ForkLayout = params.layout
     return _off_ramp(params, layout.ramp) if layout.kind == "off_ramp" else _split(params, layout.ramp)
 
@@ -75,8 +77,9 @@ def _split(params: SegmentParams, ramp: RampLayout) -> PlainNetwork:
     n_left = total - n_right
     half = RampLayout(ramp.ramp_length, 0.0, 0.5 * ramp.angle)
     a, d = g.node("A", 0.0, 0.0), g.node("D", length, 0.0)
-    left_pts = _ramp((length, 0.0), 0.0, half, +1.0)
-    right_pts = _ramp((length, -n_left * w), 0.0, half, -1.0)
+    # the branches carry on for half a road length so a drive onto either has room
+    left_pts = _ramp((length, 0.0), 0.0, half, +1.0, 0.5 * length)
+    right_pts = _ramp((length, -n_left * w), 0.0, half, -1.0, 0.5 * length)
     left, right = g.node("L", *left_pts[-1]), g.node("R", *right_pts[-1])
     edges = (g.edge("AD", a, d, lanes=total, priority=3),
              g.edge("left", d, left, left_pts, lanes=n_left, priority=2),

@@ -8,6 +8,8 @@ from simdata.config import CurveLayout, SegmentParams, StraightLayout
 from simdata.network.ground import Ground, walk
 from simdata.network.plainxml import Connection, Crossing, PlainNetwork
 
+MIN_CURVE_ROAD = 260.0  # m: a 20-frame drive (~150 m) plus the 51.2 m view, with margin
+
 
 def straight(params: SegmentParams) -> PlainNetwork:
     """Two straight halves of ``road.length`` each along +x; with a lane drop the first half has
@@ -28,15 +30,18 @@ def straight(params: SegmentParams) -> PlainNetwork:
 
 
 def curve(params: SegmentParams) -> PlainNetwork:
-    """A straight lead-in, one arc (or two opposite arcs: an S-bend), and a straight lead-out."""
+    """A straight lead-in, one arc (or two opposite arcs: an S-bend), and a straight lead-out,
+    split at the middle node ``M`` so a route has two edges. Lead-in and lead-out are
+    ``road.length / 2`` each, stretched so the whole road is at least ``MIN_CURVE_ROAD`` m."""
     layout: CurveLayout = params.layout
-    g, length = Ground(params.road), params.road.length
+    g = Ground(params.road)
     turn = math.radians(layout.angle) * (1 if layout.left else -1)
-    arc_len = layout.radius * abs(turn)
-    legs = [(0.5 * length, 0.0), (arc_len, turn)]
+    arcs = [(layout.radius * abs(turn), turn)]
     if layout.s_bend:
-        legs.append((arc_len, -turn))
-    legs.append((0.5 * length, 0.0))
-    points = walk((0.0, 0.0), 0.0, legs)
-    a, b = g.node("A", *points[0]), g.node("B", *points[-1])
-    return PlainNetwork((a, b), g.two_way("AB", "BA", a, b, points))
+        arcs.append((layout.radius * abs(turn), -turn))
+    lead = max(0.5 * params.road.length, 0.5 * (MIN_CURVE_ROAD - sum(length for length, _ in arcs)))
+    points = walk((0.0, 0.0), 0.0, [(lead, 0.0), *arcs, (lead, 0.0)])
+    mid = len(points) // 2
+    a, m, b = g.node("A", *points[0]), g.node("M", *points[mid]), g.node("B", *points[-1])
+    return PlainNetwork((a, m, b), (*g.two_way("AM", "MA", a, m, points[:mid + 1]),
+                                    *g.two_way("MB", "BM", m, b, points[mid:])))

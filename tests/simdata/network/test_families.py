@@ -52,6 +52,20 @@ def outgoing(node):
     return [e for e in node.getOutgoing() if e.getFunction() == ""]
 
 
+def longest_route(net) -> float:
+    """Length of the longest shortest path from an entry edge to an exit edge, m."""
+    edges = [e for e in normal_edges(net) if e.allows("passenger")]
+    entries = [e for e in edges if not any(i in edges for i in e.getIncoming())][:12]
+    exits = [e for e in edges if not any(o in edges for o in e.getOutgoing())][:12]
+    best = 0.0
+    for a in entries:
+        for b in exits:
+            path, _ = net.getShortestPath(a, b, vClass="passenger")
+            if path:
+                best = max(best, sum(e.getLength() for e in path))
+    return best
+
+
 def crossings(net):
     return [e for e in net.getEdges() if e.getFunction() == "crossing"]
 
@@ -75,8 +89,8 @@ def test_family_builds_deterministically(build, family):
     assert b"generated on" not in data and str(first.parent).encode() not in data
     net = read(first)
     assert normal_edges(net)
-    # long enough for a 20-frame drive plus the 51.2 m view in front
-    assert max(e.getLength() for e in normal_edges(net)) >= 150.0 or family in ("grid", "random")
+    # long enough for a 20-frame drive (~150 m) plus the 51.2 m view in front
+    assert longest_route(net) >= 201.2
     for edge in normal_edges(net):
         assert all(lane.getWidth() == pytest.approx(params.road.lane_width, abs=0.01)
                    for lane in edge.getLanes() if "passenger" in lane.getPermissions())
@@ -104,7 +118,7 @@ def test_straight_grade_gives_3d_shapes(build):
 def test_curve_turns(build):
     params = make_params("curve", seed=2)
     net = read(build(params))
-    shape = np.array(net.getEdge("AB").getLanes()[0].getShape())
+    shape = np.array(net.getEdge("AM").getLanes()[0].getShape() + net.getEdge("MB").getLanes()[0].getShape())
     heading = np.degrees(np.arctan2(*np.diff(shape, axis=0).T[::-1]))
     assert len(shape) > 10 and np.ptp(heading) >= params.layout.angle - 2.0
 
