@@ -26,6 +26,8 @@ TE_COLOURS = {
     TEAttribute.UNKNOWN: "#7f7f7f",
 }
 SIGN_COLOUR = "#1f77b4"
+#: metres: an lclc edge is drawn as an arc from this far before the end of lane i to this far into lane j
+EDGE_ARROW_M = 4.0
 
 
 class PreviewError(ValueError):
@@ -57,6 +59,14 @@ def _project(points_ego: np.ndarray, cam: dict) -> tuple[np.ndarray, np.ndarray]
     z = p_cam[:, 2]
     uv = (p_cam @ K.T)[:, :2] / np.where(np.abs(z) < 1e-9, 1e-9, z)[:, None]
     return uv, z
+
+
+def _point_along(points: np.ndarray, distance: float) -> np.ndarray:
+    """The 2-D point ``distance`` metres along a polyline (at most a third of its length)."""
+    steps = np.linalg.norm(np.diff(points[:, :2], axis=0), axis=1)
+    s = np.concatenate([[0.0], np.cumsum(steps)])
+    d = min(distance, s[-1] / 3.0)
+    return np.array([np.interp(d, s, points[:, 0]), np.interp(d, s, points[:, 1])])
 
 
 def _te_colour(te: dict) -> str:
@@ -95,9 +105,9 @@ def _draw_bev(ax, cl: dict, ls: dict) -> None:
     lclc = np.asarray(ann_cl["topology_lclc"])
     for i, j in zip(*np.nonzero(lclc)) if lclc.size else ():
         ax.plot(*lanes[i][-1, :2], "o", ms=2.5, color="#f76707", zorder=6)
-        ax.annotate("", xy=lanes[j][len(lanes[j]) // 4, :2], xytext=lanes[i][-len(lanes[i]) // 4, :2],
+        ax.annotate("", xy=_point_along(lanes[j], EDGE_ARROW_M), xytext=_point_along(lanes[i][::-1], EDGE_ARROW_M),
                     zorder=5, arrowprops=dict(arrowstyle="->", color="#f76707", lw=0.6,
-                                              connectionstyle="arc3,rad=0.25", alpha=0.7))
+                                              connectionstyle="arc3,rad=0.35", alpha=0.8))
     lcte = np.asarray(ann_cl["topology_lcte"])
     for k, te in enumerate(ann_cl["traffic_element"]):
         linked = np.nonzero(lcte[:, k])[0] if lcte.size else []
@@ -141,23 +151,31 @@ def _draw_front(ax, root: Path, cl: dict) -> None:
     ax.set_yticks([])
 
 
-def preview(root: Path, out: Path, token: str | None = None, title: str | None = None) -> Path:
-    """Draw one frame of ``root`` to the PNG ``out``; returns ``out``."""
-    root, out = Path(root), Path(out)
+def draw_frame(root: Path, ax_bev, ax_cam, token: str | None = None, title: str | None = None) -> None:
+    """Draw one frame of ``root`` onto two matplotlib axes (BEV, CAM_FRONT)."""
+    root = Path(root)
     split, seg, ts = find_frame(root, token)
     cl_path, ls_path = info_paths(root / split / seg, ts)
     cl, ls = json.loads(cl_path.read_text()), json.loads(ls_path.read_text())
-    fig, (ax_bev, ax_cam) = plt.subplots(1, 2, figsize=(15, 4.6), gridspec_kw={"width_ratios": [1.9, 1]})
     _draw_bev(ax_bev, cl, ls)
     n_l, n_t = len(cl["annotation"]["lane_centerline"]), len(cl["annotation"]["traffic_element"])
-    ax_bev.set_title(title or f"{split}/{seg}/{ts}: {n_l} centerlines, "
-                              f"{int(np.asarray(cl['annotation']['topology_lclc']).sum())} lclc edges, "
-                              f"{n_t} traffic elements", fontsize=9)
+    n_e = int(np.asarray(cl["annotation"]["topology_lclc"]).sum())
+    ax_bev.set_title(f"{title or f'{split}/{seg}/{ts}'}: {n_l} centerlines, {n_e} lclc edges, "
+                     f"{n_t} traffic elements", fontsize=9)
     _draw_front(ax_cam, root, cl)
-    fig.tight_layout()
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(f".{out.name}.tmp.png")
-    fig.savefig(tmp, dpi=110)
-    plt.close(fig)
-    tmp.replace(out)
+
+
+def preview(root: Path, out: Path, token: str | None = None, title: str | None = None) -> Path:
+    """Draw one frame of ``root`` to the PNG ``out`` (written atomically); returns ``out``."""
+    out = Path(out)
+    fig, (ax_bev, ax_cam) = plt.subplots(1, 2, figsize=(15, 4.6), gridspec_kw={"width_ratios": [1.9, 1]})
+    try:
+        draw_frame(root, ax_bev, ax_cam, token, title)
+        fig.tight_layout()
+        out.parent.mkdir(parents=True, exist_ok=True)
+        tmp = out.with_name(f".{out.name}.tmp.png")
+        fig.savefig(tmp, dpi=110)
+        tmp.replace(out)
+    finally:
+        plt.close(fig)
     return out
