@@ -1,7 +1,8 @@
 """Vectorized polyline distances: discrete Fréchet, Chamfer, box IoU distance.
 
 All functions work on a batch of K (GT, prediction) pairs at once; there is no
-per-pair Python loop. Polylines of different lengths are packed by repeating
+per-pair Python loop. Pairs sit on the last axis, (L, M, K), so every DP step and every reduction
+works on contiguous vectors. Polylines of different lengths are packed by repeating
 their last point, which leaves the discrete Fréchet distance unchanged
 (duplicating a vertex in place does not change any coupling's cost) and leaves
 nearest-point distances unchanged; Chamfer means use the true lengths.
@@ -56,27 +57,44 @@ def closed_ring(packed: np.ndarray, lengths: np.ndarray) -> np.ndarray:
     return np.all(packed[:, 0] == last, axis=-1)
 
 
-def point_distances(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Euclidean distances between all points of paired polylines.
+def coord_major(packed: np.ndarray) -> np.ndarray:
+    """Coordinate-major copy of packed polylines, so that gathered pairs are contiguous.
 
     Args:
-        a: (K, L, D) first polylines.
-        b: (K, M, D) second polylines.
+        packed: (N, L, D).
 
     Returns:
-        float64 (K, L, M), entry [k, i, j] = ||a[k, i] - b[k, j]||.
+        float64 (D, L, N).
+    """
+    return np.ascontiguousarray(packed.transpose(2, 1, 0))
+
+
+def point_distances(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Euclidean distances between all points of K paired polylines, pairs on the last axis.
+
+    Args:
+        a: (D, L, K) first polylines (coordinate-major, see `coord_major`).
+        b: (D, M, K) second polylines.
+
+    Returns:
+        float64 (L, M, K), entry [i, j, k] = ||a[:, i, k] - b[:, j, k]||.
     """
     if a.ndim != 3 or b.ndim != 3 or a.shape[0] != b.shape[0] or a.shape[2] != b.shape[2]:
-        raise ValueError(f'expected (K, L, D) and (K, M, D), got {a.shape} and {b.shape}')
-    diff = a[:, :, None, :] - b[:, None, :, :]
-    return np.sqrt(np.sum(diff * diff, axis=-1))
+        raise ValueError(f'expected (D, L, K) and (D, M, K), got {a.shape} and {b.shape}')
+    out = np.zeros((a.shape[1], b.shape[1], a.shape[2]))
+    tmp = np.empty_like(out)
+    for k in range(a.shape[0]):  # per coordinate: no (L, M, K, D) temporary
+        np.subtract(a[k][:, None, :], b[k][None, :, :], out=tmp)
+        np.multiply(tmp, tmp, out=tmp)
+        out += tmp
+    return np.sqrt(out, out=out)
 
 
 def chamfer_from_distances(d: np.ndarray, a_rows: np.ndarray, b_cols: np.ndarray) -> np.ndarray:
     """Symmetric Chamfer distance: mean of the two mean nearest-point distances.
 
     Args:
-        d: (K, L, M) point distances from `point_distances` on padded polylines.
+        d: (L, M, K) point distances from `point_distances` on padded polylines.
         a_rows: int (K,), how many leading points of the first polyline count in its mean
             (its length, or length - 1 for a closed GT ring).
         b_cols: int (K,), the same for the second polyline.
@@ -84,22 +102,21 @@ def chamfer_from_distances(d: np.ndarray, a_rows: np.ndarray, b_cols: np.ndarray
     Returns:
         float64 (K,).
     """
-    _, big_l, big_m = d.shape
-    a_mask = np.arange(big_l)[None, :] < a_rows[:, None]
-    b_mask = np.arange(big_m)[None, :] < b_cols[:, None]
-    # A padded point repeats a real one, so minima over all rows/columns are exact,
-    # except that a dropped closing GT point must not be a nearest neighbour: it
-    # equals the first point, so it is harmless too.
-    a_to_b = np.where(a_mask, d.min(axis=2), 0.0).sum(axis=1) / a_rows
-    b_to_a = np.where(b_mask, d.min(axis=1), 0.0).sum(axis=1) / b_cols
-    return (b_to_a + a_to_b) / 2
+    big_l, big_m, _ = d.shape
+    # A padded point repeats a real one, and a dropped closing GT point equals the
+    # first one, so minima over all rows/columns are exact; only the means need counts.
+    a_near = d.min(axis=1)
+    b_near = d.min(axis=0)
+    a_near[np.arange(big_l)[:, None] >= a_rows[None, :]] = 0.0
+    b_near[np.arange(big_m)[:, None] >= b_cols[None, :]] = 0.0
+    return (b_near.sum(axis=0) / b_cols + a_near.sum(axis=0) / a_rows) / 2
 
 
 def frechet_from_distances(d: np.ndarray) -> np.ndarray:
     """Discrete Fréchet distance by dynamic programming vectorized over pairs.
 
     Args:
-        d: (K, L, M) point distances of padded polylines (padding repeats the last point).
+        d: (L, M, K) point distances of padded polylines (padding repeats the last point).
 
     Returns:
         float64 (K,).
@@ -109,11 +126,10 @@ def frechet_from_distances(d: np.ndarray) -> np.ndarray:
         evaluated as min(max(d, min(ca[i-1, j], ca[i-1, j-1])), max(d, ca[i, j-1])):
         the first term for a whole row at once, the second along the row.
     """
-    k, big_l, big_m = d.shape
+    big_l, big_m, k = d.shape
     if k == 0:
         return np.zeros(0)
-    dt = np.ascontiguousarray(d.transpose(1, 2, 0))  # (L, M, K)
-    prev = np.maximum.accumulate(dt[0], axis=0)
+    prev = np.maximum.accumulate(d[0], axis=0)
     shifted = np.empty_like(prev)
     row = np.empty_like(prev)
     tmp = np.empty(k)
@@ -121,9 +137,9 @@ def frechet_from_distances(d: np.ndarray) -> np.ndarray:
         shifted[0] = np.inf
         shifted[1:] = prev[:-1]
         np.minimum(prev, shifted, out=row)
-        np.maximum(row, dt[i], out=row)
+        np.maximum(row, d[i], out=row)
         for j in range(1, big_m):
-            np.maximum(dt[i, j], row[j - 1], out=tmp)
+            np.maximum(d[i, j], row[j - 1], out=tmp)
             np.minimum(row[j], tmp, out=row[j])
         prev, row = row, prev
     return prev[big_m - 1].copy()
@@ -147,12 +163,12 @@ def pairwise_frechet(gts: list, preds: list) -> np.ndarray:
     out = np.zeros((len(gts), len(preds)))
     if len(gts) == 0 or len(preds) == 0:
         return out
-    a, _ = pack_polylines(gts)
-    b, _ = pack_polylines(preds)
+    a = coord_major(pack_polylines(gts)[0])
+    b = coord_major(pack_polylines(preds)[0])
     ia, ib = _pairs(len(gts), len(preds))
     for s in range(0, len(ia), CHUNK_PAIRS):
         sa, sb = ia[s:s + CHUNK_PAIRS], ib[s:s + CHUNK_PAIRS]
-        out[sa, sb] = frechet_from_distances(point_distances(a[sa], b[sb]))
+        out[sa, sb] = frechet_from_distances(point_distances(a[:, :, sa], b[:, :, sb]))
     return out
 
 
@@ -173,10 +189,11 @@ def pairwise_chamfer(gts: list, preds: list, drop_closing_gt_point: bool = True)
     a, la = pack_polylines(gts)
     b, lb = pack_polylines(preds)
     rows = la - (closed_ring(a, la) & (la > 1)) if drop_closing_gt_point else la
+    a, b = coord_major(a), coord_major(b)
     ia, ib = _pairs(len(gts), len(preds))
     for s in range(0, len(ia), CHUNK_PAIRS):
         sa, sb = ia[s:s + CHUNK_PAIRS], ib[s:s + CHUNK_PAIRS]
-        out[sa, sb] = chamfer_from_distances(point_distances(a[sa], b[sb]), rows[sa], lb[sb])
+        out[sa, sb] = chamfer_from_distances(point_distances(a[:, :, sa], b[:, :, sb]), rows[sa], lb[sb])
     return out
 
 

@@ -22,6 +22,7 @@ from .distances import (
     CHUNK_PAIRS,
     chamfer_from_distances,
     closed_ring,
+    coord_major,
     frechet_from_distances,
     pack_polylines,
     point_distances,
@@ -59,10 +60,14 @@ def box_lower_bound(a: np.ndarray, la: np.ndarray, b: np.ndarray, lb: np.ndarray
     Returns:
         float64 (G, P), a lower bound of every point-to-point distance of the pair.
     """
-    lo_a, hi_a = a.min(axis=1), a.max(axis=1)
-    lo_b, hi_b = b.min(axis=1), b.max(axis=1)
-    gap = np.maximum(0.0, np.maximum(lo_b[None] - hi_a[:, None], lo_a[:, None] - hi_b[None]))
-    return np.sqrt(np.sum(gap * gap, axis=-1))
+    lo_a, hi_a = a.min(axis=1).T.copy(), a.max(axis=1).T.copy()
+    lo_b, hi_b = b.min(axis=1).T.copy(), b.max(axis=1).T.copy()
+    total = np.zeros((a.shape[0], b.shape[0]))
+    for k in range(a.shape[2]):
+        gap = np.maximum(lo_b[k][None, :] - hi_a[k][:, None], lo_a[k][:, None] - hi_b[k][None, :])
+        np.maximum(gap, 0.0, out=gap)
+        total += gap * gap
+    return np.sqrt(total, out=total)
 
 
 def _chamfer_rows(a: np.ndarray, la: np.ndarray) -> np.ndarray:
@@ -93,12 +98,13 @@ def centerline_matrix(gts: list, preds: list, threshold: float = 3.0) -> np.ndar
     b, lb = pack_polylines(preds)
     rows = _chamfer_rows(a, la)
     gi, pj = _candidates(a, la, b, lb, relax, threshold)
+    a, b = coord_major(a), coord_major(b)
     for s in range(0, len(gi), CHUNK_PAIRS):
         sg, sp = gi[s:s + CHUNK_PAIRS], pj[s:s + CHUNK_PAIRS]
-        d = point_distances(a[sg], b[sp])
+        d = point_distances(a[:, :, sg], b[:, :, sp])
         keep = chamfer_from_distances(d, rows[sg], lb[sp]) * relax[sg] < threshold
         sg, sp = sg[keep], sp[keep]
-        out[sg, sp] = frechet_from_distances(d[keep]) * relax[sg]
+        out[sg, sp] = frechet_from_distances(d[:, :, keep]) * relax[sg]
     return out
 
 
@@ -124,17 +130,18 @@ def lane_segment_matrix(gts: list, preds: list, threshold: float = 3.0) -> np.nd
     for key in ('left_laneline', 'right_laneline'):
         sa, sla = pack_polylines([g[key] for g in gts])
         sb, slb = pack_polylines([p[key] for p in preds])
-        sides.append((sa, _chamfer_rows(sa, sla), sb, slb))
+        sides.append((coord_major(sa), _chamfer_rows(sa, sla), coord_major(sb), slb))
     rows = _chamfer_rows(a, la)
     gi, pj = _candidates(a, la, b, lb, relax, threshold)
+    a, b = coord_major(a), coord_major(b)
     for s in range(0, len(gi), CHUNK_PAIRS):
         sg, sp = gi[s:s + CHUNK_PAIRS], pj[s:s + CHUNK_PAIRS]
-        d = point_distances(a[sg], b[sp])
+        d = point_distances(a[:, :, sg], b[:, :, sp])
         keep = chamfer_from_distances(d, rows[sg], lb[sp]) * relax[sg] < threshold
         sg, sp = sg[keep], sp[keep]
-        frechet = frechet_from_distances(d[keep])
+        frechet = frechet_from_distances(d[:, :, keep])
         side_c = [
-            chamfer_from_distances(point_distances(sa[sg], sb[sp]), srows[sg], slb[sp])
+            chamfer_from_distances(point_distances(sa[:, :, sg], sb[:, :, sp]), srows[sg], slb[sp])
             for sa, srows, sb, slb in sides
         ]
         out[sg, sp] = 0.5 * (frechet + side_c[0] + side_c[1]) * relax[sg]
@@ -163,7 +170,8 @@ def chamfer_matrix(gts: list, preds: list, cutoff: float) -> np.ndarray:
     b, lb = pack_polylines(preds)
     rows = _chamfer_rows(a, la)
     gi, pj = _candidates(a, la, b, lb, np.ones(len(gts)), cutoff)
+    a, b = coord_major(a), coord_major(b)
     for s in range(0, len(gi), CHUNK_PAIRS):
         sg, sp = gi[s:s + CHUNK_PAIRS], pj[s:s + CHUNK_PAIRS]
-        out[sg, sp] = chamfer_from_distances(point_distances(a[sg], b[sp]), rows[sg], lb[sp])
+        out[sg, sp] = chamfer_from_distances(point_distances(a[:, :, sg], b[:, :, sp]), rows[sg], lb[sp])
     return out

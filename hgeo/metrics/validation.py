@@ -10,6 +10,7 @@ confidence arrays built with `np.asarray` like the devkit).
 
 from __future__ import annotations
 
+import math
 import numbers
 
 import numpy as np
@@ -31,11 +32,23 @@ def _fail(where: str, problem: str):
 
 
 def _real(value, where: str) -> None:
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real) or not np.isfinite(value):
+    if type(value) is float and math.isfinite(value):
+        return
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real) or not math.isfinite(value):
         _fail(where, f'expected a finite real number, got {value!r}')
 
 
-def _points(value, where: str, dims: tuple, rows: int | None = None) -> np.ndarray:
+def _point_list(items: list, key: str, where: str, dims: tuple, rows: int | None = None) -> list:
+    """`_points` of `items[i][key]` for every item, with one batched finiteness check."""
+    arrs = [_points(_field(x, key, f'{where}[{i}]'), f'{where}[{i}].{key}', dims, rows, finite=False)
+            for i, x in enumerate(items)]
+    if arrs and not np.isfinite(np.concatenate([a.ravel() for a in arrs])).all():
+        bad = next(i for i, a in enumerate(arrs) if not np.isfinite(a).all())
+        _fail(f'{where}[{bad}].{key}', 'contains NaN or inf')
+    return arrs
+
+
+def _points(value, where: str, dims: tuple, rows: int | None = None, finite: bool = True) -> np.ndarray:
     try:
         arr = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError):
@@ -44,7 +57,7 @@ def _points(value, where: str, dims: tuple, rows: int | None = None) -> np.ndarr
     if not ok:
         want = f'({rows if rows else "n>=1"}, {"|".join(map(str, dims))})'
         _fail(where, f'expected shape {want}, got {arr.shape}')
-    if not np.all(np.isfinite(arr)):
+    if finite and not np.isfinite(arr).all():
         _fail(where, 'contains NaN or inf')
     return arr
 
@@ -93,7 +106,7 @@ def _confidences(items: list, where: str) -> list:
 def _traffic_elements(preds: dict, where: str) -> dict:
     items = _instances(preds, 'traffic_element', where)
     w = f'{where}/traffic_element'
-    boxes = [_points(_field(t, 'points', f'{w}[{i}]'), f'{w}[{i}].points', (2,), rows=2) for i, t in enumerate(items)]
+    boxes = _point_list(items, 'points', w, (2,), rows=2)
     attrs = []
     for i, t in enumerate(items):
         attr = _field(t, 'attribute', f'{w}[{i}]')
@@ -126,7 +139,7 @@ def _centerline_frame(preds: dict, where: str) -> dict:
     out = _traffic_elements(preds, where)
     _unique_ids(preds, LIST_KEYS['centerline'], where)
     w = f'{where}/lane_centerline'
-    out['lanes'] = [_points(_field(x, 'points', f'{w}[{i}]'), f'{w}[{i}].points', (3,)) for i, x in enumerate(lanes)]
+    out['lanes'] = _point_list(lanes, 'points', w, (3,))
     out['lane_conf'] = _confidences(lanes, w)
     n, k = len(lanes), len(out['te_conf'])
     for key, shape in (('topology_lclc', (n, n)), ('topology_lcte', (n, k))):
@@ -147,7 +160,7 @@ def _lanesegment_frame(preds: dict, where: str) -> dict:
     ]
     out['segment_conf'] = _confidences(segs, w)
     wa = f'{where}/area'
-    out['areas'] = [_points(_field(a, 'points', f'{wa}[{i}]'), f'{wa}[{i}].points', (3,)) for i, a in enumerate(areas)]
+    out['areas'] = _point_list(areas, 'points', wa, (3,))
     out['area_cat'] = np.array([_field(a, 'category', f'{wa}[{i}]') for i, a in enumerate(areas)])
     out['area_conf'] = _confidences(areas, wa)
     n, k = len(segs), len(out['te_conf'])
@@ -166,7 +179,7 @@ def _vectormap_frame(preds: dict, where: str) -> dict:
             _fail(f'{w}[{i}].category', f'expected one of {VECTOR_CATEGORIES}, got {cat!r}')
         cats.append(cat)
     return {
-        'points': [_points(_field(v, 'points', f'{w}[{i}]'), f'{w}[{i}].points', (2, 3)) for i, v in enumerate(items)],
+        'points': _point_list(items, 'points', w, (2, 3)),
         'category': cats,
         'confidence': _confidences(items, w),
     }

@@ -24,7 +24,7 @@ from tqdm import tqdm
 
 from .ap import ap_area
 from .detection import detection_ap
-from .distances import CHUNK_PAIRS, chamfer_from_distances, point_distances
+from .distances import CHUNK_PAIRS, chamfer_from_distances, coord_major, point_distances
 from .io import lanesegment_gt, load_ground_truth, load_submission
 from .validation import VECTOR_CATEGORIES, check_submission
 
@@ -98,11 +98,12 @@ def chamfer_candidates(gts: np.ndarray, preds: np.ndarray) -> np.ndarray:
         return shapely.buffer(shapely.linestrings(lines), BUFFER, cap_style='flat', join_style='mitre')
     tree = shapely.STRtree(buffers(preds))
     gi, pj = tree.query(buffers(gts), predicate='intersects')
-    rows_g = np.full(len(gts), gts.shape[1])
-    cols_p = np.full(len(preds), preds.shape[1])
+    gts, preds = coord_major(gts), coord_major(preds)
+    rows_g = np.full(gts.shape[2], gts.shape[1])
+    cols_p = np.full(preds.shape[2], preds.shape[1])
     for s in range(0, len(gi), CHUNK_PAIRS // 16):
         sg, sp = gi[s:s + CHUNK_PAIRS // 16], pj[s:s + CHUNK_PAIRS // 16]
-        out[sg, sp] = chamfer_from_distances(point_distances(gts[sg], preds[sp]), rows_g[sg], cols_p[sp])
+        out[sg, sp] = chamfer_from_distances(point_distances(gts[:, :, sg], preds[:, :, sp]), rows_g[sg], cols_p[sp])
     return out
 
 

@@ -97,6 +97,6 @@ def test_pack_rejects_mixed_dims():
 
 
 def test_chamfer_from_distances_counts_rows():
-    d = np.array([[[1.0, 2.0], [3.0, 0.5]]])
+    d = np.array([[[1.0, 2.0], [3.0, 0.5]]]).transpose(1, 2, 0)  # (L, M, K)
     # gt rows: min 1, 0.5 -> 0.75; pred cols: min 1, 0.5 -> 0.75
     assert chamfer_from_distances(d, np.array([2]), np.array([2]))[0] == pytest.approx(0.75)
