@@ -27,7 +27,9 @@ def build_network(params: SegmentParams, workdir: Path, stem: str = "segment") -
     """Build the network of ``params`` in ``workdir``; returns ``<workdir>/<stem>.net.xml``.
 
     Same params give a byte-identical file (fixed ``--seed``, relative paths, SUMO's dated
-    header comment removed). Junction-internal lanes are kept; turnarounds are not built.
+    header comment removed). Junction-internal lanes are kept; turnarounds are not built;
+    traffic lights get ``traffic.tls_cycle`` as their cycle time (``--tls.cycle.time``; SUMO
+    stretches a cycle too short for the phases and pedestrian crossings).
 
     Raises:
         ValueError: unknown family.

@@ -21,7 +21,8 @@ def _common(params: SegmentParams) -> list[str]:
     road = params.road
     args = ["--default.lanenumber", str(road.lanes), "--default.lanewidth", num(road.lane_width),
             "--default.speed", num(road.speed), "--default.junctions.type", road.junction,
-            "--no-turnarounds", "--seed", str(params.seed)]
+            "--no-turnarounds", "--seed", str(params.seed),
+            "--tls.cycle.time", str(round(params.traffic.tls_cycle))]
     if road.crosswalks:
         args += ["--sidewalks.guess", "--sidewalks.guess.max-speed", str(CROSSWALK_SPEED),
                  "--crossings.guess", "--crossings.guess.speed-threshold", str(CROSSWALK_SPEED)]

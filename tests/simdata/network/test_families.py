@@ -1,5 +1,6 @@
 """Every road family builds a SUMO network with the expected structure (real SUMO, no mocks)."""
 
+import re
 from dataclasses import replace
 from pathlib import Path
 
@@ -218,3 +219,11 @@ def test_random_network_is_seeded(build):
 def test_tool_failure_names_command_and_stderr(tmp_path):
     with pytest.raises(NetworkBuildError, match=r"(?s)netconvert failed.*command: .*netconvert.*no-such"):
         run_tool("netconvert", ["--node-files", "no-such.nod.xml", "-o", "x.net.xml"], tmp_path)
+
+
+def test_traffic_light_cycle_follows_params(build):
+    params = make_params("crossroad", junction="traffic_light", crosswalks=False)
+    params = replace(params, traffic=replace(params.traffic, tls_cycle=75.0))
+    text = build(params).read_text()
+    logic = text[text.index("<tlLogic"):text.index("</tlLogic>")]
+    assert sum(float(d) for d in re.findall(r'duration="([0-9.]+)"', logic)) == pytest.approx(75.0)
