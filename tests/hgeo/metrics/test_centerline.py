@@ -1,3 +1,5 @@
+import itertools
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -125,7 +127,10 @@ def random_scene(build, seed, frames=3, noise=0.8, tie_levels=5):
         tes = [([b, b + 50], int(rng.integers(0, 3))) for b in boxes]
         ptes = [([box[0] + rng.normal(0, 10, 2), box[1] + rng.normal(0, 10, 2)], a, float(rng.integers(1, 4)) / 4)
                 for box, a in tes]
-        conf = [float(c) for c in rng.integers(1, tie_levels + 1, p) / tie_levels]
+        if tie_levels:
+            conf = [float(c) for c in rng.integers(1, tie_levels + 1, p) / tie_levels]
+        else:  # all distinct, also across frames
+            conf = [float(c) for c in (rng.permutation(p) + 1 + 100 * f) / 1000]
         token = ('val', 's', str(f))
         gt[token] = build.gt_frame(gl, tes, rng.integers(0, 2, (g, g)), rng.integers(0, 2, (g, k)))
         results[token] = build.pred_frame(pl, conf, ptes, np.round(rng.uniform(0, 1, (p, p)), 1),
@@ -144,7 +149,9 @@ def test_equals_loop_reference_including_ties(build, ref, seed):
 @settings(max_examples=10, deadline=None)
 @given(st.integers(0, 10_000), st.randoms(use_true_random=False))
 def test_invariant_to_permuting_predictions(build, seed, rnd):
-    gt, sub = random_scene(build, seed, tie_levels=10_000)
+    # with distinct confidences the order of the list cannot matter; with ties the devkit's
+    # (unstable) argsort decides, which test_equals_loop_reference_including_ties covers
+    gt, sub = random_scene(build, seed, tie_levels=0)
     base = evaluate_centerline(gt, sub)
     for frame in sub['results'].values():
         p = frame['predictions']
@@ -159,7 +166,7 @@ def test_invariant_to_permuting_predictions(build, seed, rnd):
 def test_metrics_fall_with_noise_on_average(build):
     scores = []
     for noise in (0.05, 0.6, 1.5, 3.0):
-        runs = [evaluate_centerline(*random_scene(build, s, frames=4, noise=noise, tie_levels=1000))['DET_l']
+        runs = [evaluate_centerline(*random_scene(build, s, frames=4, noise=noise, tie_levels=0))['DET_l']
                 for s in range(4)]
         scores.append(np.mean(runs))
-    assert all(a > b for a, b in zip(scores, scores[1:])), scores
+    assert all(a > b for a, b in itertools.pairwise(scores)), scores
