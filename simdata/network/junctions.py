@@ -69,7 +69,10 @@ def crossroad(params: SegmentParams) -> PlainNetwork:
 
 
 def roundabout(params: SegmentParams) -> PlainNetwork:
-    """A counter-clockwise ring of ``radius`` with ``arms`` evenly spaced two-way approaches."""
+    """A counter-clockwise ring of ``radius`` with ``arms`` evenly spaced two-way approaches.
+
+    Arms have ``min(road.lanes, ring_lanes)`` lanes each way, so every entry lane reaches the ring.
+    """
     layout: RoundaboutLayout = params.layout
     g, length, k = Ground(params.road), params.road.length, layout.arms
     ring_speed = min(params.road.speed, 8.0)
@@ -79,7 +82,8 @@ def roundabout(params: SegmentParams) -> PlainNetwork:
     for i, a in enumerate(angles):
         outer = g.node(f"O{i}", (layout.radius + length) * math.cos(a), (layout.radius + length) * math.sin(a))
         nodes.append(outer)
-        edges += g.two_way(f"in{i}", f"out{i}", outer, ring[i])
+        # an arm is never wider than the ring: netconvert leaves extra entry lanes unconnected
+        edges += g.two_way(f"in{i}", f"out{i}", outer, ring[i], lanes=min(params.road.lanes, layout.ring_lanes))
         j = (i + 1) % k
         points = arc((0.0, 0.0), layout.radius, a, a + 2 * math.pi / k)
         edges.append(g.edge(f"ring{i}", ring[i], ring[j], points, lanes=layout.ring_lanes,

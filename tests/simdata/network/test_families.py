@@ -227,3 +227,16 @@ def test_traffic_light_cycle_follows_params(build):
     text = build(params).read_text()
     logic = text[text.index("<tlLogic"):text.index("</tlLogic>")]
     assert sum(float(d) for d in re.findall(r'duration="([0-9.]+)"', logic)) == pytest.approx(75.0)
+
+
+@pytest.mark.parametrize("family", FAMILIES)
+@pytest.mark.parametrize("seed", [3, 5])
+def test_every_lane_continues_unless_its_road_ends(build, family, seed):
+    """No car lane dead-ends at a junction: where the edge goes on, each of its lanes connects."""
+    net = read(build(make_params(family, seed=seed)))
+    for edge in normal_edges(net):
+        if edge.getToNode().getType() == "dead_end":
+            continue
+        for lane in edge.getLanes():
+            if "passenger" in lane.getPermissions():
+                assert lane.getOutgoing(), f"{family} seed {seed}: lane {lane.getID()} has no connection"
