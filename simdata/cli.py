@@ -62,7 +62,8 @@ def build_parser() -> argparse.ArgumentParser:
     g = sub.add_parser("generate", help="generate segments of OpenLane-V2 frames from a scene preset")
     g.add_argument("scene", help="preset name (scenes/<name>.toml) or path to a .toml")
     g.add_argument("--out", required=True, help="output root (OpenLane-V2 data folder)")
-    g.add_argument("--frames", type=int, default=20, help="frames per segment, at 2 Hz (default 20)")
+    g.add_argument("--frames", type=int, default=None,
+                   help="frames per segment, at the preset's rate (default: the preset's frames.count)")
     g.add_argument("--segments", type=int, default=1, help="segments to generate (default 1)")
     g.add_argument("--seed", type=int, default=0, help="run seed (default 0)")
     g.add_argument("--split", default="train", choices=("train", "val", "test"))

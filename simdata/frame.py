@@ -10,6 +10,8 @@ Conventions:
       ``[s0/L, s1/L]`` of each laneline), then resampled to 10 points. The three lines stay
       paired point by point; a laneline's cut end may lie slightly outside the range when
       the lane crosses the boundary obliquely.
+    * **Slivers.** A piece cut by the boundary and shorter than ``MIN_CLIPPED_PIECE_M`` is
+      dropped; a lane inside the range is kept whatever its length.
     * **Topology.** A road-map edge ``i -> j`` survives between the piece holding the end of
       ``i`` and the piece holding the start of ``j``, only when both exist (the connection
       point is inside the range). ``topology_lsls`` equals ``topology_lclc`` (same pieces).
@@ -54,6 +56,9 @@ TE_MAX_DISTANCE = 80.0
 #: a panel is kept only when the camera is within 60 degrees of its facing direction
 TE_MIN_FACING_COS = 0.5
 TE_MIN_BOX_PX = 4.0
+#: metres: a lane piece cut by the range boundary and shorter than this is dropped (a sliver at the
+#: edge of the view carries no structure); whole lanes are always kept
+MIN_CLIPPED_PIECE_M = 1.0
 
 
 @dataclass(frozen=True)
@@ -93,7 +98,9 @@ def _clip_lanes(roadmap: RoadMap, ego_SE3_world, x_range, y_range):
     centerlines_ego = np.split(stacked, np.cumsum(sizes)[:-1])
     for i, centerline_ego in enumerate(centerlines_ego):
         for k, piece in enumerate(clip_polyline_to_rect(centerline_ego, x_range, y_range)):
-            pieces.append(_LanePiece(i, k, piece))
+            whole = piece.starts_at_start and piece.ends_at_end
+            if whole or piece.s_range[1] - piece.s_range[0] >= MIN_CLIPPED_PIECE_M:
+                pieces.append(_LanePiece(i, k, piece))
     return pieces, centerlines_ego
 
 

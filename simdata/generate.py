@@ -52,18 +52,19 @@ class GenerateJob:
         scene: a preset name (``scenes/<name>.toml``) or the path of a preset file.
         out: output root (OpenLane-V2 ``DATA`` folder).
         split: train, val or test.
-        frames: frames per segment (2 Hz).
+        frames: frames per segment; ``None`` takes the preset's ``frames.count``.
         segments: number of segments.
         seed: run seed.
         workers: worker processes (1 = one worker process; the result does not depend on it).
-        render: render camera images (requires the render extra).
+        render: render camera images when the preset's ``render.enabled`` is on (``--no-render``
+            turns it off).
         subset: subset name in the data_dict / collection file names.
     """
 
     scene: str
     out: Path
     split: str
-    frames: int
+    frames: int | None
     segments: int
     seed: int
     workers: int = 1
@@ -74,7 +75,7 @@ class GenerateJob:
         if self.split not in SPLITS:
             raise ValueError(f"--split: expected one of {SPLITS}, got {self.split!r}")
         for name in ("frames", "segments", "workers"):
-            if getattr(self, name) < 1:
+            if getattr(self, name) is not None and getattr(self, name) < 1:
                 raise ValueError(f"--{name}: expected an integer >= 1, got {getattr(self, name)}")
 
 
@@ -168,7 +169,9 @@ def _write_manifest(job: GenerateJob, cfg, segments: list[dict]) -> None:
 def generate(job: GenerateJob, progress: bool = True) -> dict:
     """Run a whole job; returns the split's data_dict entry ``{segment_id: [frame files]}``."""
     cfg = scene_config.load_scene(job.scene)  # fail fast on a bad preset, before any work
-    if job.render:
+    if job.frames is None:
+        job = dataclasses.replace(job, frames=cfg.frames.count)
+    if job.render and cfg.render.enabled:
         warnings.warn("rendering is not part of this build yet: writing ground truth and calibration "
                       "only (pass --no-render to silence this)", stacklevel=2)
     job.out.mkdir(parents=True, exist_ok=True)

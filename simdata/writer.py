@@ -28,7 +28,7 @@ import numpy as np
 
 JSON_VERSION = "v2.1.0"
 DEFAULT_SUBSET = "subset_B"
-#: metres; 0.01 mm keeps JSON small without moving any point measurably
+#: annotation coordinates, metres / pixels: 0.01 mm keeps JSON small without moving any point measurably
 COORD_DECIMALS = 5
 
 
@@ -47,27 +47,28 @@ def atomic_write_bytes(path: Path, data: bytes) -> None:
         raise
 
 
-def to_jsonable(obj: Any) -> Any:
-    """numpy arrays and scalars -> lists and Python numbers (floats rounded to COORD_DECIMALS)."""
+def to_jsonable(obj: Any, decimals: int | None = None) -> Any:
+    """numpy arrays and scalars -> lists and Python numbers (floats rounded to ``decimals``)."""
     if isinstance(obj, dict):
-        return {str(k): to_jsonable(v) for k, v in obj.items()}
+        return {str(k): to_jsonable(v, decimals) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):
-        return [to_jsonable(v) for v in obj]
+        return [to_jsonable(v, decimals) for v in obj]
     if isinstance(obj, np.ndarray):
         if np.issubdtype(obj.dtype, np.floating):
-            return np.round(obj.astype(np.float64), COORD_DECIMALS).tolist()
+            arr = obj.astype(np.float64)
+            return (arr if decimals is None else np.round(arr, decimals)).tolist()
         return obj.tolist()
     if isinstance(obj, (np.bool_, bool)):
         return bool(obj)
     if isinstance(obj, np.integer):
         return int(obj)
     if isinstance(obj, (np.floating, float)):
-        return round(float(obj), COORD_DECIMALS)
+        return float(obj) if decimals is None else round(float(obj), decimals)
     return obj
 
 
 def atomic_write_json(path: Path, obj: Any, indent: int | None = None) -> None:
-    """Serialise ``obj`` (numpy allowed) as JSON, atomically, with sorted-free stable output."""
+    """Serialise ``obj`` (numpy allowed; a frame's annotation already rounded) as JSON, atomically."""
     text = json.dumps(to_jsonable(obj), indent=indent, allow_nan=False)
     atomic_write_bytes(path, text.encode("utf-8"))
 
@@ -79,7 +80,8 @@ def atomic_write_pickle(path: Path, obj: Any) -> None:
 # --------------------------------------------------------------------------- frames
 def frame_record(*, segment_id: str, timestamp: int, sensor: dict, world_SE3_ego: np.ndarray,
                  annotation: dict) -> dict:
-    """The per-frame OpenLane-V2 JSON dict (before list conversion)."""
+    """The per-frame OpenLane-V2 JSON dict. Annotation coordinates are rounded to ``COORD_DECIMALS``;
+    pose and calibration keep full float64 precision (rounding would break orthonormality)."""
     return {
         "version": JSON_VERSION,
         "segment_id": segment_id,
@@ -87,7 +89,7 @@ def frame_record(*, segment_id: str, timestamp: int, sensor: dict, world_SE3_ego
         "timestamp": str(timestamp),
         "sensor": sensor,
         "pose": {"rotation": world_SE3_ego[:3, :3], "translation": world_SE3_ego[:3, 3]},
-        "annotation": annotation,
+        "annotation": to_jsonable(annotation, COORD_DECIMALS),
     }
 
 

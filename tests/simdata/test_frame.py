@@ -267,3 +267,17 @@ def test_real_grid(real):
             (u0, v0), (u1, v1) = te["points"]
             assert 0 <= u0 < u1 <= 1600 and 0 <= v0 < v1 <= 900
     assert n_edges > 0 and n_te > 0
+
+
+def test_boundary_slivers_are_dropped_whole_short_lanes_kept():
+    """A lane that pokes 5 cm into the range leaves no sliver; a 0.5 m lane inside is kept."""
+
+    def lane(lane_id, x0, x1, y):
+        c = np.array([[x0, y, 0.0], [x1, y, 0.0]])
+        return Lane(lane_id, c, c + [0, 1.6, 0], c - [0, 1.6, 0], 2, 1, False, 3.2, 13.9, lane_id)
+
+    roadmap = RoadMap(lanes=(lane("poke", 51.15, 80.0, 0.0), lane("short", 10.0, 10.5, 5.0)), lane_edges=())
+    ego = EgoFrame(timestamp=0, world_SE3_ego=se3(np.eye(3), np.zeros(3)), tls_states={}, sim_time=0.0)
+    ann = annotate(roadmap, ego, Rig.nuscenes())
+    assert len(ann.centerline["lane_centerline"]) == 1
+    assert np.asarray(ann.centerline["lane_centerline"][0]["points"])[0, 0] == pytest.approx(10.0)
