@@ -13,10 +13,10 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
+import matplotlib.pyplot as plt
 
-from simdata.generate import GenerateJob, generate  # noqa: E402
-from simdata.preview import draw_frame  # noqa: E402
+from simdata.generate import GenerateJob, generate
+from simdata.preview import draw_frame
 
 #: (preset, seed, frame index shown)
 PANELS = (("crossroad", 1, 9), ("roundabout", 2, 6), ("highway_merge", 1, 8))

@@ -15,11 +15,11 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
-from simdata.records import AreaCategory, LanelineType, TEAttribute  # noqa: E402
-from simdata.writer import info_paths  # noqa: E402
+from simdata.records import AreaCategory, LanelineType, TEAttribute
+from simdata.writer import info_paths
 
 TE_COLOURS = {
     TEAttribute.RED: "#e41a1c", TEAttribute.GREEN: "#2ca02c", TEAttribute.YELLOW: "#ffbf00",
@@ -101,13 +101,13 @@ def _draw_bev(ax, cl: dict, ls: dict) -> None:
         a, b = pts[max(mid - 2, 0), :2], pts[min(mid + 2, len(pts) - 1), :2]
         if np.linalg.norm(b - a) > 1e-6:
             ax.annotate("", xy=b, xytext=a, zorder=5,
-                        arrowprops=dict(arrowstyle="-|>", color="#1864ab", lw=0.8, mutation_scale=9))
+                        arrowprops={"arrowstyle": "-|>", "color": "#1864ab", "lw": 0.8, "mutation_scale": 9})
     lclc = np.asarray(ann_cl["topology_lclc"])
     for i, j in zip(*np.nonzero(lclc)) if lclc.size else ():
         ax.plot(*lanes[i][-1, :2], "o", ms=2.5, color="#f76707", zorder=6)
         ax.annotate("", xy=_point_along(lanes[j], EDGE_ARROW_M), xytext=_point_along(lanes[i][::-1], EDGE_ARROW_M),
-                    zorder=5, arrowprops=dict(arrowstyle="->", color="#f76707", lw=0.6,
-                                              connectionstyle="arc3,rad=0.35", alpha=0.8))
+                    zorder=5, arrowprops={"arrowstyle": "->", "color": "#f76707", "lw": 0.6,
+                                              "connectionstyle": "arc3,rad=0.35", "alpha": 0.8})
     lcte = np.asarray(ann_cl["topology_lcte"])
     for k, te in enumerate(ann_cl["traffic_element"]):
         linked = np.nonzero(lcte[:, k])[0] if lcte.size else []

@@ -278,7 +278,7 @@ def validate(root: Path) -> Report:
                 except FileNotFoundError:
                     rep.add(pkl, "collection file is missing")
                     continue
-                except Exception as exc:  # any unpickling failure is a finding, not a crash
+                except Exception as exc:  # noqa: BLE001 - any unpickling failure is a finding, not a crash
                     rep.add(pkl, f"cannot be read ({type(exc).__name__}: {exc})")
                     continue
                 if got != keys:

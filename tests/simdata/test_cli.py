@@ -39,7 +39,7 @@ def test_generate_bad_preset_is_one_line(tmp_path):
     bad = tmp_path / "bad.toml"
     bad.write_text('[scene]\nname = "x"\nfamily = "crossroad"\n[road]\nlanes = "many"\n')
     proc = subprocess.run([sys.executable, "-m", "simdata.cli", "generate", str(bad), "--out", str(tmp_path / "o"),
-                           "--no-render"], capture_output=True, text=True)
+                           "--no-render"], capture_output=True, text=True, check=False)
     assert proc.returncode == 2
     assert "Traceback" not in proc.stderr
     assert str(bad) in proc.stderr and "road.lanes" in proc.stderr

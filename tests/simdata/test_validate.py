@@ -15,7 +15,7 @@ def _copy(src, tmp_path):
 
 
 def _first_frame(root):
-    return sorted((root / "val").glob("*/info/[0-9]*[0-9].json"))[0]
+    return min((root / "val").glob("*/info/[0-9]*[0-9].json"))
 
 
 def test_generated_data_is_valid(tiny_dataset):
