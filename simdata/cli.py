@@ -21,7 +21,7 @@ def _cmd_generate(args) -> int:
 
     job = GenerateJob(scene=args.scene, out=Path(args.out), split=args.split,
                       frames=args.frames, segments=args.segments, seed=args.seed, workers=args.workers,
-                      render=not args.no_render, subset=args.subset)
+                      render=not args.no_render, subset=args.subset, resume=args.resume)
     with warnings.catch_warnings():
         warnings.simplefilter("always")
         warnings.formatwarning = lambda msg, *a, **k: f"simdata: warning: {msg}\n"
@@ -70,6 +70,8 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--workers", type=int, default=1, help="worker processes; output is identical for any count")
     g.add_argument("--subset", default="subset_B", help="subset name in data_dict_<subset>*.json/pkl")
     g.add_argument("--no-render", action="store_true", help="ground truth and calibration only, no images")
+    g.add_argument("--resume", action="store_true",
+                   help="keep finished segments of an interrupted run made from the same inputs")
     g.add_argument("--quiet", action="store_true", help="no progress bar")
     g.set_defaults(func=_cmd_generate)
 
@@ -91,8 +93,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return args.func(args)
     except KeyboardInterrupt:
-        print("simdata: interrupted; finished segments are kept, the unfinished one was removed",
-              file=sys.stderr)
+        print("simdata: interrupted; finished segments are kept and unfinished ones removed "
+              "(rerun with --resume to reuse the finished ones)", file=sys.stderr)
         return 130
     except (ValueError, RuntimeError, OSError) as exc:
         print(f"simdata: error: {exc}", file=sys.stderr)

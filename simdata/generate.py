@@ -5,7 +5,8 @@ its own seed, derived from (run seed, split, segment index) and nothing else, so
 do not depend on the number of workers or on the order in which segments finish.
 
 A segment is assembled in a hidden temporary folder next to its final place and renamed into
-place when it is complete, so an error or an interrupt never leaves a half-written segment.
+place when it is complete, so an error or an interrupt never leaves a half-written segment; with
+``resume`` a rerun keeps the segments that were finished (same inputs, same bytes).
 """
 
 from __future__ import annotations
@@ -38,6 +39,8 @@ SPLITS = ("train", "val", "test")
 #: first timestamp of segment 0, microseconds (2020-09-13); segments are 1000 s apart
 BASE_TIMESTAMP_US = 1_600_000_000_000_000
 SEGMENT_SPACING_US = 1_000_000_000
+#: per-segment record (inputs and frame count), written last before the segment is renamed into place
+SEGMENT_RECORD = "segment.json"
 
 
 class GenerateError(RuntimeError):
@@ -59,6 +62,8 @@ class GenerateJob:
         render: render camera images when the preset's ``render.enabled`` is on (``--no-render``
             turns it off).
         subset: subset name in the data_dict / collection file names.
+        resume: keep segments already on disk that were made from the same inputs (after an
+            interrupt or crash) instead of generating them again.
     """
 
     scene: str
@@ -70,6 +75,7 @@ class GenerateJob:
     workers: int = 1
     render: bool = True
     subset: str = writer.DEFAULT_SUBSET
+    resume: bool = False
 
     def __post_init__(self):
         if self.split not in SPLITS:
@@ -101,6 +107,14 @@ def _build_segment(job: GenerateJob, index: int) -> tuple[str, list[str], dict]:
     rng = np.random.default_rng(seed)
     params = scene_config.sample_segment(cfg, rng)
     split_dir = job.out / job.split
+    final = split_dir / seg_id
+    expected = json.loads(json.dumps(writer.to_jsonable({
+        "segment_id": seg_id, "seed": seed, "frames_requested": job.frames, "params": params.to_dict(),
+        "generator": _versions().get("hgeo-sim", "")})))
+    if job.resume:
+        done = _finished_segment(final, expected)
+        if done is not None:
+            return done
     split_dir.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(dir=split_dir, prefix=f".{seg_id}."))
     try:
@@ -128,15 +142,32 @@ def _build_segment(job: GenerateJob, index: int) -> tuple[str, list[str], dict]:
                                              world_SE3_ego=ego.world_SE3_ego, annotation=block)
                 writer.atomic_write_json(path, record)
             names.append(cl_path.name)
-        final = split_dir / seg_id
+        record = {**expected, "frames": len(names)}
+        writer.atomic_write_json(tmp / SEGMENT_RECORD, record, indent=1)
         if final.exists():
             shutil.rmtree(final)
         tmp.rename(final)
-    except BaseException:
+    except Exception as exc:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise GenerateError(f"segment {seg_id} ({params.family}, seed {seed}): {exc}") from exc
+    except BaseException:  # an interrupt: clean up, let it through unchanged
         shutil.rmtree(tmp, ignore_errors=True)
         raise
-    return seg_id, names, {"segment_id": seg_id, "seed": seed, "frames": len(names),
-                           "params": params.to_dict()}
+    return seg_id, names, record
+
+
+def _finished_segment(final: Path, expected: dict) -> tuple[str, list[str], dict] | None:
+    """A complete segment already on disk made with the same inputs, or None (for ``--resume``)."""
+    try:
+        record = json.loads((final / SEGMENT_RECORD).read_text())
+    except (OSError, json.JSONDecodeError):
+        return None
+    if {k: record.get(k) for k in expected} != expected:
+        return None
+    names = sorted(p.name for p in (final / "info").glob("*[0-9].json"))
+    if len(names) != record.get("frames") or any(not writer.info_paths(final, n[:-5])[1].exists() for n in names):
+        return None
+    return record["segment_id"], names, record
 
 
 def _versions() -> dict[str, str]:

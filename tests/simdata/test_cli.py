@@ -43,3 +43,28 @@ def test_generate_bad_preset_is_one_line(tmp_path):
     assert proc.returncode == 2
     assert "Traceback" not in proc.stderr
     assert str(bad) in proc.stderr and "road.lanes" in proc.stderr
+
+
+def test_interrupt_leaves_only_complete_segments(tmp_path):
+    """Ctrl-C mid-run: a clear message, exit 130, and no half-written segment or temp file."""
+    import os
+    import signal
+    import time
+
+    out = tmp_path / "o"
+    proc = subprocess.Popen([sys.executable, "-m", "simdata.cli", "generate", "crossroad", "--out", str(out),
+                             "--segments", "40", "--frames", "6", "--no-render", "--quiet"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    deadline = time.time() + 60
+    while not any((out / "train").glob("0*")) and time.time() < deadline:
+        time.sleep(0.2)
+    os.killpg(proc.pid, signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert "interrupted" in err and "Traceback" not in err
+    assert not [p for p in out.rglob(".*")], "temporary files left behind"
+    segments = sorted((out / "train").iterdir())
+    assert 1 <= len(segments) < 40
+    for seg in segments:
+        assert len(list((seg / "info").glob("*[0-9].json"))) == 6
+        assert len(list((seg / "info").glob("*-ls.json"))) == 6

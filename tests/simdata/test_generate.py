@@ -112,3 +112,16 @@ def test_pose_and_calibration_keep_full_precision(tmp_path):
     for cam in back["sensor"].values():
         Rc = np.asarray(cam["extrinsic"]["rotation"])
         assert np.abs(Rc @ Rc.T - np.eye(3)).max() < 1e-12
+
+
+def test_resume_reuses_finished_segments_and_redoes_broken_ones(tmp_path):
+    root = make_dataset(tmp_path / "r", segments=2, frames=3, seed=4)
+    before = _tree_bytes(root)
+    seg0 = root / "val" / "00000"
+    stamp = (seg0 / "segment.json").stat().st_mtime_ns
+    broken = next((root / "val" / "00001" / "info").glob("*-ls.json"))
+    broken.unlink()
+    generate(GenerateJob(scene="tiny", out=root, split="val", frames=3, segments=2, seed=4, render=False,
+                         resume=True), progress=False)
+    assert (seg0 / "segment.json").stat().st_mtime_ns == stamp  # reused, not rewritten
+    assert _tree_bytes(root) == before  # the broken segment was regenerated, byte for byte
