@@ -66,7 +66,7 @@ def evaluate_centerline(gt, pred, *, point_interval: int = 20, progress: bool = 
     lane_d, te_d = [], []
     for g, p in tqdm(list(zip(gts, preds)), desc='distances', disable=not progress, leave=False):
         lane_d.append(centerline_matrix(g['lanes'], p['lanes'], LANE_THRESHOLDS[-1]))
-        te_d.append(iou_distance_matrix(g['te_boxes'], p['te_boxes']))
+        te_d.append(iou_distance_matrix(g['te_boxes'], p['te_boxes'], g['te_float32'], p['te_float32']))
 
     lane_aps, lane_match = detection_ap([(d, p['lane_conf']) for d, p in zip(lane_d, preds)], LANE_THRESHOLDS)
     det_l = lane_aps.mean()

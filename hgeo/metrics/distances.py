@@ -197,25 +197,73 @@ def pairwise_chamfer(gts: list, preds: list, drop_closing_gt_point: bool = True)
     return out
 
 
-def iou_distance_matrix(gt_boxes: np.ndarray, pred_boxes: np.ndarray) -> np.ndarray:
-    """1 - IoU between axis-aligned boxes [[x1, y1], [x2, y2]].
+def _rounded(values: np.ndarray, wide: np.ndarray) -> np.ndarray:
+    """Round to float32 where `wide` is False (float64 elsewhere), in place."""
+    narrow = ~wide
+    if narrow.any():
+        values[narrow] = values[narrow].astype(np.float32)
+    return values
+
+
+def _picked(pred: np.ndarray, gt: np.ndarray, pred_wide, gt_wide, take_gt: np.ndarray):
+    return np.where(take_gt, gt, pred), np.where(take_gt, gt_wide, pred_wide)
+
+
+def iou_distance_matrix(gt_boxes: np.ndarray, pred_boxes: np.ndarray,
+                        gt_float32=None, pred_float32=None) -> np.ndarray:
+    """1 - IoU between axis-aligned boxes [[x1, y1], [x2, y2]], in the devkit's arithmetic.
+
+    The devkit computes one pair at a time on numpy scalars of the boxes' own dtype
+    (numpy 1.23 scalar promotion): `max`/`min` pick one corner (the prediction's on
+    ties), every difference, product, sum and the ratio is float32 when both operands
+    are float32 and float64 otherwise, and the final `1 - ratio` is float64. With
+    float32 boxes (the collected GT, most models' output) the ratio is float32 so an
+    IoU within a float32 rounding of 0.25 matches or not as it does in the devkit.
+    Here every step is computed in float64 and rounded to float32 where the devkit's
+    step is float32 (exact: float64 has more than 2 * 24 + 2 bits, so the double
+    rounding of +, -, *, / is innocuous).
 
     Args:
         gt_boxes: (G, 2, 2).
         pred_boxes: (P, 2, 2).
+        gt_float32: bool (G,), whether each GT box was a float32 array; None: all float64.
+        pred_float32: bool (P,), the same for the predictions.
 
     Returns:
         float64 (G, P).
     """
     g = np.asarray(gt_boxes, dtype=np.float64).reshape(-1, 2, 2)
     p = np.asarray(pred_boxes, dtype=np.float64).reshape(-1, 2, 2)
-    x1 = np.maximum(p[None, :, 0, 0], g[:, None, 0, 0])
-    y1 = np.maximum(p[None, :, 0, 1], g[:, None, 0, 1])
-    x2 = np.minimum(p[None, :, 1, 0], g[:, None, 1, 0])
-    y2 = np.minimum(p[None, :, 1, 1], g[:, None, 1, 1])
-    inter = np.maximum(x2 - x1, 0) * np.maximum(y2 - y1, 0)
-    area_p = (p[:, 1, 0] - p[:, 0, 0]) * (p[:, 1, 1] - p[:, 0, 1])
-    area_g = (g[:, 1, 0] - g[:, 0, 0]) * (g[:, 1, 1] - g[:, 0, 1])
-    union = area_p[None, :] + area_g[:, None] - inter
+    g_wide = np.ones(len(g), bool) if gt_float32 is None else ~np.asarray(gt_float32, bool).reshape(len(g))
+    p_wide = np.ones(len(p), bool) if pred_float32 is None else ~np.asarray(pred_float32, bool).reshape(len(p))
+    gw, pw = g_wide[:, None], p_wide[None, :]
+    shape = (len(g), len(p))
+
+    def corner(i, j, larger):
+        a, b = p[None, :, i, j], g[:, None, i, j]
+        v, w = _picked(a, b, pw, gw, b > a if larger else b < a)  # Python max/min keep the first on ties
+        return np.broadcast_to(v, shape), np.broadcast_to(w, shape)
+
+    x1, wx1 = corner(0, 0, True)
+    y1, wy1 = corner(0, 1, True)
+    x2, wx2 = corner(1, 0, False)
+    y2, wy2 = corner(1, 1, False)
+    dx, wdx = _rounded(x2 - x1, wx2 | wx1), wx2 | wx1
+    dy, wdy = _rounded(y2 - y1, wy2 | wy1), wy2 | wy1
+    # max(d, 0) gives the int 0 for a negative d; the product is then 0 whatever its type
+    w_inter = wdx | wdy
+    inter = _rounded(np.maximum(dx, 0) * np.maximum(dy, 0), w_inter)
+
+    def area(b, wide):
+        w = _rounded(b[:, 1, 0] - b[:, 0, 0], wide)
+        h = _rounded(b[:, 1, 1] - b[:, 0, 1], wide)
+        return _rounded(w * h, wide)
+
+    w_sum = gw | pw
+    union = _rounded(np.broadcast_to(area(p, p_wide)[None, :] + area(g, g_wide)[:, None], shape).copy(),
+                     np.broadcast_to(w_sum, shape))
+    w_union = w_sum | w_inter
+    union = _rounded(union - inter, w_union)
     with np.errstate(divide='ignore', invalid='ignore'):
-        return 1 - inter / union
+        ratio = _rounded(inter / union, w_union | w_inter)
+    return 1 - ratio

@@ -163,6 +163,7 @@ def _gt_traffic_elements(ann: dict, token) -> dict:
     return {
         'te_boxes': np.array(boxes, dtype=np.float64).reshape(-1, 2, 2),
         'te_attr': np.array([t['attribute'] for t in tes], dtype=np.int64),
+        'te_float32': np.array([np.asarray(t['points']).dtype == np.float32 for t in tes], dtype=bool),
     }
 
 

@@ -1,4 +1,4 @@
-"""Lane-segment benchmark: LaneSegNet's AP_ls, AP_ped, mAP, TOP_lsls, plus DET_a and UniScore.
+"""Lane-segment benchmark: LaneSegNet's AP_ls, AP_ped, mAP, TOP_lsls, plus DET_a, DET_t, TOP_lste and UniScore.
 
 The lane-segment distance matrix keeps the devkit's lossy prefilter (centerline
 Chamfer < 3 m), see `prefilter.lane_segment_matrix`.
@@ -38,7 +38,8 @@ def evaluate_lanesegment(gt, pred, *, progress: bool = False) -> dict:
         progress: show a tqdm bar while computing distances.
 
     Returns:
-        {'AP_ls', 'AP_ped', 'mAP', 'TOP_lsls', 'DET_a', 'UniScore'} as floats.
+        {'AP_ls', 'AP_ped', 'mAP', 'TOP_lsls', 'DET_a', 'DET_t', 'TOP_lste', 'UniScore'} as floats
+        (DET_t and TOP_lste, the devkit's DET_t and TOP_lt, are UniScore's other components).
 
     Raises:
         SubmissionError: malformed submission (names token and field).
@@ -54,7 +55,7 @@ def evaluate_lanesegment(gt, pred, *, progress: bool = False) -> dict:
     for g, p in tqdm(list(zip(gts, preds)), desc='distances', disable=not progress, leave=False):
         seg_d.append(lane_segment_matrix(g['segments'], p['segments'], SEGMENT_THRESHOLDS[-1]))
         area_d.append(chamfer_matrix(g['areas'], p['areas'], AREA_THRESHOLDS[-1]))
-        te_d.append(iou_distance_matrix(g['te_boxes'], p['te_boxes']))
+        te_d.append(iou_distance_matrix(g['te_boxes'], p['te_boxes'], g['te_float32'], p['te_float32']))
 
     seg_aps, seg_match = detection_ap([(d, p['segment_conf']) for d, p in zip(seg_d, preds)], SEGMENT_THRESHOLDS)
     ap_ls = seg_aps.mean()
@@ -71,5 +72,6 @@ def evaluate_lanesegment(gt, pred, *, progress: bool = False) -> dict:
     uni = np.asarray([ap_ls, det_a, det_t, np.sqrt(top_ll), np.sqrt(top_lt)]).mean()
     return {
         'AP_ls': float(ap_ls), 'AP_ped': float(ap_ped), 'mAP': float((ap_ls + ap_ped) / 2),
-        'TOP_lsls': top_ll, 'DET_a': float(det_a), 'UniScore': float(uni),
+        'TOP_lsls': top_ll, 'DET_a': float(det_a), 'DET_t': float(det_t), 'TOP_lste': top_lt,
+        'UniScore': float(uni),
     }

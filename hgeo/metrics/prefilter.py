@@ -36,8 +36,10 @@ def relaxation_factors(gt_lines: list) -> np.ndarray:
     """Ego-distance relaxation `max(0.5, 1 - 5e-3 * min_k ||gt_k||)` per GT.
 
     Args:
-        gt_lines: G arrays (n, 3); the norm is taken in the GT's dtype (float32 in the
-            collected pkl), like the devkit's `scipy.spatial.distance.euclidean`.
+        gt_lines: G arrays (n, 3). The devkit takes each norm with
+            `scipy.spatial.distance.euclidean`, i.e. BLAS `nrm2` in the points' dtype:
+            for float32 points (the collected pkl) that is the float64 norm rounded
+            to float32 (not a float32 sum of float32 squares), reproduced here.
 
     Returns:
         float64 (G,).
@@ -45,7 +47,10 @@ def relaxation_factors(gt_lines: list) -> np.ndarray:
     out = np.empty(len(gt_lines))
     for i, line in enumerate(gt_lines):
         pts = np.asarray(line)
-        ego = np.sqrt(np.sum(pts * pts, axis=-1)).min()
+        wide = pts.astype(np.float64)
+        ego = np.sqrt(np.sum(wide * wide, axis=-1)).min()
+        if pts.dtype == np.float32:
+            ego = np.float32(ego)
         out[i] = max(0.5, 1 - 5e-3 * float(ego))
     return out
 

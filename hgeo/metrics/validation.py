@@ -116,6 +116,8 @@ def _traffic_elements(preds: dict, where: str) -> dict:
     return {
         'te_boxes': np.array(boxes).reshape(-1, 2, 2),
         'te_attr': np.array(attrs, dtype=np.int64),
+        # the devkit's IoU arithmetic follows the boxes' dtype (see distances.iou_distance_matrix)
+        'te_float32': np.array([np.asarray(t['points']).dtype == np.float32 for t in items], dtype=bool),
         'te_conf': _confidences(items, w),
     }
 

@@ -54,7 +54,8 @@ def test_perfect_prediction(build):
     segs = [segment(0), segment(3.5)]
     topo = [[0, 1], [0, 0]]
     out = score(gt_frame(segs, [ped(20)], topo), pred_frame(segs, [ped(20)], np.array(topo) * 0.9))
-    assert out == pytest.approx({'AP_ls': 1, 'AP_ped': 1, 'mAP': 1, 'TOP_lsls': 1, 'DET_a': 1, 'UniScore': 0.8})
+    assert out == pytest.approx({'AP_ls': 1, 'AP_ped': 1, 'mAP': 1, 'TOP_lsls': 1, 'DET_a': 1,
+                             'DET_t': 1, 'TOP_lste': 0, 'UniScore': 0.8})
     # UniScore = mean(1, 1, DET_t=1, 1, sqrt(TOP_lt=0)) = 0.8: no traffic elements, so TOP_lt is 0
 
 
