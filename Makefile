@@ -47,3 +47,31 @@ lint: $(STAMP)
 
 clean:
 	rm -rf $(DEMO) .pytest_cache .ruff_cache
+
+# The official OpenLane-V2 devkit (openlanev2==2.1.0) in its own Python 3.8 venv, for
+# `make parity` and tests/hgeo/metrics/test_devkit_parity.py (never needed by `make test`).
+# Its own pin ortools==9.2.9972 is gone from PyPI; 9.3 still has pywrapgraph.
+DEVKIT_VENV := .venv-devkit
+# First interpreter that really is 3.8: python3.8 on PATH (a pyenv shim may exist but refuse), else pyenv's.
+PYTHON38    ?= $(shell for p in $$(command -v python3.8 2>/dev/null) $(HOME)/.pyenv/versions/3.8*/bin/python; do \
+                 "$$p" -c 'import sys; assert sys.version_info[:2] == (3, 8)' 2>/dev/null && { echo "$$p"; break; }; \
+               done)
+
+.PHONY: devkit parity
+
+devkit: $(DEVKIT_VENV)/.installed
+
+$(DEVKIT_VENV)/.installed:
+	@if [ -z "$(PYTHON38)" ]; then \
+	  echo "!! make devkit needs Python 3.8: no working python3.8 on PATH and none in \$$HOME/.pyenv/versions/3.8*/bin/python" >&2; \
+	  exit 1; \
+	fi
+	"$(PYTHON38)" -m venv $(DEVKIT_VENV)
+	$(DEVKIT_VENV)/bin/pip install -q --no-deps openlanev2==2.1.0
+	$(DEVKIT_VENV)/bin/pip install -q numpy==1.23.5 scipy shapely==2.0.1 similaritymeasures tqdm \
+	  ortools==9.3.10497 scikit-learn iso3166 chardet opencv-python-headless==4.8.1.78
+	$(DEVKIT_VENV)/bin/python -c 'from openlanev2.centerline.evaluation import evaluate; from openlanev2.lanesegment.evaluation import evaluate'
+	@touch $@
+
+parity: $(STAMP) $(DEVKIT_VENV)/.installed
+	OMP_NUM_THREADS=1 $(PY) benchmarks/devkit_parity.py --devkit-python $(DEVKIT_VENV)/bin/python
