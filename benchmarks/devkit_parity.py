@@ -98,7 +98,7 @@ def _perturb(rng, points: np.ndarray, kind: str) -> np.ndarray:
     elif kind == 'reversed':
         p = p[::-1] + rng.normal(0, 0.1, p.shape)
     elif kind == 'resampled':  # other point count, same curve
-        n = int(rng.integers(2, 21))
+        n = int(rng.integers(1, 21))
         t = np.linspace(0, len(p) - 1, n)
         p = np.stack([np.interp(t, np.arange(len(p)), p[:, k]) for k in range(3)], 1)
     return p
@@ -210,6 +210,8 @@ def centerline_case(seed: int):
         k_gt = 0 if rng.random() < 0.3 else int(rng.integers(1, 6))
         k_pred = 0 if rng.random() < 0.15 else int(rng.integers(1, 8))
         lanes = [_curve(rng, rng.random() < far_prob, 201, 11, 20) for _ in range(n_gt)]
+        if n_gt > 1 and rng.random() < 0.1:  # a duplicated GT lane: equal distances, first index wins
+            lanes[-1] = lanes[0].copy()
         tes = _te_gt(rng, k_gt, attrs)
         gt[token] = {'annotation': {
             'lane_centerline': [{'id': f'l{i}', 'points': p, 'is_intersection_or_connector': False}
@@ -292,6 +294,8 @@ def lanesegment_case(seed: int):
                     q = p + np.r_[rng.normal(0, 0.8, 2), 0]
                 else:
                     q = _perturb(rng, p, kind)
+                if rng.random() < 0.15:  # another point count
+                    q = _perturb(rng, q, 'resampled')
                 if rng.random() < 0.2:
                     c = 3 - c
             else:
@@ -548,7 +552,7 @@ def run(args) -> int:
         ties = sum(v['ties'] for v in members.values())
         differ = [c for c, v in members.items() if v['dependent'] and any(
             abs(v['ours'][k] - dev[c]['metrics'][k]) > args.tolerance for k in keys[v['benchmark']])]
-        print(f'  cases with tied confidences: {ties}; tie-order dependent: {len(dep)} '
+        print(f'  cases with tied lane/area/element confidences: {ties}; tie-order dependent: {len(dep)} '
               f'(compared with both evaluators\' argsorts made stable)')
         if dep:
             drows = [(v['label'], v['ours'], dev[c]['metrics']) for c, v in members.items() if v['dependent']]

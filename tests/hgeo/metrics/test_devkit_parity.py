@@ -1,0 +1,68 @@
+"""Parity with the official devkit on a few harness cases (benchmarks/devkit_parity.py).
+
+Needs the devkit's own interpreter, `.venv-devkit/bin/python` (build it with `make devkit`);
+skipped where it is missing (CI).
+"""
+
+import importlib.util
+import os
+import pickle
+
+import numpy as np
+import pytest
+
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))))
+DEVKIT_PYTHON = os.path.join(ROOT, '.venv-devkit', 'bin', 'python')
+
+pytestmark = pytest.mark.skipif(
+    not os.path.exists(DEVKIT_PYTHON),
+    reason=f'official devkit interpreter {DEVKIT_PYTHON} not found (build it with `make devkit`)')
+
+
+@pytest.fixture(scope='module')
+def harness():
+    spec = importlib.util.spec_from_file_location('devkit_parity', os.path.join(ROOT, 'benchmarks', 'devkit_parity.py'))
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_random_cases_match_the_devkit(harness, capsys):
+    rc = harness.main(['--cases', '12', '--seed', '1000', '--no-real', '--timing-frames', '0', '--jobs', '2',
+                       '--devkit-python', DEVKIT_PYTHON])
+    out = capsys.readouterr().out
+    assert rc == 0, out
+    assert 'parity OK' in out
+
+
+def _tokens(frame):
+    return {('val', '0', '0'): frame}
+
+
+def test_regression_scenes_match_the_devkit(harness, tmp_path):
+    """The hand-made scenes of test_devkit_arithmetic.py, scored by the devkit itself."""
+    f32 = np.float32
+    lane = np.stack([np.linspace(55, 65, 11), np.full(11, 0.1), np.full(11, 0.3)], 1).astype(f32)
+    near = lane[0]
+    r_devkit = 1 - 5e-3 * float(f32(np.sqrt(np.sum(near.astype(np.float64) ** 2))))
+    r_float32 = 1 - 5e-3 * float(np.sqrt(np.sum(near * near)))
+    shift = (1 / r_devkit + 1 / r_float32) / 2
+    te = {'id': 't0', 'category': 1, 'attribute': 0, 'points': f32([[0, 0], [1.1, 1]])}
+    gt = _tokens({'annotation': {
+        'lane_centerline': [{'id': 'l0', 'points': lane, 'is_intersection_or_connector': False}],
+        'traffic_element': [te], 'topology_lclc': np.zeros((1, 1), np.int8),
+        'topology_lcte': np.zeros((1, 1), np.int8)}})
+    sub = dict(harness.SUBMISSION_META, results=_tokens({'predictions': {
+        'lane_centerline': [{'id': 'p0', 'points': lane.astype(np.float64) + [0, shift, 0], 'confidence': 0.9}],
+        'traffic_element': [dict(te, id='p1', points=f32([[0.66, 0], [1.76, 1]]), confidence=0.9)],
+        'topology_lclc': np.zeros((1, 1)), 'topology_lcte': np.zeros((1, 1))}}))
+    gp, pp = tmp_path / 'gt.pkl', tmp_path / 'pred.pkl'
+    gp.write_bytes(pickle.dumps(gt))
+    pp.write_bytes(pickle.dumps(sub))
+    dev = harness.run_devkit(DEVKIT_PYTHON, [('scene', 'centerline', str(gp), str(pp), 'default')], str(tmp_path), 1)
+    metrics = dev['scene']['metrics']
+    assert metrics['DET_l'] == pytest.approx(2 / 3)
+    assert metrics['DET_t'] == pytest.approx(1.0)
+    ours = harness.ours('centerline', gt, sub)
+    for key, value in metrics.items():
+        assert ours[key] == pytest.approx(value, abs=1e-6), key
