@@ -44,15 +44,15 @@ def relaxation_factors(gt_lines: list) -> np.ndarray:
     Returns:
         float64 (G,).
     """
-    out = np.empty(len(gt_lines))
-    for i, line in enumerate(gt_lines):
-        pts = np.asarray(line)
-        wide = pts.astype(np.float64)
-        ego = np.sqrt(np.sum(wide * wide, axis=-1)).min()
-        if pts.dtype == np.float32:
-            ego = np.float32(ego)
-        out[i] = max(0.5, 1 - 5e-3 * float(ego))
-    return out
+    if len(gt_lines) == 0:
+        return np.empty(0)
+    arrs = [np.asarray(line) for line in gt_lines]
+    starts = np.cumsum([0] + [len(a) for a in arrs[:-1]])
+    pts = np.concatenate(arrs).astype(np.float64)
+    ego = np.minimum.reduceat(np.sqrt((pts * pts).sum(axis=1)), starts)
+    narrow = np.array([a.dtype == np.float32 for a in arrs])
+    ego[narrow] = ego[narrow].astype(np.float32)
+    return np.maximum(0.5, 1 - 5e-3 * ego)
 
 
 def box_lower_bound(a: np.ndarray, la: np.ndarray, b: np.ndarray, lb: np.ndarray) -> np.ndarray:
