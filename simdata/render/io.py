@@ -1,0 +1,82 @@
+"""Writing rendered images into a segment folder, each file atomically (temp file + rename).
+
+Layout (next to ``info/``), for a frame ``ts`` and camera ``CAM``:
+
+* ``image/{CAM}/{ts}.jpg``: RGB, JPEG quality ``JPEG_QUALITY`` (OpenCV).
+* ``semantic/{CAM}/{ts}.png``: uint8 PNG of ``SemanticClass`` ids (exact).
+* ``depth/{CAM}/{ts}.png``: uint16 PNG, camera z in **millimetres** (rounded), ``0`` = no hit
+  (sky); depths beyond 65.534 m saturate at ``65535``.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+JPEG_QUALITY = 90
+DEPTH_SCALE = 1000.0  # PNG units per metre
+DEPTH_MAX = 65535
+
+
+def _atomic_write(path: Path, data: bytes) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def _encode(ext: str, image: np.ndarray, params=()) -> bytes:
+    ok, buf = cv2.imencode(ext, image, list(params))
+    if not ok:
+        raise RuntimeError(f"OpenCV could not encode a {ext} image of shape {image.shape}")
+    return buf.tobytes()
+
+
+def depth_to_png16(depth: np.ndarray) -> np.ndarray:
+    """Metres (float, 0 = no hit) -> uint16 millimetres (0 = no hit, saturating)."""
+    mm = np.rint(np.nan_to_num(depth, nan=0.0) * DEPTH_SCALE)
+    return np.clip(mm, 0, DEPTH_MAX).astype(np.uint16)
+
+
+def png16_to_depth(png: np.ndarray) -> np.ndarray:
+    """uint16 millimetres -> float32 metres."""
+    return png.astype(np.float32) / DEPTH_SCALE
+
+
+def camera_image_paths(seg_dir: Path, timestamp: int, cam: str) -> dict[str, Path]:
+    seg_dir = Path(seg_dir)
+    return {"rgb": seg_dir / "image" / cam / f"{timestamp}.jpg",
+            "semantic": seg_dir / "semantic" / cam / f"{timestamp}.png",
+            "depth": seg_dir / "depth" / cam / f"{timestamp}.png"}
+
+
+def write_camera_images(seg_dir, timestamp: int, images: dict) -> list[Path]:
+    """Write every camera's RGB, semantic and depth image of one frame.
+
+    Args:
+        seg_dir: the segment folder (``.../{split}/{segment_id}``).
+        timestamp: frame timestamp (microseconds), used as the file stem.
+        images: ``{CAM: CameraImages}`` from :meth:`Renderer.render`.
+
+    Returns:
+        the files written.
+    """
+    written = []
+    for cam, im in images.items():
+        paths = camera_image_paths(seg_dir, timestamp, cam)
+        _atomic_write(paths["rgb"], _encode(".jpg", np.ascontiguousarray(im.rgb[..., ::-1]),
+                                            (cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY)))
+        _atomic_write(paths["semantic"], _encode(".png", np.ascontiguousarray(im.semantic, dtype=np.uint8)))
+        _atomic_write(paths["depth"], _encode(".png", depth_to_png16(im.depth)))
+        written += list(paths.values())
+    return written

@@ -1,0 +1,49 @@
+"""The entry point the pipeline calls once per segment: world + scene built once, then per frame."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from simdata.config import RenderConfig
+from simdata.records import EgoFrame, RoadMap
+from simdata.render.io import write_camera_images
+from simdata.render.renderer import CameraImages, Renderer
+from simdata.render.world import build_world, semantic_classes
+from simdata.rig import Rig
+
+
+class SegmentRenderer:
+    """Renders one segment.
+
+    Args:
+        net_path: the segment's SUMO ``.net.xml``.
+        roadmap: ``extract_roadmap(net_path)``.
+        rig: the full-size rig (``Rig.nuscenes(*cfg.rig.image_size)``).
+        render_cfg: ``[render]`` (``spp``, ``max_depth``, ``resolution_scale``).
+        threads: drjit worker threads (None: drjit's default, all cores).
+
+    Attributes:
+        rig: the rig **at the rendered size** (K scaled by ``resolution_scale``). The ``sensor``
+            block written next to the images must come from this rig so that K matches them.
+        variant: the Mitsuba variant in use (``llvm_ad_rgb`` or the ``scalar_rgb`` fallback).
+    """
+
+    def __init__(self, net_path, roadmap: RoadMap, rig: Rig, render_cfg: RenderConfig, *,
+                 threads: int | None = None):
+        self.world = build_world(Path(net_path), roadmap)
+        self.renderer = Renderer(self.world, rig, spp=render_cfg.spp, max_depth=render_cfg.max_depth,
+                                 resolution_scale=render_cfg.resolution_scale, threads=threads)
+        self.rig = self.renderer.rig
+        self.variant = self.renderer.variant
+
+    def render_frame(self, ego: EgoFrame) -> dict[str, CameraImages]:
+        """``{CAM: CameraImages}`` of one frame, in rig order."""
+        return self.renderer.render(ego)
+
+    def write(self, seg_dir, timestamp: int, images: dict[str, CameraImages]) -> list[Path]:
+        """Write ``image/``, ``semantic/`` and ``depth/`` files of one frame into ``seg_dir``."""
+        return write_camera_images(seg_dir, timestamp, images)
+
+    @staticmethod
+    def semantic_classes() -> dict[str, int]:
+        return semantic_classes()

@@ -1,0 +1,591 @@
+"""Triangle meshes of a segment's world, each tagged with a semantic class.
+
+Static geometry is built once per network from the ``RoadMap`` (lanes, markings, crossings,
+stop lines, traffic elements) and the SUMO net (junction shapes, sidewalks, walking areas).
+Two kinds of geometry change per frame, with a fixed vertex count so the renderer can update
+them in place (``mi.traverse`` + ``params.update()``):
+
+* vehicles: ``VEHICLE_POOLS`` meshes (one colour each) of ``slots`` boxes; unused boxes are
+  parked far below the ground;
+* traffic-light lamps: one emissive mesh per colour (red, yellow, green) with one lamp quad
+  per light head; a lamp that is off is moved 0.1 m behind the head's face, inside the
+  housing. A dark (non-emissive) lamp quad is always there.
+
+All geometry is world frame (SUMO network frame: x east, y north, z up), metres.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from enum import IntEnum
+
+import numpy as np
+import trimesh
+from scipy.spatial import cKDTree
+from shapely.geometry import Point, Polygon
+from shapely.ops import triangulate, unary_union
+
+from simdata.geometry import resample_polyline
+from simdata.records import (
+    AreaCategory,
+    EgoFrame,
+    LanelineType,
+    RoadMap,
+    TEAttribute,
+    TECategory,
+    TrafficElement,
+)
+from simdata.roadmap import light_attribute, read_net
+
+
+class SemanticClass(IntEnum):
+    """Per-pixel class ids written to ``semantic/{CAM}/{ts}.png``."""
+
+    SKY = 0
+    ROAD = 1
+    LANE_MARKING = 2
+    CROSSWALK = 3
+    STOP_LINE = 4
+    SIDEWALK = 5
+    GROUND = 6
+    VEHICLE = 7
+    TRAFFIC_LIGHT = 8
+    TRAFFIC_SIGN = 9
+    POLE = 10
+
+
+def semantic_classes() -> dict[str, int]:
+    """``{name: id}`` of every semantic class (lower-case names), for the dataset manifest."""
+    return {c.name.lower(): int(c) for c in SemanticClass}
+
+
+# --------------------------------------------------------------------------- constants
+
+MARKING_WIDTH = 0.15
+DASH_ON, DASH_OFF = 3.0, 5.0
+STOP_LINE_WIDTH = 0.4
+ZEBRA_BAR, ZEBRA_GAP = 0.5, 0.5
+MARKING_LIFT = 0.01  # markings float this far above the road surface
+KERB_HEIGHT = 0.12
+GROUND_DROP = 0.04   # terrain lies this far below the nearest road point
+GROUND_MARGIN, GROUND_STEP = 250.0, 10.0
+POLE_SIZE = 0.15
+HOUSING_DEPTH = 0.3
+SIGN_DEPTH = 0.04
+LAMP_LIFT = 0.012
+LAMP_HIDE = 0.1
+VEHICLE_POOLS = 4
+PARK_Z = -1000.0
+
+COLOURS = {  # linear RGB reflectance
+    "road": (0.07, 0.07, 0.075), "junction": (0.075, 0.075, 0.08), "marking": (0.75, 0.75, 0.72),
+    "stop_line": (0.78, 0.78, 0.75), "crosswalk": (0.78, 0.78, 0.75), "sidewalk": (0.32, 0.31, 0.29),
+    "kerb": (0.4, 0.4, 0.38), "ground": (0.09, 0.17, 0.05), "housing": (0.03, 0.03, 0.03),
+    "lamp_off": (0.06, 0.06, 0.06), "pole": (0.28, 0.28, 0.3), "sign_face": (0.03, 0.12, 0.55),
+    "sign_back": (0.3, 0.3, 0.32), "arrow": (0.85, 0.85, 0.85), "prohibit": (0.7, 0.03, 0.03),
+}
+VEHICLE_COLOURS = ((0.7, 0.7, 0.72), (0.05, 0.05, 0.06), (0.45, 0.04, 0.03), (0.1, 0.18, 0.4))
+LAMP_RADIANCE = {TEAttribute.RED: (40.0, 2.0, 1.0), TEAttribute.YELLOW: (40.0, 22.0, 1.0),
+                 TEAttribute.GREEN: (2.0, 35.0, 12.0)}
+LAMP_ORDER = (TEAttribute.RED, TEAttribute.YELLOW, TEAttribute.GREEN)  # top to bottom
+
+
+@dataclass
+class MeshPart:
+    """One mesh of the scene.
+
+    Attributes:
+        name: unique shape id (``[a-z0-9_]``).
+        semantic: its class.
+        vertices: (N, 3) float world coordinates.
+        faces: (M, 3) int vertex indices (any winding: materials are two-sided).
+        colour: diffuse reflectance (linear RGB).
+        emission: area-light radiance (linear RGB), or None.
+        dynamic: True when the renderer updates its vertices per frame.
+    """
+
+    name: str
+    semantic: SemanticClass
+    vertices: np.ndarray
+    faces: np.ndarray
+    colour: tuple[float, float, float]
+    emission: tuple[float, float, float] | None = None
+    dynamic: bool = False
+
+
+@dataclass
+class World:
+    """All meshes of a segment plus what is needed to update the dynamic ones.
+
+    Attributes:
+        parts: static and dynamic meshes.
+        lights: light heads, in lamp-slot order.
+        vehicle_slots: boxes per vehicle pool.
+        centre: (3,) a point near the middle of the network (for the sun/ground).
+    """
+
+    parts: list[MeshPart]
+    lights: tuple[TrafficElement, ...] = ()
+    vehicle_slots: int = 0
+    centre: np.ndarray = field(default_factory=lambda: np.zeros(3))
+
+    def part(self, name: str) -> MeshPart:
+        for p in self.parts:
+            if p.name == name:
+                return p
+        raise KeyError(name)
+
+    def frame_vertices(self, ego: EgoFrame) -> dict[str, np.ndarray]:
+        """New vertex arrays of every dynamic mesh for one frame (same shapes as the originals)."""
+        out = vehicle_vertices(ego.actors, ego.world_SE3_ego[:3, 3], self.vehicle_slots)
+        if self.lights:
+            out.update(lamp_vertices(self.lights, ego.tls_states))
+        return out
+
+
+# --------------------------------------------------------------------------- mesh helpers
+
+
+def _cat(meshes: list[tuple[np.ndarray, np.ndarray]]) -> tuple[np.ndarray, np.ndarray]:
+    meshes = [(v, f) for v, f in meshes if len(f)]
+    if not meshes:
+        return np.zeros((0, 3)), np.zeros((0, 3), dtype=np.int64)
+    tm = trimesh.util.concatenate([trimesh.Trimesh(v, f, process=False) for v, f in meshes])
+    return np.asarray(tm.vertices, dtype=np.float64), np.asarray(tm.faces, dtype=np.int64)
+
+
+def strip(left: np.ndarray, right: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Quads between two polylines with the same point count."""
+    n = len(left)
+    v = np.vstack([left, right])
+    i = np.arange(n - 1)
+    f = np.concatenate([np.stack([i, n + i, n + i + 1], 1), np.stack([i, n + i + 1, i + 1], 1)])
+    return v, f
+
+
+def _left_normals(points: np.ndarray) -> np.ndarray:
+    """(N, 2) unit left normals at the vertices (averaged at joints)."""
+    d = np.diff(points[:, :2], axis=0)
+    d /= np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-12)
+    t = np.vstack([d[:1], d[:-1] + d[1:], d[-1:]])
+    t /= np.maximum(np.linalg.norm(t, axis=1, keepdims=True), 1e-12)
+    return np.stack([-t[:, 1], t[:, 0]], axis=1)
+
+
+def ribbon(points: np.ndarray, width: float, lift: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """A flat band of ``width`` centred on a polyline, ``lift`` above it."""
+    n = _left_normals(points)
+    off = np.column_stack([n * (0.5 * width), np.zeros(len(points))])
+    up = np.array([0.0, 0.0, lift])
+    return strip(points + off + up, points - off + up)
+
+
+def _dense(points: np.ndarray, step: float = 1.0) -> np.ndarray:
+    length = float(np.linalg.norm(np.diff(points, axis=0), axis=1).sum())
+    return resample_polyline(points, max(2, int(math.ceil(length / step)) + 1))
+
+
+def dashes(points: np.ndarray, on: float = DASH_ON, off: float = DASH_OFF) -> list[np.ndarray]:
+    """Pieces of a polyline: ``on`` metres drawn, ``off`` metres skipped, from its start."""
+    pts = _dense(points, 0.25)
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
+    keep = (s % (on + off)) < on
+    out, start = [], None
+    for k, flag in enumerate(keep):
+        if flag and start is None:
+            start = k
+        if (not flag or k == len(keep) - 1) and start is not None:
+            end = k if flag else k - 1
+            if end > start:
+                out.append(pts[start:end + 1])
+            start = None
+    return out
+
+
+def _plane_z(ref: np.ndarray):
+    """z(x, y) of the least-squares plane through ``ref`` (N, 3)."""
+    A = np.column_stack([ref[:, 0], ref[:, 1], np.ones(len(ref))])
+    coef, *_ = np.linalg.lstsq(A, ref[:, 2], rcond=None)
+    return lambda xy: xy[:, 0] * coef[0] + xy[:, 1] * coef[1] + coef[2]
+
+
+def polygon_mesh(poly, z_of) -> tuple[np.ndarray, np.ndarray]:
+    """Triangulate a shapely (multi)polygon (Delaunay of its vertices, kept inside) and lift it."""
+    polys = [poly] if poly.geom_type == "Polygon" else list(getattr(poly, "geoms", []))
+    tris = []
+    for p in polys:
+        if p.geom_type != "Polygon" or p.area < 1e-6:
+            continue
+        for t in triangulate(p):
+            if p.contains(t.representative_point()) and t.area > 1e-8:
+                tris.append(np.asarray(t.exterior.coords)[:3])
+    if not tris:
+        return np.zeros((0, 3)), np.zeros((0, 3), dtype=np.int64)
+    xy = np.concatenate(tris)
+    v = np.column_stack([xy, z_of(xy)])
+    return v, np.arange(len(v)).reshape(-1, 3)
+
+
+def oriented_box(centre, x_axis, size) -> tuple[np.ndarray, np.ndarray]:
+    """A box ``size = (lx, ly, lz)`` centred at ``centre`` with its x along ``x_axis`` (horizontal)."""
+    x = np.asarray(x_axis, dtype=np.float64)
+    x = x / np.linalg.norm(x)
+    y = np.array([-x[1], x[0], 0.0])
+    T = np.eye(4)
+    T[:3, 0], T[:3, 1], T[:3, 2], T[:3, 3] = x, y, (0, 0, 1), centre
+    b = trimesh.creation.box(extents=size, transform=T)
+    return np.asarray(b.vertices), np.asarray(b.faces)
+
+
+def _box_between(a, b, size=POLE_SIZE) -> tuple[np.ndarray, np.ndarray]:
+    """A square-section beam from point ``a`` to point ``b`` (vertical or horizontal)."""
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    d = b - a
+    length = float(np.linalg.norm(d))
+    if abs(d[2]) > 0.99 * length:  # vertical
+        return oriented_box((a + b) / 2, (1, 0, 0), (size, size, length))
+    return oriented_box((a + b) / 2, d, (length, size, size))
+
+
+# --------------------------------------------------------------------------- static parts
+
+
+def _road(roadmap: RoadMap, net) -> tuple[np.ndarray, np.ndarray]:
+    pieces = []
+    for lane in roadmap.lanes:
+        n = max(len(lane.left_laneline), len(lane.right_laneline),
+                int(np.linalg.norm(np.diff(lane.centerline, axis=0), axis=1).sum() / 2.0) + 2)
+        pieces.append(strip(resample_polyline(lane.left_laneline, n), resample_polyline(lane.right_laneline, n)))
+    for node in net.getNodes():
+        shape = node.getShape3D() if hasattr(node, "getShape3D") else None
+        if not shape or len(shape) < 3:
+            continue
+        ring = np.asarray(shape, dtype=np.float64)
+        poly = Polygon(ring[:, :2]).buffer(0)
+        if poly.is_empty or poly.area < 1.0:
+            continue
+        z_of = _plane_z(ring)
+        v, f = polygon_mesh(poly, lambda xy, z_of=z_of: z_of(xy) - 0.005)
+        pieces.append((v, f))
+    return _cat(pieces)
+
+
+def _markings(roadmap: RoadMap) -> tuple[np.ndarray, np.ndarray]:
+    pieces, seen = [], set()
+    for lane in roadmap.lanes:
+        if lane.is_intersection_or_connector:
+            continue
+        for line, kind in ((lane.left_laneline, lane.left_type), (lane.right_laneline, lane.right_type)):
+            if kind == LanelineType.NONE:
+                continue
+            key = tuple(np.round(np.sort(line[[0, -1], :2], axis=0).ravel(), 1)) + (int(kind),)
+            if key in seen:  # a border shared by two lanes is drawn once
+                continue
+            seen.add(key)
+            parts = [_dense(line)] if kind == LanelineType.SOLID else dashes(line)
+            pieces += [ribbon(p, MARKING_WIDTH, MARKING_LIFT) for p in parts]
+    return _cat(pieces)
+
+
+def _stop_lines(roadmap: RoadMap) -> tuple[np.ndarray, np.ndarray]:
+    return _cat([ribbon(sl.points, STOP_LINE_WIDTH, MARKING_LIFT) for sl in roadmap.stop_lines])
+
+
+def zebra(ring: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Zebra bars of one crossing polygon: bars along its short side, spaced along its long side."""
+    poly = Polygon(ring[:, :2]).buffer(0)
+    if poly.is_empty or poly.area < 0.5:
+        return np.zeros((0, 3)), np.zeros((0, 3), dtype=np.int64)
+    rect = np.asarray(poly.minimum_rotated_rectangle.exterior.coords)[:4]
+    e0, e1 = rect[1] - rect[0], rect[2] - rect[1]
+    along, across = (e0, e1) if np.linalg.norm(e0) >= np.linalg.norm(e1) else (e1, e0)
+    length = float(np.linalg.norm(along))
+    a = along / length
+    c = across / np.linalg.norm(across)
+    origin = rect.mean(axis=0) - a * length / 2
+    span = float(np.linalg.norm(across))
+    z_of = _plane_z(ring)
+    bars = []
+    pitch = ZEBRA_BAR + ZEBRA_GAP
+    n = int(length // pitch)
+    start = (length - (n * pitch - ZEBRA_GAP)) / 2
+    for k in range(n):
+        s0 = start + k * pitch
+        corners = [origin + a * s0 - c * span, origin + a * (s0 + ZEBRA_BAR) - c * span,
+                   origin + a * (s0 + ZEBRA_BAR) + c * span, origin + a * s0 + c * span]
+        bar = Polygon(corners).intersection(poly.buffer(-0.1))
+        if not bar.is_empty:
+            bars.append(polygon_mesh(bar, lambda xy: z_of(xy) + MARKING_LIFT))
+    return _cat(bars)
+
+
+def _crosswalks(roadmap: RoadMap) -> tuple[np.ndarray, np.ndarray]:
+    return _cat([zebra(a.points) for a in roadmap.areas if a.category == AreaCategory.PEDESTRIAN_CROSSING])
+
+
+def _is_sidewalk(lane) -> bool:
+    try:
+        return lane.allows("pedestrian") and not lane.allows("passenger")
+    except Exception:
+        return False
+
+
+def _sidewalks(net) -> tuple[tuple[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]:
+    tops, kerbs = [], []
+    for edge in net.getEdges(withInternal=True):
+        fn = edge.getFunction()
+        if fn == "crossing":
+            continue
+        for lane in edge.getLanes():
+            shape = np.asarray(lane.getShape3D(), dtype=np.float64)
+            if len(shape) < 2:
+                continue
+            if fn == "walkingarea":
+                if len(shape) >= 3:
+                    poly = Polygon(shape[:, :2]).buffer(0)
+                    z_of = _plane_z(shape)
+                    tops.append(polygon_mesh(poly, lambda xy, z_of=z_of: z_of(xy) + KERB_HEIGHT))
+                continue
+            if fn != "" or not _is_sidewalk(lane):
+                continue
+            pts = _dense(shape, 2.0)
+            w = lane.getWidth()
+            tops.append(ribbon(pts, w, KERB_HEIGHT))
+            n = np.column_stack([_left_normals(pts) * (0.5 * w), np.zeros(len(pts))])
+            up = np.array([0, 0, KERB_HEIGHT])
+            for side in (pts + n, pts - n):
+                kerbs.append(strip(side - np.array([0, 0, 0.05]), side + up))
+    return _cat(tops), _cat(kerbs)
+
+
+def _ground(road_points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    lo = road_points[:, :2].min(axis=0) - GROUND_MARGIN
+    hi = road_points[:, :2].max(axis=0) + GROUND_MARGIN
+    xs = np.arange(lo[0], hi[0] + GROUND_STEP, GROUND_STEP)
+    ys = np.arange(lo[1], hi[1] + GROUND_STEP, GROUND_STEP)
+    gx, gy = np.meshgrid(xs, ys)
+    xy = np.column_stack([gx.ravel(), gy.ravel()])
+    tree = cKDTree(road_points[:, :2])
+    _, idx = tree.query(xy, k=min(8, len(road_points)))
+    idx = np.atleast_2d(idx)
+    z = road_points[idx, 2].min(axis=1) - GROUND_DROP
+    v = np.column_stack([xy, z])
+    nx = len(xs)
+    faces = []
+    for j in range(len(ys) - 1):
+        i = np.arange(nx - 1) + j * nx
+        faces += [np.stack([i, i + 1, i + nx + 1], 1), np.stack([i, i + nx + 1, i + nx], 1)]
+    return v, np.concatenate(faces)
+
+
+def _panel_frame(te: TrafficElement):
+    up = np.array([0.0, 0.0, 1.0])
+    right = np.cross(te.normal, up)
+    right /= np.linalg.norm(right)
+    return right, up
+
+
+def _light_parts(te: TrafficElement, road_union, ground_z) -> tuple[list, list, list]:
+    """(housing, dark lamps, poles) meshes of one light head."""
+    right, up = _panel_frame(te)
+    housing = oriented_box(te.center - te.normal * (HOUSING_DEPTH / 2), right,
+                           (te.width, HOUSING_DEPTH, te.height))
+    lamps = [_lamp_quad(te, k, lift=LAMP_LIFT * 0.5) for k in range(3)]
+    # mast: from the top of the head sideways (to the right of the approach) to a pole off the road
+    top = te.center - te.normal * (HOUSING_DEPTH / 2) + up * (te.height / 2 + POLE_SIZE / 2)
+    reach = 2.0
+    while reach < 40.0 and road_union is not None and road_union.contains(Point(*(top + right * reach)[:2])):
+        reach += 0.5
+    reach += 1.0
+    foot = top + right * reach
+    poles = [_box_between(top - right * 0.1, foot + right * POLE_SIZE / 2),
+             _box_between(np.array([foot[0], foot[1], ground_z(foot) - 0.1]), foot + up * POLE_SIZE / 2)]
+    return [housing], lamps, poles
+
+
+def _lamp_quad(te: TrafficElement, slot: int, lift: float) -> tuple[np.ndarray, np.ndarray]:
+    """Square lamp ``slot`` (0 top .. 2 bottom) on the face of a light head, ``lift`` along the normal."""
+    right, up = _panel_frame(te)
+    side = 0.7 * min(te.width, te.height / 3)
+    c = te.center + up * (te.height / 3) * (1 - slot) + te.normal * lift
+    h = side / 2
+    v = np.stack([c - right * h - up * h, c + right * h - up * h, c + right * h + up * h, c - right * h + up * h])
+    return v, np.array([[0, 1, 2], [0, 2, 3]])
+
+
+ARROWS = {  # attribute -> heading of the arrow in the panel plane, degrees from "up", or u-turn
+    TEAttribute.GO_STRAIGHT: 0.0, TEAttribute.TURN_LEFT: 90.0, TEAttribute.TURN_RIGHT: -90.0,
+    TEAttribute.SLIGHT_LEFT: 45.0, TEAttribute.SLIGHT_RIGHT: -45.0, TEAttribute.U_TURN: 180.0,
+    TEAttribute.NO_LEFT_TURN: 90.0, TEAttribute.NO_RIGHT_TURN: -90.0, TEAttribute.NO_U_TURN: 180.0,
+}
+PROHIBITING = {TEAttribute.NO_LEFT_TURN, TEAttribute.NO_RIGHT_TURN, TEAttribute.NO_U_TURN}
+
+
+def _arrow_2d(angle_deg: float, size: float) -> list[np.ndarray]:
+    """Triangles (k, 3, 2) of an arrow pointing ``angle_deg`` from up, in panel units (right, up)."""
+    s = size
+    shaft = np.array([[-0.07, -0.35], [0.07, -0.35], [0.07, 0.1], [-0.07, 0.1]]) * s
+    head = np.array([[-0.22, 0.1], [0.22, 0.1], [0.0, 0.38]]) * s
+    tris = [shaft[[0, 1, 2]], shaft[[0, 2, 3]], head]
+    a = math.radians(angle_deg)
+    R = np.array([[math.cos(a), -math.sin(a)], [math.sin(a), math.cos(a)]])
+    return [t @ R.T for t in tris]
+
+
+def _sign_parts(te: TrafficElement, ground_z) -> tuple[list, list, list, list]:
+    """(panel face, panel back, arrow/prohibition symbol, pole) meshes of one road sign."""
+    right, up = _panel_frame(te)
+    face = oriented_box(te.center - te.normal * (SIGN_DEPTH / 2), right, (te.width, SIGN_DEPTH, te.height))
+    symbol = []
+    angle = ARROWS.get(te.attribute)
+    if angle is not None:
+        lift = te.normal * MARKING_LIFT
+        for tri in _arrow_2d(angle, min(te.width, te.height)):
+            symbol.append((te.center + lift + tri[:, :1] * right + tri[:, 1:] * up, np.array([[0, 1, 2]])))
+    prohibit = []
+    if te.attribute in PROHIBITING:
+        d = 0.38 * min(te.width, te.height)
+        a = te.center + te.normal * (2 * MARKING_LIFT) - right * d + up * d
+        b = te.center + te.normal * (2 * MARKING_LIFT) + right * d - up * d
+        line = np.stack([a, b])
+        n = np.cross(te.normal, b - a)
+        n /= np.linalg.norm(n)
+        w = 0.06 * min(te.width, te.height)
+        prohibit.append(strip(line + n * w, line - n * w))
+    back = te.center - te.normal * (SIGN_DEPTH + 0.05)
+    pole = _box_between(np.array([back[0], back[1], ground_z(back) - 0.1]), back + up * (te.height / 2 - 0.05),
+                        size=0.08)
+    return [face], symbol, prohibit, [pole]
+
+
+# --------------------------------------------------------------------------- dynamic parts
+
+
+def _box_vertices(actors: np.ndarray) -> np.ndarray:
+    """(K, 8, 3) corners of world boxes ``[x, y, z, l, w, h, yaw]``, trimesh's unit-box order."""
+    unit = np.asarray(trimesh.creation.box(extents=(1, 1, 1)).vertices)  # (8, 3)
+    out = np.empty((len(actors), 8, 3))
+    for k, (x, y, z, ln, w, h, yaw) in enumerate(actors):
+        c, s = math.cos(yaw), math.sin(yaw)
+        local = unit * np.array([ln, w, h])
+        out[k, :, 0] = x + c * local[:, 0] - s * local[:, 1]
+        out[k, :, 1] = y + s * local[:, 0] + c * local[:, 1]
+        out[k, :, 2] = z + local[:, 2]
+    return out
+
+
+def _parked(n: int) -> np.ndarray:
+    return np.array([[0.0, 0.0, PARK_Z, 0.01, 0.01, 0.01, 0.0]] * n).reshape(n, 7)
+
+
+def vehicle_vertices(actors: np.ndarray, ego_xyz: np.ndarray, slots: int) -> dict[str, np.ndarray]:
+    """Vertices of the ``VEHICLE_POOLS`` vehicle meshes: actor ``i`` goes to pool ``i % pools``.
+
+    When there are more actors than ``pools * slots`` the nearest ones to the ego are kept.
+    """
+    actors = np.asarray(actors, dtype=np.float64).reshape(-1, 7)
+    cap = VEHICLE_POOLS * slots
+    if len(actors) > cap:
+        d = np.linalg.norm(actors[:, :2] - np.asarray(ego_xyz)[:2], axis=1)
+        actors = actors[np.sort(np.argsort(d, kind="stable")[:cap])]
+    out = {}
+    for p in range(VEHICLE_POOLS):
+        mine = actors[p::VEHICLE_POOLS]
+        boxes = np.vstack([mine, _parked(slots - len(mine))])
+        out[f"vehicle_{p}"] = _box_vertices(boxes).reshape(-1, 3)
+    return out
+
+
+def lamp_vertices(lights: tuple[TrafficElement, ...], tls_states: dict[str, str]) -> dict[str, np.ndarray]:
+    """Vertices of the three lit-lamp meshes for the frame's TLS states."""
+    out = {}
+    colours = [light_attribute(te, tls_states.get(te.tls_id, "")) for te in lights]
+    for slot, colour in enumerate(LAMP_ORDER):
+        quads = [_lamp_quad(te, slot, LAMP_LIFT if lit == colour else -LAMP_HIDE)[0]
+                 for te, lit in zip(lights, colours)]
+        out[f"lamp_{colour.name.lower()}"] = np.concatenate(quads)
+    return out
+
+
+# --------------------------------------------------------------------------- assembly
+
+
+def build_world(net_path, roadmap: RoadMap, *, vehicle_slots: int = 16) -> World:
+    """All meshes of a network (see the module docstring).
+
+    Args:
+        net_path: the SUMO ``.net.xml`` (junction shapes, sidewalks).
+        roadmap: its ``RoadMap``.
+        vehicle_slots: boxes per vehicle pool (``VEHICLE_POOLS`` pools).
+    """
+    net = read_net(net_path)
+    parts: list[MeshPart] = []
+
+    def add(name, cls, mesh, colour, **kw):
+        v, f = mesh
+        if len(f):
+            parts.append(MeshPart(name, cls, np.asarray(v, float), np.asarray(f, np.int64), colour, **kw))
+
+    road = _road(roadmap, net)
+    add("road", SemanticClass.ROAD, road, COLOURS["road"])
+    add("lane_marking", SemanticClass.LANE_MARKING, _markings(roadmap), COLOURS["marking"])
+    add("stop_line", SemanticClass.STOP_LINE, _stop_lines(roadmap), COLOURS["stop_line"])
+    add("crosswalk", SemanticClass.CROSSWALK, _crosswalks(roadmap), COLOURS["crosswalk"])
+    tops, kerbs = _sidewalks(net)
+    add("sidewalk", SemanticClass.SIDEWALK, tops, COLOURS["sidewalk"])
+    add("kerb", SemanticClass.SIDEWALK, kerbs, COLOURS["kerb"])
+
+    ref = road[0] if len(road[0]) else np.zeros((1, 3))
+    if len(tops[0]):
+        ref = np.vstack([ref, tops[0] - np.array([0, 0, KERB_HEIGHT])])
+    add("ground", SemanticClass.GROUND, _ground(ref), COLOURS["ground"])
+    tree = cKDTree(ref[:, :2])
+
+    def ground_z(p):
+        return float(ref[tree.query(np.asarray(p)[:2])[1], 2])
+
+    polys = [Polygon(np.vstack([lane.left_laneline[:, :2], lane.right_laneline[::-1, :2]])).buffer(0)
+             for lane in roadmap.lanes]
+    road_union = unary_union([p for p in polys if not p.is_empty]) if polys else None
+
+    lights = tuple(te for te in roadmap.traffic_elements if te.category == TECategory.TRAFFIC_LIGHT)
+    signs = [te for te in roadmap.traffic_elements if te.category == TECategory.ROAD_SIGN]
+    housings, dark, poles, faces, symbols, bars = [], [], [], [], [], []
+    for te in lights:
+        h, d, p = _light_parts(te, road_union, ground_z)
+        housings += h
+        dark += d
+        poles += p
+    for te in signs:
+        f, s, b, p = _sign_parts(te, ground_z)
+        faces += f
+        symbols += s
+        bars += b
+        poles += p
+    add("light_housing", SemanticClass.TRAFFIC_LIGHT, _cat(housings), COLOURS["housing"])
+    add("lamp_off", SemanticClass.TRAFFIC_LIGHT, _cat(dark), COLOURS["lamp_off"])
+    add("sign_panel", SemanticClass.TRAFFIC_SIGN, _cat(faces), COLOURS["sign_face"])
+    add("sign_symbol", SemanticClass.TRAFFIC_SIGN, _cat(symbols), COLOURS["arrow"])
+    add("sign_prohibit", SemanticClass.TRAFFIC_SIGN, _cat(bars), COLOURS["prohibit"])
+    add("pole", SemanticClass.POLE, _cat(poles), COLOURS["pole"])
+
+    world = World(parts=parts, lights=lights, vehicle_slots=vehicle_slots, centre=ref.mean(axis=0))
+    unit_faces = np.asarray(trimesh.creation.box(extents=(1, 1, 1)).faces)
+    box_faces = np.concatenate([unit_faces + 8 * k for k in range(vehicle_slots)])
+    empty = EgoFrame(timestamp=0, world_SE3_ego=np.eye(4), tls_states={}, sim_time=0.0)
+    for name, verts in world.frame_vertices(empty).items():
+        if name.startswith("vehicle_"):
+            k = int(name.split("_")[1])
+            parts.append(MeshPart(name, SemanticClass.VEHICLE, verts, box_faces, VEHICLE_COLOURS[k], dynamic=True))
+        else:
+            colour = TEAttribute[name.split("_")[1].upper()]
+            n = len(lights)
+            faces_l = np.concatenate([np.array([[0, 1, 2], [0, 2, 3]]) + 4 * k for k in range(n)])
+            parts.append(MeshPart(name, SemanticClass.TRAFFIC_LIGHT, verts, faces_l, (0.0, 0.0, 0.0),
+                                  emission=LAMP_RADIANCE[colour], dynamic=True))
+    return world
+
+
+__all__ = ["MeshPart", "SemanticClass", "World", "build_world", "lamp_vertices", "semantic_classes",
+           "vehicle_vertices"]
