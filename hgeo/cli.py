@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 
 BENCHMARKS = ('centerline', 'lanesegment', 'vectormap')
@@ -52,8 +53,10 @@ def score(args) -> int:
     print(_table(metrics, f'OpenLane-V2 {args.benchmark}'))
     if args.out:
         try:
-            with open(args.out, 'w') as f:
+            tmp = f'{args.out}.tmp'
+            with open(tmp, 'w') as f:
                 json.dump(metrics, f, indent=2)
+            os.replace(tmp, args.out)  # atomic: a reader never sees half a file
         except OSError as e:
             print(f'hgeo score: cannot write {args.out}: {e}', file=sys.stderr)
             return 2
