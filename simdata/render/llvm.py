@@ -120,7 +120,7 @@ def probe(path: str, timeout_s: float = PROBE_TIMEOUT_S) -> bool:
     env = dict(os.environ, DRJIT_LIBLLVM_PATH=path)
     try:
         res = subprocess.run([sys.executable, "-c", _PROBE], env=env, capture_output=True,
-                             text=True, timeout=timeout_s)
+                             text=True, timeout=timeout_s, check=False)
     except (OSError, subprocess.TimeoutExpired):
         return False
     return res.returncode == 0 and "HGEO_LLVM_OK" in res.stdout

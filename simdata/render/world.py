@@ -183,7 +183,7 @@ def ribbon(points: np.ndarray, width: float, lift: float = 0.0) -> tuple[np.ndar
 
 def _dense(points: np.ndarray, step: float = 1.0) -> np.ndarray:
     length = float(np.linalg.norm(np.diff(points, axis=0), axis=1).sum())
-    return resample_polyline(points, max(2, int(math.ceil(length / step)) + 1))
+    return resample_polyline(points, max(2, math.ceil(length / step) + 1))
 
 
 def dashes(points: np.ndarray, on: float = DASH_ON, off: float = DASH_OFF) -> list[np.ndarray]:
@@ -325,10 +325,7 @@ def _crosswalks(roadmap: RoadMap) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _is_sidewalk(lane) -> bool:
-    try:
-        return lane.allows("pedestrian") and not lane.allows("passenger")
-    except Exception:
-        return False
+    return lane.allows("pedestrian") and not lane.allows("passenger")
 
 
 def _sidewalks(net) -> tuple[tuple[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]:

@@ -23,7 +23,8 @@ def test_select_variant_skips_a_bogus_env_path_and_caches(tmp_path):
     code = ("import os, warnings; warnings.simplefilter('error');"
             "from simdata.render import llvm; v = llvm.select_variant();"
             "print(v, os.environ['DRJIT_LIBLLVM_PATH'])")
-    res = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=300)
+    res = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=300,
+                         check=False)
     assert res.returncode == 0, res.stderr
     variant, path = res.stdout.split()
     assert variant == "llvm_ad_rgb"

@@ -10,11 +10,11 @@ import pytest
 from simdata.frame import project_traffic_element
 from simdata.geometry import inverse_se3, resample_polyline, transform_points
 from simdata.records import EgoFrame, TECategory
-from simdata.rig import Rig
 from simdata.render.io import camera_image_paths, png16_to_depth, write_camera_images
 from simdata.render.overlay import overlay_png
 from simdata.render.renderer import Renderer
 from simdata.render.world import SemanticClass, semantic_classes
+from simdata.rig import Rig
 
 W, H = 320, 180  # the size tests/simdata/render/conftest.py renders at
 
@@ -193,16 +193,16 @@ def test_left_right_front_back(tiny_scene):
     """An object left of the ego is in the left half of CAM_FRONT and in CAM_FRONT_LEFT; behind: CAM_BACK."""
     base = tiny_scene.frames[0]
     left = tiny_scene.renderer.render(with_actors(base, [[12.0, 4.0, 0.9, 4.0, 1.8, 1.8, 0.0]]), rgb=False)
-    rows, cols = _blob(left["CAM_FRONT"].semantic)
+    _, cols = _blob(left["CAM_FRONT"].semantic)
     assert len(cols) and cols.mean() < W / 2
     assert (left["CAM_FRONT_LEFT"].semantic == SemanticClass.VEHICLE).any()
     assert not (left["CAM_FRONT_RIGHT"].semantic == SemanticClass.VEHICLE).any()
     right = tiny_scene.renderer.render(with_actors(base, [[12.0, -4.0, 0.9, 4.0, 1.8, 1.8, 0.0]]), rgb=False)
-    rows, cols = _blob(right["CAM_FRONT"].semantic)
+    _, cols = _blob(right["CAM_FRONT"].semantic)
     assert len(cols) and cols.mean() > W / 2
     assert (right["CAM_FRONT_RIGHT"].semantic == SemanticClass.VEHICLE).any()
     back = tiny_scene.renderer.render(with_actors(base, [[-12.0, 0.0, 0.9, 4.0, 1.8, 1.8, 0.0]]), rgb=False)
-    rows, cols = _blob(back["CAM_BACK"].semantic)
+    _, cols = _blob(back["CAM_BACK"].semantic)
     assert len(cols) and abs(cols.mean() - W / 2) < 3
     assert not any((back[c].semantic == SemanticClass.VEHICLE).any() for c in ("CAM_FRONT", "CAM_FRONT_LEFT",
                                                                               "CAM_FRONT_RIGHT"))
