@@ -3,10 +3,13 @@
 The devkit computes, for every (GT, prediction) pair, the relaxed Chamfer
 distance of the centerlines and evaluates the expensive distance only where it
 is below 3 m, writing 1024 elsewhere. We reproduce that mask exactly, but avoid
-computing the Chamfer distance of obviously distant pairs: the distance between
-the two axis-aligned bounding boxes is a true lower bound of every
-nearest-point distance, hence of the Chamfer mean, so a pair whose relaxed box
-distance is clearly >= 3 m would be masked by the devkit too.
+computing the Chamfer distance of obviously distant pairs, in two lossless
+stages: the distance between the two axis-aligned bounding boxes is a true lower
+bound of every nearest-point distance, hence of the Chamfer mean; and, tighter,
+each point's distance to the other polyline's box bounds that point's
+nearest-point distance, so the means of those bound the Chamfer distance
+(`chamfer_lower_bound`). A pair whose relaxed bound is clearly >= 3 m would be
+masked by the devkit too.
 
 For centerlines the devkit's mask loses nothing (Chamfer <= Fréchet). For lane
 segments it does lose pairs (0.5 * (Fréchet + 2 Chamfer) can be < 3 m while the
@@ -75,6 +78,44 @@ def box_lower_bound(a: np.ndarray, la: np.ndarray, b: np.ndarray, lb: np.ndarray
     return np.sqrt(total, out=total)
 
 
+def _points_to_boxes(pts: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """Distance of every point of K polylines to the bounding box of its pair's other polyline.
+
+    Args:
+        pts: (D, L, K) coordinate-major points; lo, hi: (D, K) the other polylines' box corners.
+
+    Returns:
+        float64 (L, K), each a lower bound of that point's nearest-point distance.
+    """
+    total = np.zeros(pts.shape[1:])
+    for k in range(pts.shape[0]):  # per coordinate, contiguous (L, K) planes
+        gap = np.maximum(lo[k][None, :] - pts[k], pts[k] - hi[k][None, :])
+        np.maximum(gap, 0.0, out=gap)
+        total += gap * gap
+    return np.sqrt(total, out=total)
+
+
+def chamfer_lower_bound(a: np.ndarray, rows: np.ndarray, b: np.ndarray, lb: np.ndarray) -> np.ndarray:
+    """Lower bound of the Chamfer distance of K pairs, at O(L + M) per pair instead of O(L * M).
+
+    Every point's nearest-point distance is at least its distance to the other polyline's
+    bounding box, so the means of those distances bound the two Chamfer means from below.
+
+    Args:
+        a: (D, L, K) coordinate-major first polylines (see `coord_major`); rows: (K,) points of
+            each that count in its mean.
+        b: (D, M, K) second polylines; lb: (K,) their lengths.
+
+    Returns:
+        float64 (K,).
+    """
+    da = _points_to_boxes(a, b.min(axis=1), b.max(axis=1))
+    db = _points_to_boxes(b, a.min(axis=1), a.max(axis=1))
+    da[np.arange(a.shape[1])[:, None] >= rows[None, :]] = 0.0
+    db[np.arange(b.shape[1])[:, None] >= lb[None, :]] = 0.0
+    return (da.sum(axis=0) / rows + db.sum(axis=0) / lb) / 2
+
+
 def _chamfer_rows(a: np.ndarray, la: np.ndarray) -> np.ndarray:
     return la - (closed_ring(a, la) & (la > 1))
 
@@ -106,7 +147,10 @@ def centerline_matrix(gts: list, preds: list, threshold: float = 3.0) -> np.ndar
     a, b = coord_major(a), coord_major(b)
     for s in range(0, len(gi), CHUNK_PAIRS):
         sg, sp = gi[s:s + CHUNK_PAIRS], pj[s:s + CHUNK_PAIRS]
-        d = point_distances(a[:, :, sg], b[:, :, sp])
+        ag, bp = a[:, :, sg], b[:, :, sp]
+        near = chamfer_lower_bound(ag, rows[sg], bp, lb[sp]) * relax[sg] < threshold * (1 + MARGIN) + MARGIN
+        sg, sp, ag, bp = sg[near], sp[near], ag[:, :, near], bp[:, :, near]
+        d = point_distances(ag, bp)
         keep = chamfer_from_distances(d, rows[sg], lb[sp]) * relax[sg] < threshold
         sg, sp = sg[keep], sp[keep]
         out[sg, sp] = frechet_from_distances(d[:, :, keep]) * relax[sg]
