@@ -95,7 +95,8 @@ def _points_to_boxes(pts: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndar
     return np.sqrt(total, out=total)
 
 
-def chamfer_lower_bound(a: np.ndarray, rows: np.ndarray, b: np.ndarray, lb: np.ndarray) -> np.ndarray:
+def chamfer_lower_bound(a: np.ndarray, rows: np.ndarray, b: np.ndarray, lb: np.ndarray,
+                        a_box: tuple | None = None, b_box: tuple | None = None) -> np.ndarray:
     """Lower bound of the Chamfer distance of K pairs, at O(L + M) per pair instead of O(L * M).
 
     Every point's nearest-point distance is at least its distance to the other polyline's
@@ -105,12 +106,15 @@ def chamfer_lower_bound(a: np.ndarray, rows: np.ndarray, b: np.ndarray, lb: np.n
         a: (D, L, K) coordinate-major first polylines (see `coord_major`); rows: (K,) points of
             each that count in its mean.
         b: (D, M, K) second polylines; lb: (K,) their lengths.
+        a_box, b_box: optional precomputed ``(lo, hi)`` box corners, each (D, K).
 
     Returns:
         float64 (K,).
     """
-    da = _points_to_boxes(a, b.min(axis=1), b.max(axis=1))
-    db = _points_to_boxes(b, a.min(axis=1), a.max(axis=1))
+    a_box = a_box or (a.min(axis=1), a.max(axis=1))
+    b_box = b_box or (b.min(axis=1), b.max(axis=1))
+    da = _points_to_boxes(a, *b_box)
+    db = _points_to_boxes(b, *a_box)
     da[np.arange(a.shape[1])[:, None] >= rows[None, :]] = 0.0
     db[np.arange(b.shape[1])[:, None] >= lb[None, :]] = 0.0
     return (da.sum(axis=0) / rows + db.sum(axis=0) / lb) / 2
@@ -145,10 +149,12 @@ def centerline_matrix(gts: list, preds: list, threshold: float = 3.0) -> np.ndar
     rows = _chamfer_rows(a, la)
     gi, pj = _candidates(a, la, b, lb, relax, threshold)
     a, b = coord_major(a), coord_major(b)
+    lo_a, hi_a, lo_b, hi_b = a.min(axis=1), a.max(axis=1), b.min(axis=1), b.max(axis=1)
     for s in range(0, len(gi), CHUNK_PAIRS):
         sg, sp = gi[s:s + CHUNK_PAIRS], pj[s:s + CHUNK_PAIRS]
         ag, bp = a[:, :, sg], b[:, :, sp]
-        near = chamfer_lower_bound(ag, rows[sg], bp, lb[sp]) * relax[sg] < threshold * (1 + MARGIN) + MARGIN
+        lower = chamfer_lower_bound(ag, rows[sg], bp, lb[sp], (lo_a[:, sg], hi_a[:, sg]), (lo_b[:, sp], hi_b[:, sp]))
+        near = lower * relax[sg] < threshold * (1 + MARGIN) + MARGIN
         sg, sp, ag, bp = sg[near], sp[near], ag[:, :, near], bp[:, :, near]
         d = point_distances(ag, bp)
         keep = chamfer_from_distances(d, rows[sg], lb[sp]) * relax[sg] < threshold
