@@ -33,8 +33,8 @@ $(STAMP): pyproject.toml
 	@touch $(STAMP)
 
 demo: $(STAMP)
-	$(VENV)/bin/simdata generate default --out $(DEMO) --segments 4 --workers 2 --seed 0 --split train
-	$(VENV)/bin/simdata generate default --out $(DEMO) --segments 2 --workers 2 --seed 1 --split val
+	$(VENV)/bin/simdata generate default --out $(DEMO) --segments 2 --frames 10 --workers 2 --seed 0 --split train
+	$(VENV)/bin/simdata generate default --out $(DEMO) --segments 1 --frames 10 --seed 1 --split val
 	$(VENV)/bin/simdata validate $(DEMO)
 	$(VENV)/bin/simdata preview $(DEMO) --out $(DEMO)/preview.png
 	@echo ">> wrote $(DEMO)/ (OpenLane-V2 layout) and $(DEMO)/preview.png"

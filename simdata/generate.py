@@ -14,10 +14,10 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+import os
 import platform
 import shutil
 import tempfile
-import warnings
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from importlib import metadata
@@ -77,6 +77,11 @@ class GenerateJob:
     subset: str = writer.DEFAULT_SUBSET
     resume: bool = False
 
+    @property
+    def render_threads(self) -> int:
+        """drjit threads per worker: the machine's cores shared among the workers."""
+        return max(1, (os.cpu_count() or 1) // self.workers)
+
     def __post_init__(self):
         if self.split not in SPLITS:
             raise ValueError(f"--split: expected one of {SPLITS}, got {self.split!r}")
@@ -110,6 +115,7 @@ def _build_segment(job: GenerateJob, index: int) -> tuple[str, list[str], dict]:
     final = split_dir / seg_id
     expected = json.loads(json.dumps(writer.to_jsonable({
         "segment_id": seg_id, "seed": seed, "frames_requested": job.frames, "params": params.to_dict(),
+        "rendered": bool(job.render and cfg.render.enabled), "render": dataclasses.asdict(cfg.render),
         "generator": _versions().get("hgeo-sim", "")})))
     if job.resume:
         done = _finished_segment(final, expected)
@@ -131,11 +137,19 @@ def _build_segment(job: GenerateJob, index: int) -> tuple[str, list[str], dict]:
             raise GenerateError(f"segment {seg_id}: the ego drive produced no frames ({net_path.name})")
         width, height = cfg.rig.image_size
         rig = Rig.nuscenes(width=width, height=height)
+        renderer = None
+        if job.render and cfg.render.enabled:
+            from simdata.render.segment import SegmentRenderer  # mitsuba only when rendering
+
+            renderer = SegmentRenderer(net_path, roadmap, rig, cfg.render, threads=job.render_threads)
+            rig = renderer.rig  # the rig at the rendered size: boxes and K must match the images
         names = []
         for ego in ego_frames:
             ann = annotate(roadmap, ego, rig)
             sensor = rig.sensor_block(
                 lambda cam, ts=ego.timestamp: f"{job.split}/{seg_id}/image/{cam}/{ts}.jpg")
+            if renderer is not None:
+                renderer.write(tmp, ego.timestamp, renderer.render_frame(ego))
             cl_path, ls_path = writer.info_paths(tmp, ego.timestamp)
             for path, block in ((cl_path, ann.centerline), (ls_path, ann.lanesegment)):
                 record = writer.frame_record(segment_id=seg_id, timestamp=ego.timestamp, sensor=sensor,
@@ -182,6 +196,7 @@ def _versions() -> dict[str, str]:
 
 def _write_manifest(job: GenerateJob, cfg, segments: list[dict]) -> None:
     path = job.out / "manifest.json"
+    rendered = bool(job.render and cfg.render.enabled)
     manifest = json.loads(path.read_text()) if path.exists() else {}
     manifest["format"] = "OpenLane-V2 " + writer.JSON_VERSION
     manifest["subset"] = job.subset
@@ -191,9 +206,13 @@ def _write_manifest(job: GenerateJob, cfg, segments: list[dict]) -> None:
         "config": dataclasses.asdict(cfg),
         "seed": job.seed,
         "frames_per_segment": job.frames,
-        "rendered": False,
+        "rendered": rendered,
         "segments": segments,
     }
+    if rendered:
+        from simdata.render.world import semantic_classes
+
+        manifest["semantic_classes"] = semantic_classes()
     writer.atomic_write_json(path, manifest, indent=1)
 
 
@@ -202,9 +221,6 @@ def generate(job: GenerateJob, progress: bool = True) -> dict:
     cfg = scene_config.load_scene(job.scene)  # fail fast on a bad preset, before any work
     if job.frames is None:
         job = dataclasses.replace(job, frames=cfg.frames.count)
-    if job.render and cfg.render.enabled:
-        warnings.warn("rendering is not part of this build yet: writing ground truth and calibration "
-                      "only (pass --no-render to silence this)", stacklevel=2)
     job.out.mkdir(parents=True, exist_ok=True)
     results: dict[int, tuple[str, list[str], dict]] = {}
     bar = tqdm(total=job.segments, desc=f"{job.split} segments", unit="seg", disable=not progress)

@@ -3,7 +3,9 @@
 Checks, per frame: the JSON schema, shapes and finite values; ids unique across lanes and traffic
 elements; topology-matrix shapes against the lists; for every lclc edge, that the end of lane i
 lies within ``CONNECT_TOL`` of the start of lane j; lane ends that touch a lane start in the same
-direction without an edge (a connection the matrix misses); traffic-element boxes inside the image.
+direction without an edge (a connection the matrix misses); traffic-element boxes inside the image
+(its size from CAM_FRONT's K). For splits the manifest marks as rendered: every camera's JPEG,
+semantic and depth PNG exist, and the first frame of each segment has images of the size K implies.
 Per split: that the collected .pkl files hold exactly the frames of the data_dict.
 
 Every problem is one line that names the file.
@@ -159,7 +161,7 @@ def _check_connectivity(rep: Report, where, lines: list[np.ndarray], lclc: np.nd
         rep.add(where, f"{what}[{i}] ends where {what}[{j}] starts, same heading, but topology has no edge")
 
 
-def check_centerline_frame(rep: Report, path: Path, meta: dict, image_size=None) -> None:
+def check_centerline_frame(rep: Report, path: Path, meta: dict) -> None:
     """Check one ``info/{ts}.json`` dict."""
     sizes = _check_sensor_pose(rep, path, meta)
     ann = meta.get("annotation")
@@ -179,7 +181,7 @@ def check_centerline_frame(rep: Report, path: Path, meta: dict, image_size=None)
         if not isinstance(lane.get("is_intersection_or_connector"), bool):
             rep.add(path, f"lane_centerline[{k}]: is_intersection_or_connector must be true or false")
         lines.append(pts)
-    tes = _check_traffic_elements(rep, path, ann, image_size or sizes.get("CAM_FRONT"))
+    tes = _check_traffic_elements(rep, path, ann, sizes.get("CAM_FRONT"))
     _check_ids(rep, path, lanes, tes)
     lclc = _check_matrix(rep, path, ann, "topology_lclc", (len(lanes), len(lanes)))
     _check_matrix(rep, path, ann, "topology_lcte", (len(lanes), len(tes)))
@@ -187,7 +189,7 @@ def check_centerline_frame(rep: Report, path: Path, meta: dict, image_size=None)
         _check_connectivity(rep, path, lines, lclc, "lane_centerline")
 
 
-def check_lanesegment_frame(rep: Report, path: Path, meta: dict, image_size=None) -> None:
+def check_lanesegment_frame(rep: Report, path: Path, meta: dict) -> None:
     """Check one ``info/{ts}-ls.json`` dict."""
     sizes = _check_sensor_pose(rep, path, meta)
     ann = meta.get("annotation")
@@ -213,12 +215,32 @@ def check_lanesegment_frame(rep: Report, path: Path, meta: dict, image_size=None
             rep.add(path, f"area[{k}].points: expected finite (20, 3)")
         if area.get("category") not in {c.value for c in AreaCategory}:
             rep.add(path, f"area[{k}].category: expected 1 or 2, got {area.get('category')!r}")
-    tes = _check_traffic_elements(rep, path, ann, image_size or sizes.get("CAM_FRONT"))
+    tes = _check_traffic_elements(rep, path, ann, sizes.get("CAM_FRONT"))
     _check_ids(rep, path, segs, tes)
     lsls = _check_matrix(rep, path, ann, "topology_lsls", (len(segs), len(segs)))
     _check_matrix(rep, path, ann, "topology_lste", (len(segs), len(tes)))
     if lsls is not None:
         _check_connectivity(rep, path, lines, lsls, "lane_segment")
+
+
+def check_images(rep: Report, root: Path, meta: dict, seg_dir: Path, read_pixels: bool) -> None:
+    """A rendered frame has, per camera, its JPEG (at the size K implies), semantic and depth PNGs."""
+    import cv2
+
+    ts = meta.get("timestamp")
+    for cam, block in meta.get("sensor", {}).items():
+        image = root / block.get("image_path", "")
+        others = (seg_dir / "semantic" / cam / f"{ts}.png", seg_dir / "depth" / cam / f"{ts}.png")
+        for path in (image, *others):
+            if not path.is_file():
+                rep.add(path, "rendered image is missing")
+        if read_pixels and image.is_file():
+            K = np.asarray(block["intrinsic"]["K"], dtype=float)
+            pixels = cv2.imread(str(image), cv2.IMREAD_UNCHANGED)
+            expected = (round(2 * K[1, 2]), round(2 * K[0, 2]))
+            if pixels is None or pixels.shape[:2] != expected:
+                got = None if pixels is None else pixels.shape[:2]
+                rep.add(image, f"image is {got} (h, w), the intrinsics say {expected}")
 
 
 def _load_json(rep: Report, path: Path):
@@ -231,15 +253,12 @@ def _load_json(rep: Report, path: Path):
     return None
 
 
-def _image_size_from_manifest(root: Path):
+def _rendered_splits(root: Path) -> set[str]:
     try:
         manifest = json.loads((root / "manifest.json").read_text())
-        for split in manifest.get("splits", {}).values():
-            w, h = split["config"]["rig"]["image_size"]
-            return float(w), float(h)
-    except (OSError, KeyError, TypeError, ValueError):
-        return None
-    return None
+        return {name for name, run in manifest.get("splits", {}).items() if run.get("rendered")}
+    except (OSError, ValueError, AttributeError):
+        return set()
 
 
 def validate(root: Path) -> Report:
@@ -250,7 +269,7 @@ def validate(root: Path) -> Report:
     if not dicts:
         rep.add(root, "no data_dict_*.json found (is this an OpenLane-V2 folder?)")
         return rep
-    image_size = _image_size_from_manifest(root)
+    rendered = _rendered_splits(root)
     for dd_path in dicts:
         subset = dd_path.stem[len("data_dict_"):]
         data_dict = _load_json(rep, dd_path)
@@ -265,10 +284,12 @@ def validate(root: Path) -> Report:
                     cl_path, ls_path = info_paths(root / split / seg, ts)
                     meta = _load_json(rep, cl_path)
                     if meta is not None:
-                        check_centerline_frame(rep, cl_path, meta, image_size)
+                        check_centerline_frame(rep, cl_path, meta)
+                        if split in rendered:
+                            check_images(rep, root, meta, root / split / seg, read_pixels=name == frames[0])
                     meta = _load_json(rep, ls_path)
                     if meta is not None:
-                        check_lanesegment_frame(rep, ls_path, meta, image_size)
+                        check_lanesegment_frame(rep, ls_path, meta)
                     rep.frames += 1
             for ls in (False, True):
                 pkl = collection_path(root, split, subset, lanesegment=ls)

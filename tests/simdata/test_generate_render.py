@@ -1,0 +1,88 @@
+"""End-to-end generation with rendering (real SUMO + real Mitsuba, tiny images)."""
+
+import json
+
+import cv2
+import numpy as np
+import pytest
+
+from simdata.generate import GenerateJob, generate
+from simdata.validate import validate
+
+RENDERED_TINY = """
+[scene]
+name = "tiny_rendered"
+family = "crossroad"
+[road]
+lanes = 1
+lane_width = 3.5
+speed = 10.0
+junction = "traffic_light"
+crosswalks = true
+length = 100.0
+[traffic]
+vehicles = 4
+[render]
+enabled = true
+spp = 2
+resolution_scale = 0.1
+"""
+
+
+def _run(root, name, workers, segments=2, frames=2):
+    preset = root / "tiny_rendered.toml"
+    preset.write_text(RENDERED_TINY)
+    out = root / name
+    generate(GenerateJob(scene=str(preset), out=out, split="train", frames=frames, segments=segments, seed=2,
+                         workers=workers), progress=False)
+    return out
+
+
+@pytest.fixture(scope="module")
+def root(tmp_path_factory):
+    return tmp_path_factory.mktemp("render")
+
+
+@pytest.fixture(scope="module")
+def rendered(root):
+    return _run(root, "a", workers=1)
+
+
+def test_rendered_layout_and_manifest(rendered):
+    manifest = json.loads((rendered / "manifest.json").read_text())
+    assert manifest["splits"]["train"]["rendered"] is True
+    assert manifest["semantic_classes"]["sky"] == 0 and "road" in manifest["semantic_classes"]
+    meta = json.loads(next((rendered / "train" / "00000" / "info").glob("*[0-9].json")).read_text())
+    for cam, block in meta["sensor"].items():
+        K = np.asarray(block["intrinsic"]["K"])
+        rgb = cv2.imread(str(rendered / block["image_path"]))
+        assert rgb.shape == (90, 160, 3), cam  # 1600x900 at resolution_scale 0.1, and K says the same
+        assert (2 * K[0, 2], 2 * K[1, 2]) == (160, 90)
+        sem = cv2.imread(str(rendered / "train" / "00000" / "semantic" / cam / f"{meta['timestamp']}.png"),
+                         cv2.IMREAD_UNCHANGED)
+        depth = cv2.imread(str(rendered / "train" / "00000" / "depth" / cam / f"{meta['timestamp']}.png"),
+                           cv2.IMREAD_UNCHANGED)
+        assert sem.dtype == np.uint8 and depth.dtype == np.uint16
+        assert set(np.unique(sem)) <= set(manifest["semantic_classes"].values())
+        assert np.array_equal(depth == 0, sem == manifest["semantic_classes"]["sky"])
+
+
+def test_rendered_dataset_validates(rendered):
+    assert validate(rendered).problems == []
+
+
+def test_validate_catches_a_missing_image(rendered, tmp_path):
+    import shutil
+
+    root = tmp_path / "copy"
+    shutil.copytree(rendered, root)
+    victim = next((root / "train" / "00001" / "image" / "CAM_BACK").glob("*.jpg"))
+    victim.unlink()
+    assert any(str(victim) in p and "missing" in p for p in validate(root).problems)
+
+
+def test_rendering_is_deterministic_across_worker_counts(rendered, root):
+    other = _run(root, "b", workers=2)
+    files = sorted(p.relative_to(rendered) for p in rendered.rglob("*") if p.is_file())
+    assert files == sorted(p.relative_to(other) for p in other.rglob("*") if p.is_file())
+    assert [f for f in files if (rendered / f).read_bytes() != (other / f).read_bytes()] == []
