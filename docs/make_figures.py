@@ -15,9 +15,11 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 
+from simdata.config import SCENES_DIR
 from simdata.generate import GenerateJob, generate
 from simdata.preview import draw_frame
 
+RENDER = "\n[render]\nenabled = true\nspp = 16\nresolution_scale = 0.4\n"
 #: (preset, seed, frame index shown)
 PANELS = (("crossroad", 1, 9), ("roundabout", 2, 6), ("highway_merge", 1, 8))
 
@@ -31,8 +33,10 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         for row, (preset, seed, index) in zip(axes, PANELS):
             root = Path(tmp) / preset
-            generate(GenerateJob(scene=preset, out=root, split="val", frames=index + 1, segments=1,
-                                 seed=seed, render=False), progress=False)
+            scene = Path(tmp) / f"{preset}.toml"  # the family preset, rendered at 640x360
+            scene.write_text((SCENES_DIR / f"{preset}.toml").read_text() + RENDER)
+            generate(GenerateJob(scene=str(scene), out=root, split="val", frames=index + 1, segments=1,
+                                 seed=seed), progress=False)
             frames = json.loads((root / "data_dict_subset_B.json").read_text())["val"]["00000"]
             draw_frame(root, row[0], row[1], token=frames[-1][: -len(".json")], title=preset)
     fig.tight_layout()
