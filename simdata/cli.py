@@ -21,7 +21,8 @@ def _cmd_generate(args) -> int:
 
     job = GenerateJob(scene=args.scene, out=Path(args.out), split=args.split,
                       frames=args.frames, segments=args.segments, seed=args.seed, workers=args.workers,
-                      render=not args.no_render, subset=args.subset, resume=args.resume)
+                      render=not args.no_render, subset=args.subset, resume=args.resume,
+                      backend=args.backend, ray_address=args.ray_address)
     with warnings.catch_warnings():
         warnings.simplefilter("always")
         warnings.formatwarning = lambda msg, *a, **k: f"simdata: warning: {msg}\n"
@@ -68,6 +69,11 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--seed", type=int, default=0, help="run seed (default 0)")
     g.add_argument("--split", default="train", choices=("train", "val", "test"))
     g.add_argument("--workers", type=int, default=1, help="worker processes; output is identical for any count")
+    g.add_argument("--backend", default="process", choices=("process", "ray"),
+                   help="process: --workers local processes; ray: one Ray task per segment")
+    g.add_argument("--ray-address", default=None,
+                   help="Ray cluster to join (auto, ray://host:port); default: start a local Ray. "
+                        "--out must then be on a file system every node shares")
     g.add_argument("--subset", default="subset_B", help="subset name in data_dict_<subset>*.json/pkl")
     g.add_argument("--no-render", action="store_true", help="ground truth and calibration only, no images")
     g.add_argument("--resume", action="store_true",

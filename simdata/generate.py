@@ -36,6 +36,7 @@ from simdata.rig import Rig
 from simdata.roadmap import extract_roadmap
 
 SPLITS = ("train", "val", "test")
+BACKENDS = ("process", "ray")
 #: first timestamp of segment 0, microseconds (2020-09-13); segments are 1000 s apart
 BASE_TIMESTAMP_US = 1_600_000_000_000_000
 SEGMENT_SPACING_US = 1_000_000_000
@@ -64,6 +65,8 @@ class GenerateJob:
         subset: subset name in the data_dict / collection file names.
         resume: keep segments already on disk that were made from the same inputs (after an
             interrupt or crash) instead of generating them again.
+        backend: ``process`` (``workers`` local processes) or ``ray`` (one Ray task per segment).
+        ray_address: Ray cluster to join (``auto``, ``ray://host:port``); None starts a local Ray.
     """
 
     scene: str
@@ -76,13 +79,17 @@ class GenerateJob:
     render: bool = True
     subset: str = writer.DEFAULT_SUBSET
     resume: bool = False
+    backend: str = "process"
+    ray_address: str | None = None
 
     @property
     def render_threads(self) -> int:
-        """drjit threads per worker: the machine's cores shared among the workers."""
-        return max(1, (os.cpu_count() or 1) // self.workers)
+        """drjit threads per worker: the machine's cores shared among the workers (1 per Ray task)."""
+        return 1 if self.backend == "ray" else max(1, (os.cpu_count() or 1) // self.workers)
 
     def __post_init__(self):
+        if self.backend not in BACKENDS:
+            raise ValueError(f"--backend: expected one of {BACKENDS}, got {self.backend!r}")
         if self.split not in SPLITS:
             raise ValueError(f"--split: expected one of {SPLITS}, got {self.split!r}")
         for name in ("frames", "segments", "workers"):
@@ -216,25 +223,59 @@ def _write_manifest(job: GenerateJob, cfg, segments: list[dict]) -> None:
     writer.atomic_write_json(path, manifest, indent=1)
 
 
+def _run_processes(job: GenerateJob, bar) -> dict[int, tuple]:
+    """Segments in ``job.workers`` local processes (spawned: one libsumo and one Mitsuba each)."""
+    results = {}
+    with ProcessPoolExecutor(max_workers=job.workers, mp_context=get_context("spawn")) as pool:
+        futures = {pool.submit(_build_segment, job, i): i for i in range(job.segments)}
+        try:
+            for fut in as_completed(futures):
+                results[futures[fut]] = fut.result()
+                bar.update(1)
+        except BaseException:
+            for f in futures:
+                f.cancel()
+            raise
+    return results
+
+
+def _run_ray(job: GenerateJob, bar) -> dict[int, tuple]:
+    """Segments as Ray tasks (one CPU each), locally or on the cluster at ``job.ray_address``.
+
+    Every node writes into ``job.out``, so on a cluster it must be a shared file system.
+    """
+    import ray
+
+    if not ray.is_initialized():
+        ray.init(address=job.ray_address, include_dashboard=False, log_to_driver=False)
+    task = ray.remote(num_cpus=1, max_retries=0)(_build_segment)
+    pending = {task.remote(job, i): i for i in range(job.segments)}
+    results = {}
+    try:
+        while pending:
+            done, _ = ray.wait(list(pending), num_returns=1)
+            index = pending.pop(done[0])
+            try:
+                results[index] = ray.get(done[0])
+            except ray.exceptions.RayTaskError as exc:
+                raise GenerateError(str(exc.cause) if exc.cause is not None else str(exc)) from None
+            bar.update(1)
+    except BaseException:
+        for ref in pending:
+            ray.cancel(ref)
+        raise
+    return results
+
+
 def generate(job: GenerateJob, progress: bool = True) -> dict:
     """Run a whole job; returns the split's data_dict entry ``{segment_id: [frame files]}``."""
     cfg = scene_config.load_scene(job.scene)  # fail fast on a bad preset, before any work
     if job.frames is None:
         job = dataclasses.replace(job, frames=cfg.frames.count)
     job.out.mkdir(parents=True, exist_ok=True)
-    results: dict[int, tuple[str, list[str], dict]] = {}
     bar = tqdm(total=job.segments, desc=f"{job.split} segments", unit="seg", disable=not progress)
     try:
-        with ProcessPoolExecutor(max_workers=job.workers, mp_context=get_context("spawn")) as pool:
-            futures = {pool.submit(_build_segment, job, i): i for i in range(job.segments)}
-            try:
-                for fut in as_completed(futures):
-                    results[futures[fut]] = fut.result()
-                    bar.update(1)
-            except BaseException:
-                for f in futures:
-                    f.cancel()
-                raise
+        results = _run_ray(job, bar) if job.backend == "ray" else _run_processes(job, bar)
     finally:
         bar.close()
     ordered = [results[i] for i in range(job.segments)]

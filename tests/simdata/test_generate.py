@@ -125,3 +125,15 @@ def test_resume_reuses_finished_segments_and_redoes_broken_ones(tmp_path):
                          resume=True), progress=False)
     assert (seg0 / "segment.json").stat().st_mtime_ns == stamp  # reused, not rewritten
     assert _tree_bytes(root) == before  # the broken segment was regenerated, byte for byte
+
+
+def test_ray_backend_writes_the_same_bytes(tmp_path):
+    ray = pytest.importorskip("ray")
+    local = make_dataset(tmp_path / "local", segments=2, frames=2, seed=9)
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    try:
+        generate(GenerateJob(scene="tiny", out=tmp_path / "ray", split="val", frames=2, segments=2, seed=9,
+                             render=False, backend="ray"), progress=False)
+    finally:
+        ray.shutdown()
+    assert _tree_bytes(tmp_path / "ray") == _tree_bytes(local)
