@@ -35,10 +35,10 @@ def main() -> None:
     parser.add_argument("--frames", type=int, default=10)
     args = parser.parse_args()
     frames = args.segments * args.frames
-    rows = [("ground truth, 1 worker", dict(workers=1, render=False)),
-            ("ground truth, 2 workers", dict(workers=2, render=False)),
-            ("rendered, 1 worker", dict(workers=1, render=True)),
-            ("rendered, 2 workers", dict(workers=2, render=True))]
+    rows = [("ground truth, 1 worker", {"workers": 1, "render": False}),
+            ("ground truth, 2 workers", {"workers": 2, "render": False}),
+            ("rendered, 1 worker", {"workers": 1, "render": True}),
+            ("rendered, 2 workers", {"workers": 2, "render": True})]
     base = {}
     print(f"default preset, {args.segments} segments x {args.frames} frames, median of {args.repeats}")
     for name, job in rows:
