@@ -5,11 +5,11 @@ Conventions:
       :func:`simdata.geometry.clip_polyline_to_rect`); a lane that leaves and re-enters
       becomes several lanes ("pieces"), in driving order. Centerlines are resampled to 201
       points (centerline benchmark) and 10 points (lane-segment benchmark).
-    * **Lanelines** of a lane segment are cut at the same *fraction* of arc length as the
+    * **Lanelines** of a lane segment are taken at the same *fraction* of arc length as the
       centerline piece (piece ``[s0, s1]`` on a centerline of length ``L`` keeps
-      ``[s0/L, s1/L]`` of each laneline), then resampled to 10 points. The three lines stay
-      paired point by point; a laneline's cut end may lie slightly outside the range when
-      the lane crosses the boundary obliquely.
+      ``[s0/L, s1/L]`` of each laneline), extended by the lane width at ends the boundary cut,
+      and clipped exactly at the range boundary like the centerline; then resampled to 10
+      points. Every laneline point lies inside the range.
     * **Slivers.** A piece cut by the boundary and shorter than ``MIN_CLIPPED_PIECE_M`` is
       dropped; a lane inside the range is kept whatever its length.
     * **Topology.** A road-map edge ``i -> j`` survives between the piece holding the end of
@@ -182,25 +182,44 @@ def _lane_te_topology(roadmap: RoadMap, pieces: list[_LanePiece], kept: list[Tra
     return topo
 
 
-def _laneline_part(laneline_ego: np.ndarray, piece: Piece, centerline_length: float) -> np.ndarray:
+def _laneline_part(laneline_ego: np.ndarray, piece: Piece, centerline_length: float, width: float,
+                   x_range, y_range) -> np.ndarray:
+    """The part of a laneline alongside a centerline piece, clipped exactly at the range boundary.
+
+    The part is taken at the piece's arc-length fraction; where the piece was cut by the boundary
+    it is first extended by ``width`` (a laneline crossing the boundary obliquely reaches it up to
+    ``width / 2 * tan(angle)`` away from the centerline's cut) and then clipped to the range, so
+    both cut ends lie on the boundary. The longest clipped part is kept; a laneline entirely outside
+    (a centerline running along the boundary) is clamped onto it.
+    """
     total = polyline_length(laneline_ego)
     s0, s1 = piece.s_range
     f0, f1 = (s0 / centerline_length, s1 / centerline_length) if centerline_length > 0 else (0.0, 1.0)
-    return resample_polyline(slice_polyline(laneline_ego, f0 * total, f1 * total), LANE_SEGMENT_POINTS)
+    a = f0 * total - (0.0 if piece.starts_at_start else width)
+    b = f1 * total + (0.0 if piece.ends_at_end else width)
+    part = slice_polyline(laneline_ego, max(a, 0.0), min(b, total))
+    clipped = clip_polyline_to_rect(part, x_range, y_range)
+    if clipped:
+        part = max(clipped, key=lambda c: c.s_range[1] - c.s_range[0]).points
+    else:
+        part = part.copy()
+        part[:, 0] = np.clip(part[:, 0], *x_range)
+        part[:, 1] = np.clip(part[:, 1], *y_range)
+    return resample_polyline(part, LANE_SEGMENT_POINTS)
 
 
-def _lane_segments(roadmap: RoadMap, pieces, centerlines_ego, ids, ego_SE3_world) -> list[dict]:
+def _lane_segments(roadmap: RoadMap, pieces, centerlines_ego, ids, ego_SE3_world, x_range, y_range) -> list[dict]:
     out = []
     for lp, lane_id in zip(pieces, ids, strict=True):
         lane = roadmap.lanes[lp.lane_index]
         length = polyline_length(centerlines_ego[lp.lane_index])
+        left, right = (transform_points(ego_SE3_world, line) for line in (lane.left_laneline, lane.right_laneline))
         out.append({
             "id": lane_id,
             "centerline": resample_polyline(lp.piece.points, LANE_SEGMENT_POINTS),
-            "left_laneline": _laneline_part(transform_points(ego_SE3_world, lane.left_laneline), lp.piece, length),
+            "left_laneline": _laneline_part(left, lp.piece, length, lane.width, x_range, y_range),
             "left_laneline_type": int(lane.left_type),
-            "right_laneline": _laneline_part(transform_points(ego_SE3_world, lane.right_laneline),
-                                             lp.piece, length),
+            "right_laneline": _laneline_part(right, lp.piece, length, lane.width, x_range, y_range),
             "right_laneline_type": int(lane.right_type),
             "is_intersection_or_connector": bool(lane.is_intersection_or_connector),
         })
@@ -270,7 +289,7 @@ def annotate(roadmap: RoadMap, ego: EgoFrame, rig: Rig, *, x_range=(-51.2, 51.2)
     centerlines = [{"id": lane_id, "points": resample_polyline(lp.piece.points, CENTERLINE_POINTS),
                     "is_intersection_or_connector": bool(roadmap.lanes[lp.lane_index].is_intersection_or_connector)}
                    for lp, lane_id in zip(pieces, ids, strict=True)]
-    segments = _lane_segments(roadmap, pieces, centerlines_ego, ids, ego_SE3_world)
+    segments = _lane_segments(roadmap, pieces, centerlines_ego, ids, ego_SE3_world, x_range, y_range)
     areas = _areas(roadmap, ego_SE3_world, x_range, y_range)
     stops = _stop_lines(roadmap, ego_SE3_world, x_range, y_range)
     _check_unique(centerlines, te_entries, areas, stops)

@@ -28,6 +28,10 @@ CAMERAS = ("CAM_FRONT", "CAM_FRONT_RIGHT", "CAM_FRONT_LEFT", "CAM_BACK", "CAM_BA
 CONNECT_TOL = 0.5
 #: metres: an end and a start this close, heading the same way, should be connected
 MISSED_TOL = 0.05
+#: metres: the generator's crop (x, y); every annotated point lies inside it
+BEV_RANGE = ((-51.2, 51.2), (-25.6, 25.6))
+#: metres: slack for the rounding of written coordinates
+RANGE_TOL = 1e-3
 #: radians: "heading the same way" for the missed-connection check
 MISSED_ANGLE = np.deg2rad(30.0)
 
@@ -132,6 +136,14 @@ def _check_traffic_elements(rep: Report, where, ann: dict, image_size) -> list:
     return tes
 
 
+def _check_in_range(rep: Report, where, what: str, pts: np.ndarray) -> None:
+    (x0, x1), (y0, y1) = BEV_RANGE
+    x, y = pts[:, 0], pts[:, 1]
+    out = np.maximum.reduce([x0 - x, x - x1, y0 - y, y - y1])
+    if out.max() > RANGE_TOL:
+        rep.add(where, f"{what}: a point lies {out.max():.3f} m outside the crop [{x0}, {x1}] x [{y0}, {y1}]")
+
+
 def _check_ids(rep: Report, where, lanes: list, tes: list) -> None:
     ids = [x.get("id") for x in lanes] + [x.get("id") for x in tes]
     if any(i is None for i in ids):
@@ -146,7 +158,10 @@ def _check_connectivity(rep: Report, where, lines: list[np.ndarray], lclc: np.nd
         return
     starts = np.stack([p[0] for p in lines])
     ends = np.stack([p[-1] for p in lines])
+    bad = ~np.isfinite(starts).all(axis=1)  # lines already reported as malformed
     for i, j in zip(*np.nonzero(lclc)):
+        if bad[i] or bad[j]:
+            continue
         gap = float(np.linalg.norm(ends[i] - starts[j]))
         if gap > CONNECT_TOL:
             rep.add(where, f"topology edge {what}[{i}] -> [{j}]: end and start are {gap:.2f} m apart "
@@ -155,7 +170,7 @@ def _check_connectivity(rep: Report, where, lines: list[np.ndarray], lclc: np.nd
     d_out = np.stack([p[1] - p[0] for p in lines])[None, :, :2]
     cos = (d_in * d_out).sum(-1) / (np.linalg.norm(d_in, axis=-1) * np.linalg.norm(d_out, axis=-1) + 1e-12)
     near = np.linalg.norm(ends[:, None, :] - starts[None, :, :], axis=-1) < MISSED_TOL
-    missed = near & (cos > np.cos(MISSED_ANGLE)) & (lclc == 0)
+    missed = near & (cos > np.cos(MISSED_ANGLE)) & (lclc == 0) & ~bad[:, None] & ~bad[None, :]
     np.fill_diagonal(missed, False)
     for i, j in zip(*np.nonzero(missed)):
         rep.add(where, f"{what}[{i}] ends where {what}[{j}] starts, same heading, but topology has no edge")
@@ -177,7 +192,9 @@ def check_centerline_frame(rep: Report, path: Path, meta: dict) -> None:
         pts = _points(lane.get("points"), (3,))
         if pts is None or not np.all(np.isfinite(pts)):
             rep.add(path, f"lane_centerline[{k}] (id {lane.get('id')}): points must be finite (n>=2, 3)")
-            pts = np.zeros((2, 3))
+            pts = np.full((2, 3), np.nan)  # reported once; left out of the connectivity checks
+        else:
+            _check_in_range(rep, path, f"lane_centerline[{k}]", pts)
         if not isinstance(lane.get("is_intersection_or_connector"), bool):
             rep.add(path, f"lane_centerline[{k}]: is_intersection_or_connector must be true or false")
         lines.append(pts)
@@ -203,7 +220,9 @@ def check_lanesegment_frame(rep: Report, path: Path, meta: dict) -> None:
             pts = _points(seg.get(key), (3,))
             if pts is None or pts.shape[0] != 10 or not np.all(np.isfinite(pts)):
                 rep.add(path, f"lane_segment[{k}].{key}: expected finite (10, 3)")
-                pts = np.zeros((10, 3))
+                pts = np.full((10, 3), np.nan)
+            else:
+                _check_in_range(rep, path, f"lane_segment[{k}].{key}", pts)
             if key == "centerline":
                 lines.append(pts)
         for key in ("left_laneline_type", "right_laneline_type"):
@@ -213,6 +232,8 @@ def check_lanesegment_frame(rep: Report, path: Path, meta: dict) -> None:
         pts = _points(area.get("points"), (3,))
         if pts is None or pts.shape[0] != 20 or not np.all(np.isfinite(pts)):
             rep.add(path, f"area[{k}].points: expected finite (20, 3)")
+        else:
+            _check_in_range(rep, path, f"area[{k}]", pts)
         if area.get("category") not in {c.value for c in AreaCategory}:
             rep.add(path, f"area[{k}].category: expected 1 or 2, got {area.get('category')!r}")
     tes = _check_traffic_elements(rep, path, ann, sizes.get("CAM_FRONT"))
@@ -241,6 +262,45 @@ def check_images(rep: Report, root: Path, meta: dict, seg_dir: Path, read_pixels
             if pixels is None or pixels.shape[:2] != expected:
                 got = None if pixels is None else pixels.shape[:2]
                 rep.add(image, f"image is {got} (h, w), the intrinsics say {expected}")
+
+
+def _check_images_at(rep: Report, path: Path, meta: dict, root: Path, seg_dir: Path, first: bool) -> None:
+    """`check_images` in the (report, path, meta, ...) form `_guarded` calls."""
+    check_images(rep, root, meta, seg_dir, read_pixels=first)
+
+
+def _guarded(check, rep: Report, path: Path, *args) -> None:
+    """Run one frame check; a file whose structure is not the expected one is a finding, not a crash."""
+    try:
+        check(rep, path, *args)
+    except (AttributeError, TypeError, KeyError, IndexError, ValueError) as exc:
+        rep.add(path, f"malformed frame: {type(exc).__name__}: {exc} (expected the OpenLane-V2 frame layout)")
+
+
+def _load_frame(rep: Report, path: Path) -> dict | None:
+    meta = _load_json(rep, path)
+    if meta is not None and not isinstance(meta, dict):
+        rep.add(path, f"expected a JSON object at the top level, got {type(meta).__name__}")
+        return None
+    return meta
+
+
+def _frames_of(rep: Report, dd_path: Path, data_dict) -> list[tuple[str, str, str, bool]]:
+    """(split, segment, timestamp, first of its segment) of a data_dict, checking its structure."""
+    if not isinstance(data_dict, dict):
+        rep.add(dd_path, "expected {split: {segment_id: [\"<ts>.json\", ...]}}")
+        return []
+    out = []
+    for split, segments in data_dict.items():
+        if not isinstance(segments, dict):
+            rep.add(dd_path, f"{split}: expected {{segment_id: [frame files]}}, got {type(segments).__name__}")
+            continue
+        for seg, frames in segments.items():
+            if not isinstance(frames, list) or not all(isinstance(n, str) and n.endswith(".json") for n in frames):
+                rep.add(dd_path, f"{split}.{seg}: expected a list of \"<timestamp>.json\" names")
+                continue
+            out += [(split, seg, n[: -len(".json")], k == 0) for k, n in enumerate(frames)]
+    return out
 
 
 def _load_json(rep: Report, path: Path):
@@ -272,25 +332,20 @@ def validate(root: Path) -> Report:
     rendered = _rendered_splits(root)
     for dd_path in dicts:
         subset = dd_path.stem[len("data_dict_"):]
-        data_dict = _load_json(rep, dd_path)
-        if not isinstance(data_dict, dict):
-            continue
-        for split, segments in data_dict.items():
-            keys = set()
-            for seg, frames in segments.items():
-                for name in frames:
-                    ts = name[: -len(".json")]
-                    keys.add((split, seg, ts))
-                    cl_path, ls_path = info_paths(root / split / seg, ts)
-                    meta = _load_json(rep, cl_path)
-                    if meta is not None:
-                        check_centerline_frame(rep, cl_path, meta)
-                        if split in rendered:
-                            check_images(rep, root, meta, root / split / seg, read_pixels=name == frames[0])
-                    meta = _load_json(rep, ls_path)
-                    if meta is not None:
-                        check_lanesegment_frame(rep, ls_path, meta)
-                    rep.frames += 1
+        listed = _frames_of(rep, dd_path, _load_json(rep, dd_path))
+        for split, seg, ts, first in listed:
+            cl_path, ls_path = info_paths(root / split / seg, ts)
+            meta = _load_frame(rep, cl_path)
+            if meta is not None:
+                _guarded(check_centerline_frame, rep, cl_path, meta)
+                if split in rendered:
+                    _guarded(_check_images_at, rep, cl_path, meta, root, root / split / seg, first)
+            meta = _load_frame(rep, ls_path)
+            if meta is not None:
+                _guarded(check_lanesegment_frame, rep, ls_path, meta)
+            rep.frames += 1
+        for split in dict.fromkeys(split for split, *_ in listed):
+            keys = {(sp, seg, ts) for sp, seg, ts, _ in listed if sp == split}
             for ls in (False, True):
                 pkl = collection_path(root, split, subset, lanesegment=ls)
                 try:

@@ -281,3 +281,17 @@ def test_boundary_slivers_are_dropped_whole_short_lanes_kept():
     ann = annotate(roadmap, ego, Rig.nuscenes())
     assert len(ann.centerline["lane_centerline"]) == 1
     assert np.asarray(ann.centerline["lane_centerline"][0]["points"])[0, 0] == pytest.approx(10.0)
+
+
+def test_lanelines_are_clipped_exactly_when_a_lane_crosses_the_boundary_obliquely():
+    """A lane crossing x = 51.2 at 45 degrees: both lanelines end on the boundary, none beyond it."""
+    c = np.array([[0.0, -20.0, 0.0], [80.0, 60.0, 0.0]])  # heading 45 degrees, crosses y = 25.6 first
+    n = np.array([-1.0, 1.0, 0.0]) / np.sqrt(2) * 1.75
+    lane = Lane("diag", c, c + n, c - n, 2, 1, False, 3.5, 13.9, "diag")
+    ego = EgoFrame(timestamp=0, world_SE3_ego=se3(np.eye(3), np.zeros(3)), tls_states={}, sim_time=0.0)
+    ann = annotate(RoadMap(lanes=(lane,), lane_edges=()), ego, Rig.nuscenes())
+    (seg,) = ann.lanesegment["lane_segment"]
+    for key in ("centerline", "left_laneline", "right_laneline"):
+        pts = np.asarray(seg[key])
+        assert pts[:, 0].max() <= 51.2 + 1e-9 and pts[:, 1].max() <= 25.6 + 1e-9, key
+        assert pts[-1, 1] == pytest.approx(25.6, abs=1e-6) or pts[-1, 0] == pytest.approx(51.2, abs=1e-6), key

@@ -96,3 +96,36 @@ def test_catches_box_outside_image(tiny_dataset, tmp_path):
 def test_not_a_dataset(tmp_path):
     rep = validate(tmp_path)
     assert not rep.ok and "data_dict" in rep.problems[0]
+
+
+def test_structurally_wrong_files_are_findings_not_crashes(tiny_dataset, tmp_path):
+    root = _copy(tiny_dataset, tmp_path)
+    frames = sorted((root / "val").glob("*/info/[0-9]*[0-9].json"))
+    frames[0].write_text("[]")
+    meta = json.loads(frames[1].read_text())
+    meta["annotation"]["lane_centerline"][0] = "x"
+    frames[1].write_text(json.dumps(meta))
+    meta = json.loads(frames[2].read_text())
+    meta["annotation"]["lane_centerline"][0]["points"] = [[float("nan"), 0, 0], [1, 0, 0]]
+    frames[2].write_text(json.dumps(meta))
+    problems = validate(root).problems
+    text = "\n".join(problems)
+    assert f"{frames[0]}: expected a JSON object" in text
+    assert f"{frames[1]}: malformed frame" in text
+    assert f"{frames[2]}: lane_centerline[0]" in text
+    assert not any(str(frames[2]) in p and "apart" in p for p in problems), "a NaN lane must not cascade"
+
+
+def test_malformed_data_dict(tiny_dataset, tmp_path):
+    root = _copy(tiny_dataset, tmp_path)
+    (root / "data_dict_subset_B.json").write_text(json.dumps({"val": ["00000"]}))
+    assert any("expected {segment_id" in p for p in validate(root).problems)
+
+
+def test_catches_points_outside_the_crop(tiny_dataset, tmp_path):
+    root = _copy(tiny_dataset, tmp_path)
+    path = _first_frame(root).with_name(_first_frame(root).stem + "-ls.json")
+    meta = json.loads(path.read_text())
+    meta["annotation"]["lane_segment"][0]["left_laneline"][-1][0] = 53.0
+    path.write_text(json.dumps(meta))
+    assert any(str(path) in p and "outside the crop" in p for p in validate(root).problems)
