@@ -12,7 +12,7 @@ from pathlib import Path
 
 from simdata.config import GridLayout, RandomLayout, SegmentParams
 from simdata.network.plainxml import num
-from simdata.network.sumo_tools import run_tool
+from simdata.network.sumo_tools import run_tool, strip_generated_header
 
 CROSSWALK_SPEED = 50.0  # m/s: guess sidewalks/crossings at any speed when crosswalks are on
 
@@ -44,7 +44,10 @@ def generate_plain(params: SegmentParams, workdir: Path, stem: str) -> dict[str,
     ``nod``, ``edg``, ``con``, ``tll`` (nodes already lifted onto the ground)."""
     run_tool("netgenerate", [*_family_args(params), *_common(params), "--plain-output-prefix", stem,
                              "-o", f"{stem}.gen.net.xml", "--no-warnings"], workdir)
+    (workdir / f"{stem}.gen.net.xml").unlink()  # netgenerate's own net: the final netconvert rebuilds it
     paths = {k: workdir / f"{stem}.{k}.xml" for k in ("nod", "edg", "con", "tll")}
+    for path in paths.values():
+        strip_generated_header(path)  # dated comment: equal inputs must give equal bytes
     _lift_nodes(paths["nod"], params.road.grade)
     return paths
 

@@ -70,9 +70,11 @@ class TestLayout:
 
 
 class TestDeterminism:
-    def test_same_seed_same_bytes_any_worker_count(self, tmp_path):
-        a = make_dataset(tmp_path / "a", workers=1, segments=2, frames=3, seed=3)
-        b = make_dataset(tmp_path / "b", workers=2, segments=2, frames=3, seed=3)
+    @pytest.mark.parametrize("scene", ["tiny", "grid", "random", "roundabout"])
+    def test_same_seed_same_bytes_any_worker_count(self, tmp_path, scene):
+        """Every file, SUMO intermediates included (netconvert and netgenerate families alike)."""
+        a = make_dataset(tmp_path / "a", scene=scene, workers=1, segments=2, frames=3, seed=3)
+        b = make_dataset(tmp_path / "b", scene=scene, workers=2, segments=2, frames=3, seed=3)
         ta, tb = _tree_bytes(a), _tree_bytes(b)
         assert ta.keys() == tb.keys()
         assert [k for k in ta if ta[k] != tb[k]] == []
