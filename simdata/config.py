@@ -21,6 +21,8 @@ from typing import Any
 import numpy as np
 
 SCENES_DIR = Path(__file__).resolve().parents[1] / "scenes"
+#: seconds: SUMO's simulation step (``simdata.drive.STEP_LENGTH``); frames are sampled on steps
+SIM_STEP_S = 0.1
 
 FAMILIES = (
     "straight", "curve", "t_junction", "crossroad", "grid",
@@ -556,7 +558,12 @@ class FramesConfig:
 
     @classmethod
     def read(cls, t: _Table) -> FramesConfig:
-        return cls(t.get_number("hz", 2.0, 0.1, 20.0), t.get_number("count", 20, 1, 1000, integer=True))
+        hz = t.get_number("hz", 2.0, 0.1, 10.0)
+        steps = 1.0 / (hz * SIM_STEP_S)
+        if abs(steps - round(steps)) > 1e-9:
+            raise t.fail(t.key("hz"), f"a rate whose period is a whole number of {SIM_STEP_S} s simulation "
+                                      "steps (10, 5, 2.5, 2, 1, 0.5, ...)", hz)
+        return cls(hz, t.get_number("count", 20, 1, 1000, integer=True))
 
 
 @dataclass(frozen=True)

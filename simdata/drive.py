@@ -30,11 +30,12 @@ from xml.sax.saxutils import quoteattr
 import numpy as np
 import sumolib
 
+from simdata.config import SIM_STEP_S
 from simdata.geometry import rotation_from_yaw_pitch, se3
 from simdata.records import EgoFrame
 
 EGO_ID = "ego"
-STEP_LENGTH = 0.1
+STEP_LENGTH = SIM_STEP_S
 #: Default timestamp origin, microseconds (2024-01-01T00:00:00Z).
 DEFAULT_BASE_TIMESTAMP_US = 1_704_067_200_000_000
 _MAX_PATH_PAIRS = 400

@@ -107,6 +107,8 @@ def _load(tmp_path: Path, text: str):
     ('[scene]\nfamily = "grid"\n[mixture]\ngrid = 1\n', "mixture", "only allowed with"),
     ('[curve]\nradius = [5, 10]\n', "curve.radius[0]", "in [15.0, 2000.0], got 5"),
     ('[frames]\ncount = 0\n', "frames.count", "in [1, 1000]"),
+    ('[frames]\nhz = 3.0\n', "frames.hz", "whole number of 0.1 s simulation steps"),
+    ('[frames]\nhz = 0.7\n', "frames.hz", "whole number of 0.1 s simulation steps"),
     ('[rig]\nimage_size = [1600]\n', "rig.image_size", "[width, height]"),
     ('[render]\nenabled = "yes"\n', "render.enabled", "true or false"),
     ('road = 3\n', "road", "expected a table"),
