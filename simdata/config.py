@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-SCENES_DIR = Path(__file__).resolve().parents[1] / "scenes"
+SCENES_DIR = Path(__file__).resolve().parent / "scenes"  # shipped in the package; ./scenes links here
 #: seconds: SUMO's simulation step (``simdata.drive.STEP_LENGTH``); frames are sampled on steps
 SIM_STEP_S = 0.1
 
