@@ -3,9 +3,9 @@
 Format (ours; MapTR has no OpenLane-V2 submission format): each frame's
 predictions are `{'vectors': [{'category': 'ped_crossing'|'divider'|'boundary',
 'points': (n, 2|3), 'confidence': float}]}`. GT vectors come from the
-lane-segment GT: dividers are the lane segments' left/right lanelines whose
-type != 0, deduplicated (same points to 1 mm, either direction);
-ped_crossing is area category 1, boundary is area category 2.
+lane-segment GT: dividers are the marked lanelines (type != 0) that separate
+two lanes, one instance per divider (see `divider_lines`); ped_crossing is
+area category 1, boundary is area category 2.
 
 Protocol (MapTR `eval_map`): BEV (x, y) only; GT and predictions resampled to
 100 points by arc length (a prediction that already has 100 points is kept,
@@ -32,6 +32,10 @@ THRESHOLDS = (0.5, 1.0, 1.5)
 NUM_SAMPLES = 100
 BUFFER = 2.0
 FAR = 100.0
+DIVIDER_TOL = 0.3  # m: two lanelines coincide where they are this close
+DIVIDER_SHARED = 0.5  # of the shorter line: shared by two lanes
+DIVIDER_COVERED = 0.9  # of a group member: a duplicate of the lines kept
+DIVIDER_STEP = 0.5  # m between the samples of a laneline
 KEYS = {'ped_crossing': 'AP_ped', 'divider': 'AP_div', 'boundary': 'AP_boun'}
 
 
@@ -53,6 +57,94 @@ def resample(points: np.ndarray, num: int = NUM_SAMPLES) -> np.ndarray:
     return np.stack([np.interp(at, arc, xy[:, 0]), np.interp(at, arc, xy[:, 1])], axis=1)
 
 
+def _dense(line: np.ndarray, step: float = DIVIDER_STEP) -> np.ndarray:
+    """(x, y) samples of a polyline about every `step` metres (at least 2, ends included)."""
+    xy = np.asarray(line, dtype=np.float64)[:, :2]
+    length = float(np.sum(np.sqrt(np.sum(np.diff(xy, axis=0) ** 2, axis=1))))
+    return resample(xy, max(2, int(np.ceil(length / step)) + 1))
+
+
+def _distance_to_polyline(points: np.ndarray, line: np.ndarray) -> np.ndarray:
+    """Distance of each (x, y) point to the polyline `line` (m, 2), m >= 1."""
+    a, b = line[:-1], line[1:]
+    if len(a) == 0:
+        return np.sqrt(np.sum((points - line[0]) ** 2, axis=1))
+    ab = b - a
+    denom = np.maximum(np.sum(ab * ab, axis=1), 1e-12)
+    t = np.clip(np.einsum('nmk,mk->nm', points[:, None] - a[None], ab) / denom, 0.0, 1.0)
+    closest = a[None] + t[..., None] * ab[None]
+    return np.sqrt(np.sum((points[:, None] - closest) ** 2, axis=2)).min(axis=1)
+
+
+def _covered(samples: np.ndarray, line: np.ndarray, tol: float = DIVIDER_TOL) -> float:
+    """Fraction of `samples` within `tol` of polyline `line`."""
+    return float(np.mean(_distance_to_polyline(samples, line) < tol))
+
+
+def divider_lines(frame: dict) -> list:
+    """The divider instances of one normalized lane-segment frame (rule in docs/metrics.md).
+
+    A laneline with type != 0 is a divider when it separates two lanes: at least
+    `DIVIDER_SHARED` of the shorter of it and a laneline of another lane segment (of
+    any type: a junction connector's unmarked line counts as a neighbour) lie within
+    `DIVIDER_TOL` of the other one, in either direction (same-direction neighbours share
+    a right/left line; the two innermost lanes of a two-way road share their left lines,
+    in opposite directions). A laneline shared with no other segment lies on the road
+    edge and is a boundary, not a divider. Shared lanelines are
+    merged: in each group of lines linked by sharing, the longest is kept, and another
+    member only if less than `DIVIDER_COVERED` of it lies within `DIVIDER_TOL` of the
+    lines already kept (a piece that extends the divider elsewhere).
+
+    Args:
+        frame: from `io.lanesegment_gt`.
+
+    Returns:
+        list of (n, 3) laneline arrays, one per divider.
+    """
+    lines, owner, marked = [], [], []
+    for s, seg in enumerate(frame['segments']):
+        for line, kind in zip((seg['left_laneline'], seg['right_laneline']), frame['segment_types'][s]):
+            lines.append(line)
+            owner.append(s)
+            marked.append(kind != 0)
+    n = len(lines)
+    dense = [_dense(x) for x in lines]
+    lo = np.array([d.min(axis=0) for d in dense]).reshape(n, 2) - DIVIDER_TOL
+    hi = np.array([d.max(axis=0) for d in dense]).reshape(n, 2) + DIVIDER_TOL
+    length = np.array([np.sum(np.sqrt(np.sum(np.diff(d, axis=0) ** 2, axis=1))) for d in dense])
+    parent = list(range(n))
+
+    def root(i):
+        while parent[i] != i:
+            parent[i] = parent[parent[i]]
+            i = parent[i]
+        return i
+
+    shared = np.zeros(n, dtype=bool)
+    for i in range(n):
+        for j in range(i + 1, n):
+            if not (marked[i] or marked[j]) or owner[i] == owner[j] \
+                    or np.any(lo[i] > hi[j]) or np.any(lo[j] > hi[i]):
+                continue
+            short, other = (i, j) if length[i] <= length[j] else (j, i)
+            if _covered(dense[short], dense[other]) >= DIVIDER_SHARED:
+                shared[i] = shared[j] = True
+                if marked[i] and marked[j]:
+                    parent[root(i)] = root(j)
+    shared &= np.array(marked, dtype=bool)
+    groups = {}
+    for i in np.flatnonzero(shared):
+        groups.setdefault(root(i), []).append(i)
+    out = []
+    for members in groups.values():
+        kept = []
+        for i in sorted(members, key=lambda k: (-length[k], k)):
+            if not kept or max(_covered(dense[i], dense[k]) for k in kept) < DIVIDER_COVERED:
+                kept.append(i)
+        out += sorted(kept)
+    return [lines[i] for i in sorted(out)]
+
+
 def gt_vectors(frame: dict) -> dict:
     """GT vectors of one normalized lane-segment frame, by category.
 
@@ -62,21 +154,10 @@ def gt_vectors(frame: dict) -> dict:
     Returns:
         {category: list of (n, 3) arrays}.
     """
-    dividers, seen = [], set()
-    for seg, types in zip(frame['segments'], frame['segment_types']):
-        for line, kind in ((seg['left_laneline'], types[0]), (seg['right_laneline'], types[1])):
-            if kind == 0:
-                continue
-            key = tuple(np.round(np.asarray(line, dtype=np.float64), 3).ravel())
-            back = tuple(np.round(np.asarray(line, dtype=np.float64)[::-1], 3).ravel())
-            if key in seen or back in seen:
-                continue
-            seen.add(key)
-            dividers.append(line)
     areas = frame['areas']
     return {
         'ped_crossing': [a for a, c in zip(areas, frame['area_cat']) if c == 1],
-        'divider': dividers,
+        'divider': divider_lines(frame),
         'boundary': [a for a, c in zip(areas, frame['area_cat']) if c == 2],
     }
 

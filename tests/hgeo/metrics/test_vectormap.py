@@ -1,3 +1,5 @@
+import pickle
+
 import numpy as np
 import pytest
 
@@ -65,3 +67,109 @@ def test_resample_by_arc_length():
 def test_bad_category_is_named():
     with pytest.raises(SubmissionError, match=r'vectors\[0\].category'):
         evaluate_vectormap(gt(SEGS, AREAS), sub([('lane', line(0), 0.9)]))
+
+
+# ---------------------------------------------------------------- divider GT
+
+def test_divider_rule_on_a_two_way_road():
+    """Clipped copies merge, road edges are not dividers, the opposite-direction centre line counts once."""
+    segs = [
+        # two same-direction lanes sharing y=1.6, cut 0.16 m apart at the far end
+        (line(0), line(1.6, -51.19, 20.73), line(-1.6, -51.2, 20.41), 2, 1),
+        (line(3.2), line(4.8, -51.2, 20.57), line(1.6, -51.2, 20.57), 1, 2),
+        # the opposite direction: left line = the centre line y=4.8 reversed, right line at 8.0 the edge
+        (line(6.4)[::-1], line(4.8, -51.2, 51.2)[::-1], line(8.0, -51.2, 51.2)[::-1], 1, 1),
+    ]
+    bound = [(2, line(-1.6, -51.2, 51.2)), (2, line(8.0, -51.2, 51.2))]
+    from hgeo.metrics.io import lanesegment_gt
+    from hgeo.metrics.vectormap import divider_lines
+    divs = divider_lines(lanesegment_gt(gt(segs, bound), T))
+    ys = sorted(round(float(np.mean(d[:, 1])), 2) for d in divs)
+    assert ys == [1.6, 4.8]  # not -1.6 nor 8.0 (edges); 4.8 once, its longest copy
+    centre = next(d for d in divs if abs(d[0, 1] - 4.8) < 0.1)
+    assert np.ptp(centre[:, 0]) == pytest.approx(102.4)
+    vectors = [('divider', line(1.6, -51.2, 20.6), 0.9), ('divider', line(4.8, -51.2, 51.2), 0.8)]
+    vectors += [('boundary', p, 0.7) for _, p in bound]
+    out = evaluate_vectormap(gt(segs, bound), sub(vectors))
+    assert out['AP_div'] == pytest.approx(1.0, abs=1e-6) and out['AP_boun'] == pytest.approx(1.0, abs=1e-6)
+
+
+def independent_dividers(ann, step=0.25, tol=0.3, link=0.6, min_extent=2.0):
+    """Dividers by point clustering, independent of `divider_lines`: the parts of marked lanelines
+    that another lane segment's laneline (any type) runs along, split into connected pieces."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+    from scipy.spatial import cKDTree
+
+    pts, owner, marked = [], [], []
+    for s, seg in enumerate(ann['lane_segment']):
+        for side in ('left', 'right'):
+            xy = np.asarray(seg[f'{side}_laneline'], float)[:, :2]
+            arc = np.concatenate([[0], np.cumsum(np.hypot(*np.diff(xy, axis=0).T))])
+            at = np.arange(0, arc[-1] + step / 2, step)
+            pts.append(np.stack([np.interp(at, arc, xy[:, 0]), np.interp(at, arc, xy[:, 1])], 1))
+            owner += [s] * len(at)
+            marked += [seg[f'{side}_laneline_type'] != 0] * len(at)
+    pts, owner, marked = np.concatenate(pts), np.array(owner), np.array(marked)
+    tree = cKDTree(pts)
+    shared = np.array([m and any(owner[j] != owner[i] for j in tree.query_ball_point(pts[i], tol))
+                       for i, m in enumerate(marked)])
+    keep = pts[shared]
+    pairs = cKDTree(keep).query_pairs(link, output_type='ndarray')
+    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(len(keep), len(keep)))
+    _, labels = connected_components(graph, directed=False)
+    out = []
+    for lab in np.unique(labels):
+        p = keep[labels == lab]
+        axis = np.linalg.svd(p - p.mean(0))[2][0]
+        p = p[np.argsort((p - p.mean(0)) @ axis)]
+        if np.hypot(*(p[-1] - p[0])) >= min_extent:
+            out.append(p)
+    return out
+
+
+@pytest.fixture(scope='module')
+def generated(tmp_path_factory):
+    from simdata.generate import GenerateJob, generate
+    root = tmp_path_factory.mktemp('vectormap')
+    out = {}
+    for scene in ('crossroad', 'straight', 'grid'):
+        generate(GenerateJob(scene=scene, out=root / scene, split='val', frames=6, segments=2, seed=3,
+                             render=False), progress=False)
+        with open(root / scene / 'data_dict_subset_B_val_lanesegnet.pkl', 'rb') as f:
+            out[scene] = pickle.load(f)
+    return out
+
+
+# dividers per frame on these scenes (6 frames x 2 segments, seed 3): one per lane separation
+EXPECTED_PER_FRAME = {'crossroad': (2, 8), 'straight': (7, 7), 'grid': (4, 4)}
+
+
+@pytest.mark.parametrize('scene', sorted(EXPECTED_PER_FRAME))
+def test_each_real_divider_once_scores_one(generated, scene):
+    from hgeo.metrics.io import lanesegment_gt
+    from hgeo.metrics.vectormap import divider_lines, resample
+    gt_ls = generated[scene]
+    results, counts = {}, []
+    for token, frame in gt_ls.items():
+        ann = frame['annotation']
+        divs = independent_dividers(ann)
+        ours = divider_lines(lanesegment_gt(gt_ls, token))
+        assert len(divs) == len(ours), token
+        counts.append(len(ours))
+        # no divider lies on a road boundary
+        for d in ours:
+            for a in ann['area']:
+                if a['category'] == 2:
+                    g, b = resample(d), resample(a['points'])
+                    dist = np.sqrt(((g[:, None] - b[None]) ** 2).sum(-1))
+                    assert dist.min(1).mean() > 1.0, token
+        vectors = [{'category': 'divider', 'points': p, 'confidence': 1 - 1e-3 * i} for i, p in enumerate(divs)]
+        vectors += [{'category': 'ped_crossing' if a['category'] == 1 else 'boundary', 'points': a['points'],
+                     'confidence': 0.5} for a in ann['area']]
+        results[token] = {'predictions': {'vectors': vectors}}
+    lo, hi = EXPECTED_PER_FRAME[scene]
+    assert lo <= min(counts) and max(counts) <= hi
+    out = evaluate_vectormap(gt_ls, {'method': 'once', 'results': results})
+    assert out['AP_div'] == pytest.approx(1.0, abs=1e-6), out  # AP_ped is 0 where a scene has no crossing
+    assert out['AP_boun'] == pytest.approx(1.0, abs=1e-6), out
