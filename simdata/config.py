@@ -768,8 +768,9 @@ class SegmentParams:
         road: road values.
         layout: the family's own values (``StraightLayout`` for ``straight``, ...).
         traffic: traffic values.
-        hz: frame rate, Hz.
-        frames: number of frames.
+
+    The frame rate and count are not sampled: they are the preset's ``frames`` table (or the
+    run's ``--frames``).
     """
 
     scene: str
@@ -778,8 +779,6 @@ class SegmentParams:
     road: RoadParams
     layout: Layout
     traffic: TrafficParams
-    hz: float
-    frames: int
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-friendly nested dict (for the manifest)."""
@@ -797,4 +796,4 @@ def sample_segment(cfg: SceneConfig, rng: np.random.Generator) -> SegmentParams:
     t = cfg.traffic
     traffic = TrafficParams(t.vehicles.sample(rng), t.ego_speed_factor.sample(rng), t.tls_cycle.sample(rng))
     seed = int(rng.integers(0, 2**31 - 1))
-    return SegmentParams(cfg.name, family, seed, road, layout, traffic, cfg.frames.hz, cfg.frames.count)
+    return SegmentParams(cfg.name, family, seed, road, layout, traffic)

@@ -207,8 +207,8 @@ def _write_manifest(job: GenerateJob, cfg, segments: list[dict]) -> None:
     manifest = json.loads(path.read_text()) if path.exists() else {}
     manifest["format"] = "OpenLane-V2 " + writer.JSON_VERSION
     manifest["subset"] = job.subset
-    manifest["versions"] = _versions()
     manifest.setdefault("splits", {})[job.split] = {
+        "versions": _versions(),
         "scene": job.scene,
         "config": dataclasses.asdict(cfg),
         "seed": job.seed,
@@ -272,10 +272,16 @@ def generate(job: GenerateJob, progress: bool = True) -> dict:
     cfg = scene_config.load_scene(job.scene)  # fail fast on a bad preset, before any work
     if job.frames is None:
         job = dataclasses.replace(job, frames=cfg.frames.count)
+    created = [p for p in (job.out, job.out / job.split) if not p.exists()]
     job.out.mkdir(parents=True, exist_ok=True)
     bar = tqdm(total=job.segments, desc=f"{job.split} segments", unit="seg", disable=not progress)
     try:
         results = _run_ray(job, bar) if job.backend == "ray" else _run_processes(job, bar)
+    except BaseException:
+        for folder in reversed(created):  # a run that wrote nothing leaves no empty folders behind
+            if folder.is_dir() and not any(folder.iterdir()):
+                folder.rmdir()
+        raise
     finally:
         bar.close()
     ordered = [results[i] for i in range(job.segments)]

@@ -21,9 +21,10 @@ from pathlib import Path
 import numpy as np
 
 from simdata.records import AreaCategory, LanelineType, TEAttribute, TECategory
+from simdata.rig import Rig
 from simdata.writer import collection_path, info_paths
 
-CAMERAS = ("CAM_FRONT", "CAM_FRONT_RIGHT", "CAM_FRONT_LEFT", "CAM_BACK", "CAM_BACK_LEFT", "CAM_BACK_RIGHT")
+CAMERAS = Rig.nuscenes().names  # subset_B's six, CAM_FRONT first
 #: metres: an lclc edge must join the end of lane i to the start of lane j within this distance
 CONNECT_TOL = 0.5
 #: metres: an end and a start this close, heading the same way, should be connected

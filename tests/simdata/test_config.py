@@ -65,7 +65,7 @@ def test_tiny_is_small_and_fixed():
     cfg = load_scene("tiny")
     p = sample_segment(cfg, np.random.default_rng(3))
     assert p.family == "crossroad" and p.road.lanes == 1 and p.road.junction == "traffic_light"
-    assert p.road.crosswalks and p.frames <= 8 and p.hz == 2.0
+    assert p.road.crosswalks and cfg.frames.count <= 8 and cfg.frames.hz == 2.0
     assert cfg.rig.image_size == (1600, 900) and cfg.render.enabled is False
 
 

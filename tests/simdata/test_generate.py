@@ -63,7 +63,7 @@ class TestLayout:
         run = manifest["splits"]["val"]
         assert run["seed"] == 7 and run["scene"] == "tiny"
         assert [s["segment_id"] for s in run["segments"]] == ["00000", "00001"]
-        assert "eclipse-sumo" in manifest["versions"]
+        assert "eclipse-sumo" in run["versions"]
 
     def test_no_temporary_files_left(self, tiny_dataset):
         assert not [p for p in tiny_dataset.rglob(".*")]
@@ -96,6 +96,19 @@ class TestFailures:
             generate(GenerateJob(scene=str(bad), out=tmp_path / "out", split="train", frames=1, segments=1,
                                  seed=0, render=False), progress=False)
         assert not (tmp_path / "out").exists()
+
+    def test_failing_segment_is_named_and_cleaned_up(self, tmp_path):
+        """A failure inside a worker (here: a file where the segment folder must go) is one error that
+        names the segment, and its temporary folder is gone."""
+        from simdata.generate import GenerateError
+
+        blocker = tmp_path / "out" / "train" / "00000"
+        blocker.parent.mkdir(parents=True)
+        blocker.write_text("not a folder")
+        with pytest.raises(GenerateError, match=r"segment 00000 \(crossroad, seed \d+\)"):
+            generate(GenerateJob(scene="tiny", out=tmp_path / "out", split="train", frames=2, segments=1,
+                                 seed=0, render=False), progress=False)
+        assert sorted(p.name for p in blocker.parent.iterdir()) == ["00000"]
 
 
 def test_pose_and_calibration_keep_full_precision(tmp_path):
