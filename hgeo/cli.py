@@ -24,6 +24,9 @@ def add_score(sub) -> None:
     p.add_argument('--benchmark', choices=BENCHMARKS, default='centerline')
     p.add_argument('--point-interval', type=int, default=20,
                    help='centerline subsampling when --gt is a directory (default 20, as val/test)')
+    p.add_argument('--split', default='auto',
+                   help="GT split to score: a name (val, train, test), 'all', or 'auto' (default): "
+                        'the split all submission tokens share, every split when they are mixed')
     p.add_argument('--out', help='write the metrics as JSON here')
     p.set_defaults(func=score)
 
@@ -37,13 +40,15 @@ def score(args) -> int:
         evaluate_vectormap,
     )
 
+    split = None if args.split == 'all' else args.split
     try:
         if args.benchmark == 'centerline':
-            metrics = evaluate_centerline(args.gt, args.pred, point_interval=args.point_interval, progress=True)
+            metrics = evaluate_centerline(args.gt, args.pred, point_interval=args.point_interval, split=split,
+                                          progress=True)
         elif args.benchmark == 'lanesegment':
-            metrics = evaluate_lanesegment(args.gt, args.pred, progress=True)
+            metrics = evaluate_lanesegment(args.gt, args.pred, split=split, progress=True)
         else:
-            metrics = evaluate_vectormap(args.gt, args.pred, progress=True)
+            metrics = evaluate_vectormap(args.gt, args.pred, split=split, progress=True)
     except SubmissionError as e:
         print(f'hgeo score: malformed submission: {e}', file=sys.stderr)
         return 2

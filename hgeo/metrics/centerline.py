@@ -7,7 +7,7 @@ from tqdm import tqdm
 
 from .detection import detection_ap, filtered
 from .distances import iou_distance_matrix
-from .io import centerline_gt, load_ground_truth, load_submission
+from .io import centerline_gt, load_pair
 from .prefilter import centerline_matrix
 from .topology import topology_score
 from .validation import check_submission
@@ -41,13 +41,16 @@ def _ols(values) -> float:
     return float(np.asarray(values).mean())
 
 
-def evaluate_centerline(gt, pred, *, point_interval: int = 20, progress: bool = False) -> dict:
+def evaluate_centerline(gt, pred, *, point_interval: int = 20, split: str | None = 'auto',
+                        progress: bool = False) -> dict:
     """Score a centerline submission exactly like the OpenLane-V2 v2.1 devkit.
 
     Args:
         gt: collected GT `.pkl`, dataset directory, or loaded `{token: frame}` dict.
         pred: submission `.pkl` or dict `{'results': {token: {'predictions': ...}}}`.
         point_interval: centerline subsampling when `gt` is a directory.
+        split: which GT split to score (see `io.load_pair`): 'auto' = the split all submission
+            tokens share (all splits when mixed), None = all, or a name such as 'val'.
         progress: show a tqdm bar while computing distances.
 
     Returns:
@@ -57,9 +60,9 @@ def evaluate_centerline(gt, pred, *, point_interval: int = 20, progress: bool = 
         SubmissionError: malformed submission (names token and field).
         GroundTruthError: unreadable or malformed GT.
     """
-    gt = load_ground_truth(gt, 'centerline', point_interval)
+    gt, submission = load_pair(gt, pred, 'centerline', point_interval, split)
     tokens = list(gt)
-    preds = check_submission(load_submission(pred), tokens, 'centerline')
+    preds = check_submission(submission, tokens, 'centerline')
     gts = [centerline_gt(gt, t) for t in tokens]
     preds = [preds[t] for t in tokens]
 

@@ -79,7 +79,7 @@ def _frame_from_json(path: str, point_interval: int, lanesegment: bool) -> dict:
     return {'annotation': ann}
 
 
-def _load_directory(root: str, benchmark: str, point_interval: int) -> dict:
+def _load_directory(root: str, benchmark: str, point_interval: int, split: str | None) -> dict:
     dicts = sorted(glob.glob(os.path.join(root, 'data_dict_*.json')))
     preferred = [d for d in dicts if os.path.basename(d) == 'data_dict_subset_B.json']
     if preferred:
@@ -93,41 +93,84 @@ def _load_directory(root: str, benchmark: str, point_interval: int) -> dict:
         raise GroundTruthError(f'cannot read {dicts[0]}: {e}') from None
     lanesegment = benchmark != 'centerline'
     out = {}
-    for split, segments in index.items():
+    if split is not None and split not in index:
+        raise GroundTruthError(f'split {split!r} not in {dicts[0]} (it has {sorted(index)})')
+    for name_split, segments in index.items():
+        if split is not None and name_split != split:
+            continue
         for segment_id, timestamps in segments.items():
             for name in timestamps:
                 ts = str(name).split('.')[0]
                 suffix = '-ls.json' if lanesegment else '.json'
-                path = os.path.join(root, split, segment_id, 'info', ts + suffix)
-                out[(split, segment_id, ts)] = _frame_from_json(path, point_interval, lanesegment)
+                path = os.path.join(root, name_split, segment_id, 'info', ts + suffix)
+                out[(name_split, segment_id, ts)] = _frame_from_json(path, point_interval, lanesegment)
     return out
 
 
-def load_ground_truth(source, benchmark: str = 'centerline', point_interval: int = 20) -> dict:
+def _token_split(token):
+    return token[0] if isinstance(token, tuple) and token and isinstance(token[0], str) else None
+
+
+def load_ground_truth(source, benchmark: str = 'centerline', point_interval: int = 20,
+                      split: str | None = None) -> dict:
     """Load GT as `{token: frame}`.
 
     Args:
         source: collected `.pkl` path, dataset directory, or an already loaded dict.
         benchmark: 'centerline' reads `{ts}.json`; 'lanesegment'/'vectormap' read `{ts}-ls.json`.
         point_interval: centerline subsampling for a directory (20 = the val/test collection).
+        split: keep only the frames of this split (token[0], e.g. 'val'); None keeps all.
 
     Returns:
         dict token -> frame with `frame['annotation']`.
 
     Raises:
-        GroundTruthError: unreadable file or directory.
+        GroundTruthError: unreadable file or directory, or no frame of `split`.
     """
     if isinstance(source, dict):
         gt = source
     else:
         path = os.fspath(source)
         if os.path.isdir(path):
-            gt = _load_directory(path, benchmark, point_interval)
+            gt = _load_directory(path, benchmark, point_interval, split)
         else:
             gt = _load_pickle(path, 'GT')
     if not isinstance(gt, dict):
         raise GroundTruthError(f'GT must be a dict of frames, got {type(gt).__name__}')
+    if split is not None:
+        kept = {t: f for t, f in gt.items() if _token_split(t) == split}
+        if not kept:
+            have = sorted({str(_token_split(t)) for t in gt})
+            raise GroundTruthError(f'GT has no frame of split {split!r} (splits: {have})')
+        gt = kept
     return gt
+
+
+def submission_split(submission) -> str | None:
+    """The split every token of a submission shares (token[0]), or None (mixed, empty, or not a dict)."""
+    results = submission.get('results') if isinstance(submission, dict) else None
+    if not isinstance(results, dict) or not results:
+        return None
+    splits = {_token_split(t) for t in results}
+    return splits.pop() if len(splits) == 1 else None
+
+
+def load_pair(gt, pred, benchmark: str, point_interval: int = 20, split: str | None = 'auto'):
+    """Load a submission and the GT it is scored against.
+
+    Args:
+        gt, pred: as `load_ground_truth` / `load_submission` take them.
+        benchmark, point_interval: as `load_ground_truth`.
+        split: 'auto' (default) scores the split that all submission tokens share, or every
+            split when they do not share one; None scores every split; a name scores that split.
+
+    Returns:
+        (gt dict, submission dict).
+    """
+    submission = load_submission(pred)
+    if split == 'auto':
+        split = submission_split(submission)
+    return load_ground_truth(gt, benchmark, point_interval, split), submission
 
 
 def _ann(gt: dict, token, keys: tuple) -> dict:

@@ -12,7 +12,7 @@ from tqdm import tqdm
 from .centerline import traffic_scores
 from .detection import detection_ap, filtered
 from .distances import iou_distance_matrix
-from .io import lanesegment_gt, load_ground_truth, load_submission
+from .io import lanesegment_gt, load_pair
 from .prefilter import chamfer_matrix, lane_segment_matrix
 from .topology import topology_score
 from .validation import check_submission
@@ -28,13 +28,15 @@ def _area_ap(gts, preds, area_d, category: int) -> np.ndarray:
     return detection_ap(frames, AREA_THRESHOLDS)[0]
 
 
-def evaluate_lanesegment(gt, pred, *, progress: bool = False) -> dict:
+def evaluate_lanesegment(gt, pred, *, split: str | None = 'auto', progress: bool = False) -> dict:
     """Score a lane-segment submission like LaneSegNet / the devkit's lane-segment evaluate.
 
     Args:
         gt: lane-segment GT `.pkl`, dataset directory (reads `{ts}-ls.json`), or loaded dict.
         pred: submission with per-frame 'lane_segment', 'area', 'traffic_element',
             'topology_lsls' (n_ls, n_ls), 'topology_lste' (n_ls, n_te).
+        split: which GT split to score (see `io.load_pair`): 'auto' = the split all submission
+            tokens share (all splits when mixed), None = all, or a name such as 'val'.
         progress: show a tqdm bar while computing distances.
 
     Returns:
@@ -45,9 +47,9 @@ def evaluate_lanesegment(gt, pred, *, progress: bool = False) -> dict:
         SubmissionError: malformed submission (names token and field).
         GroundTruthError: unreadable or malformed GT.
     """
-    gt = load_ground_truth(gt, 'lanesegment')
+    gt, submission = load_pair(gt, pred, 'lanesegment', split=split)
     tokens = list(gt)
-    preds = check_submission(load_submission(pred), tokens, 'lanesegment')
+    preds = check_submission(submission, tokens, 'lanesegment')
     gts = [lanesegment_gt(gt, t) for t in tokens]
     preds = [preds[t] for t in tokens]
 

@@ -22,7 +22,7 @@ def _shifted(points: np.ndarray, shift: float) -> np.ndarray:
 
 
 def oracle_submission(gt, benchmark: str = "centerline", *, shift: float = 0.0,
-                      point_interval: int = 20) -> dict:
+                      point_interval: int = 20, split: str | None = None) -> dict:
     """The official submission that reproduces ``gt`` (every confidence 1.0, topology as given).
 
     Args:
@@ -30,13 +30,14 @@ def oracle_submission(gt, benchmark: str = "centerline", *, shift: float = 0.0,
         benchmark: ``"centerline"`` or ``"lanesegment"``.
         shift: metres added to every lane point's y (ego frame); 0 gives the perfect submission.
         point_interval: centerline subsampling when ``gt`` is a directory.
+        split: only the frames of this split (e.g. ``"val"``); None keeps every split.
 
     Returns:
         ``{'method': 'oracle', 'results': {token: {'predictions': {...}}}}``.
     """
     if benchmark not in _LANE_KEYS:
         raise ValueError(f"benchmark: expected 'centerline' or 'lanesegment', got {benchmark!r}")
-    frames = load_ground_truth(gt, benchmark, point_interval)
+    frames = load_ground_truth(gt, benchmark, point_interval, split)
     results = {}
     for token, frame in frames.items():
         ann = frame["annotation"]

@@ -25,7 +25,7 @@ from tqdm import tqdm
 from .ap import ap_area
 from .detection import detection_ap
 from .distances import CHUNK_PAIRS, chamfer_from_distances, coord_major, point_distances
-from .io import lanesegment_gt, load_ground_truth, load_submission
+from .io import lanesegment_gt, load_pair
 from .validation import VECTOR_CATEGORIES, check_submission
 
 THRESHOLDS = (0.5, 1.0, 1.5)
@@ -198,12 +198,14 @@ def _pred_lines(frame: dict, category: str):
     return np.array(lines).reshape(-1, NUM_SAMPLES, 2), conf
 
 
-def evaluate_vectormap(gt, pred, *, progress: bool = False) -> dict:
+def evaluate_vectormap(gt, pred, *, split: str | None = 'auto', progress: bool = False) -> dict:
     """Score vector-map predictions with MapTR's Chamfer AP.
 
     Args:
         gt: lane-segment GT `.pkl`, dataset directory, or loaded dict.
         pred: submission whose frames hold 'vectors' (see module docstring).
+        split: which GT split to score (see `io.load_pair`): 'auto' = the split all submission
+            tokens share (all splits when mixed), None = all, or a name such as 'val'.
         progress: show a tqdm bar.
 
     Returns:
@@ -213,9 +215,9 @@ def evaluate_vectormap(gt, pred, *, progress: bool = False) -> dict:
         SubmissionError: malformed submission (names token and field).
         GroundTruthError: unreadable or malformed GT.
     """
-    gt = load_ground_truth(gt, 'vectormap')
+    gt, submission = load_pair(gt, pred, 'vectormap', split=split)
     tokens = list(gt)
-    preds = check_submission(load_submission(pred), tokens, 'vectormap')
+    preds = check_submission(submission, tokens, 'vectormap')
     frames = {c: [] for c in VECTOR_CATEGORIES}
     for token in tqdm(tokens, desc='distances', disable=not progress, leave=False):
         vectors = gt_vectors(lanesegment_gt(gt, token))

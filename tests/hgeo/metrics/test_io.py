@@ -49,3 +49,20 @@ def test_malformed_gt_frame_is_named(build):
                                              'topology_lclc': [], 'topology_lcte': []}}}
     with pytest.raises(GroundTruthError, match="'val', 's', '1'"):
         evaluate_centerline(gt, {'results': {('val', 's', '1'): build.pred_frame([])}})
+
+
+def test_split_filter_on_a_dict_and_submission_split(build):
+    from hgeo.metrics.io import load_pair, submission_split
+    frame = build.gt_frame([build.straight(0, 20, 0)])
+    gt = {('train', 's', '1'): frame, ('val', 's', '1'): frame, ('val', 's', '2'): frame}
+    assert list(load_ground_truth(gt, split='val')) == [('val', 's', '1'), ('val', 's', '2')]
+    assert load_ground_truth(gt) is gt
+    with pytest.raises(GroundTruthError, match="no frame of split 'test'"):
+        load_ground_truth(gt, split='test')
+    val = build.copy_as_prediction({t: f for t, f in gt.items() if t[0] == 'val'})
+    assert submission_split(val) == 'val'
+    assert submission_split(build.copy_as_prediction(gt)) is None
+    assert submission_split({'results': {'tok': {}}}) is None
+    assert len(load_pair(gt, val, 'centerline')[0]) == 2
+    assert len(load_pair(gt, val, 'centerline', split=None)[0]) == 3
+    assert evaluate_centerline(gt, val)['DET_l'] == 1.0
