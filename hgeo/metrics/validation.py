@@ -6,6 +6,12 @@ path of the offending value, e.g.
 `results/('val', '10000', '315967376899927209')/predictions/lane_centerline[3].points: ...`.
 Validated frames come back normalized (float64 points, numpy topology,
 confidence arrays built with `np.asarray` like the devkit).
+
+Like the devkit's `check_results`, values are not range-checked: a traffic
+element's `attribute` (0..12) and `category` (1, 2) and an area's `category`
+may be any integer. An attribute outside 0..12 falls in no DET_t class (it is
+neither a hit nor a false positive there) but still matches boxes for TOP_lt,
+which ignores attributes; the devkit scores it the same way.
 """
 
 from __future__ import annotations

@@ -66,3 +66,28 @@ def test_regression_scenes_match_the_devkit(harness, tmp_path):
     ours = harness.ours('centerline', gt, sub)
     for key, value in metrics.items():
         assert ours[key] == pytest.approx(value, abs=1e-6), key
+
+
+def test_out_of_range_attribute_and_category_are_accepted_like_the_devkit(harness, tmp_path):
+    """check_results checks neither value: attribute 99 is in no attribute class (no DET_t
+    false positive), but still matches for TOP_lt, which ignores attributes."""
+    f32 = np.float32
+    lane = np.stack([np.linspace(0, 20, 11), np.zeros(11), np.zeros(11)], 1).astype(f32)
+    te = {'id': 't0', 'category': 1, 'attribute': 1, 'points': f32([[0, 0], [50, 40]])}
+    gt = _tokens({'annotation': {
+        'lane_centerline': [{'id': 'l0', 'points': lane, 'is_intersection_or_connector': False}],
+        'traffic_element': [te], 'topology_lclc': np.zeros((1, 1), np.int8),
+        'topology_lcte': np.ones((1, 1), np.int8)}})
+    sub = dict(harness.SUBMISSION_META, results=_tokens({'predictions': {
+        'lane_centerline': [{'id': 'p0', 'points': lane.astype(np.float64), 'confidence': 0.9}],
+        'traffic_element': [dict(te, id='p1', attribute=99, category=7, confidence=0.9)],
+        'topology_lclc': np.zeros((1, 1)), 'topology_lcte': np.full((1, 1), 0.9)}}))
+    gp, pp = tmp_path / 'gt.pkl', tmp_path / 'pred.pkl'
+    gp.write_bytes(pickle.dumps(gt))
+    pp.write_bytes(pickle.dumps(sub))
+    dev = harness.run_devkit(DEVKIT_PYTHON, [('scene', 'centerline', str(gp), str(pp), 'default')], str(tmp_path), 1)
+    metrics = dev['scene']['metrics']
+    assert metrics['DET_t'] == pytest.approx(12 / 13) and metrics['TOP_lt'] == pytest.approx(1.0)
+    ours = harness.ours('centerline', gt, sub)
+    for key, value in metrics.items():
+        assert ours[key] == pytest.approx(value, abs=1e-6), key

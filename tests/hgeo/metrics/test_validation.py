@@ -55,3 +55,14 @@ def test_evaluate_raises_submission_error(build, sub):
     sub['results'][T]['predictions']['lane_centerline'][0]['points'] = 'oops'
     with pytest.raises(SubmissionError, match='lane_centerline\\[0\\].points'):
         evaluate_centerline(gt, sub)
+
+
+def test_out_of_range_attribute_and_category_are_accepted_like_check_results(build):
+    """The devkit's check_results checks neither value (see test_devkit_parity for its numbers)."""
+    lane = build.straight(0, 20, 0)
+    box = [[0, 0], [50, 40]]
+    gt = {('val', 's', '1'): build.gt_frame([lane], [(box, 1)], lcte=[[1]])}
+    sub = {'results': {('val', 's', '1'): build.pred_frame([lane], [0.9], [(box, 99, 0.9)], lcte=[[0.9]])}}
+    sub['results'][('val', 's', '1')]['predictions']['traffic_element'][0]['category'] = 7
+    out = evaluate_centerline(gt, sub)
+    assert out['DET_t'] == pytest.approx(12 / 13) and out['TOP_lt'] == pytest.approx(1.0)
