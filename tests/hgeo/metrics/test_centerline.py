@@ -1,3 +1,4 @@
+import contextlib
 import itertools
 
 import numpy as np
@@ -163,10 +164,87 @@ def test_invariant_to_permuting_predictions(build, seed, rnd):
     assert evaluate_centerline(gt, sub) == pytest.approx(base, abs=1e-9)
 
 
-def test_metrics_fall_with_noise_on_average(build):
-    scores = []
-    for noise in (0.05, 0.6, 1.5, 3.0):
-        runs = [evaluate_centerline(*random_scene(build, s, frames=4, noise=noise, tie_levels=0))['DET_l']
-                for s in range(4)]
-        scores.append(np.mean(runs))
+def tie_preserving_order(conf, rnd):
+    """A random order of range(len(conf)) that keeps the relative order of equal confidences."""
+    groups = {}
+    for i, c in enumerate(conf):
+        groups.setdefault(c, []).append(i)
+    labels = [c for c in conf]
+    rnd.shuffle(labels)
+    nxt = {c: iter(v) for c, v in groups.items()}
+    return [next(nxt[c]) for c in labels]
+
+
+def permute_frame(p, lane_perm, te_perm):
+    p['lane_centerline'] = [p['lane_centerline'][i] for i in lane_perm]
+    p['traffic_element'] = [p['traffic_element'][i] for i in te_perm]
+    p['topology_lclc'] = p['topology_lclc'][np.ix_(lane_perm, lane_perm)]
+    p['topology_lcte'] = p['topology_lcte'][np.ix_(lane_perm, te_perm)]
+
+
+@contextlib.contextmanager
+def stable_argsort():
+    """Every default-kind np.argsort stable: equal confidences keep list order (what the devkit's
+    argsort does on a stable sort; benchmarks/devkit_parity.py applies the same to both evaluators)."""
+    original = np.argsort
+
+    def argsort(a, axis=-1, kind=None, order=None, **kw):
+        return original(a, axis=axis, kind='stable' if kind is None else kind, order=order, **kw)
+
+    np.argsort = argsort
+    try:
+        yield
+    finally:
+        np.argsort = original
+
+
+@settings(max_examples=10, deadline=None)
+@given(st.integers(0, 10_000), st.integers(1, 4), st.randoms(use_true_random=False))
+def test_permuting_tied_predictions_the_devkit_way(build, ref, seed, levels, rnd):
+    """Ties (confidences on 1-4 levels, lanes and traffic elements): a permutation that keeps the
+    relative order of equal confidences leaves every metric unchanged when ties resolve in list
+    order (stable argsort), and under the default argsort we still give exactly what the devkit's
+    argsort gives on the permuted lists (the loop reference makes the devkit's calls)."""
+    gt, sub = random_scene(build, seed, tie_levels=levels)
+    with stable_argsort():
+        base = evaluate_centerline(gt, sub)
+    for frame in sub['results'].values():
+        p = frame['predictions']
+        permute_frame(p, tie_preserving_order([x['confidence'] for x in p['lane_centerline']], rnd),
+                      tie_preserving_order([x['confidence'] for x in p['traffic_element']], rnd))
+    with stable_argsort():
+        assert evaluate_centerline(gt, sub) == pytest.approx(base, abs=1e-9)
+    assert evaluate_centerline(gt, sub) == pytest.approx(ref.centerline(gt, sub), abs=1e-6)
+
+
+def test_tie_preserving_order_keeps_ties_in_order():
+    import random
+    conf = [0.5, 1.0, 0.5, 0.25, 1.0, 0.5]
+    for k in range(20):
+        order = tie_preserving_order(conf, random.Random(k))
+        assert sorted(order) == list(range(6))
+        for c in set(conf):
+            tied = [i for i in order if conf[i] == c]
+            assert tied == sorted(tied)
+
+
+def noisy_det_l(build, seed, noise, draws):
+    """Mean DET_l over `draws` noise draws of one scene family (draw d: seed, d; the same GT and
+    unit noise at every sigma, so sigma alone changes)."""
+    return float(np.mean([evaluate_centerline(*random_scene(build, seed * 100 + d, frames=3, noise=noise,
+                                                            tie_levels=0))['DET_l'] for d in range(draws)]))
+
+
+@settings(max_examples=8, deadline=None)
+@given(st.integers(0, 10_000), st.floats(0.05, 1.0), st.floats(2.0, 4.0))
+def test_metrics_fall_with_noise_on_average(build, seed, sigma1, factor):
+    """Mean DET_l over a few noise draws at sigma1 is >= at sigma2 = factor * sigma1."""
+    lo = noisy_det_l(build, seed, sigma1, 3)
+    hi = noisy_det_l(build, seed, sigma1 * factor, 3)
+    assert lo >= hi, (lo, hi)
+
+
+def test_metrics_fall_with_noise_from_near_perfect_to_useless(build):
+    scores = [np.mean([evaluate_centerline(*random_scene(build, s, frames=4, noise=noise, tie_levels=0))['DET_l']
+                       for s in range(4)]) for noise in (0.05, 0.6, 1.5, 3.0)]
     assert all(a > b for a, b in itertools.pairwise(scores)), scores
