@@ -1,10 +1,16 @@
 """Benchmark of the centerline metrics: 100 frames, 50 GT x 300 predicted lanes each.
 
-Run single-threaded:  .venv/bin/python benchmarks/metrics.py
-Prints the median ms per frame (each frame scored on its own, and the full
-100-frame evaluation / 100), the peak traced memory, and the speed-up over a
-pure-Python reference of the devkit's distance stage (Chamfer mask + DP Fréchet
-per pair), timed on a few frames.
+Run single-threaded:  .venv/bin/python benchmarks/metrics.py [--frames 100] [--devkit-frames 3]
+Prints the median ms per frame (each frame scored on its own, and the whole
+evaluation divided by the number of frames), the peak traced memory, and two
+comparisons:
+- against the real devkit (`openlanev2==2.1.0`, its `evaluate()` alone, one frame
+  at a time, F-score stubbed out) on the first `--devkit-frames` frames of the
+  same scene, when `.venv-devkit/bin/python` exists (`make devkit`; see
+  `--devkit-python`): median ms/frame ours vs devkit;
+- against a strawman: our own pure-Python transcription of the devkit's distance
+  stage (Chamfer mask + DP Fréchet per pair), which is several times slower than
+  the real devkit and is only a fallback where the devkit is not installed.
 """
 
 import os
@@ -13,7 +19,11 @@ for var in ('OMP_NUM_THREADS', 'OPENBLAS_NUM_THREADS', 'MKL_NUM_THREADS'):
     os.environ[var] = '1'
 
 import argparse
+import json
+import pickle
 import statistics
+import subprocess
+import tempfile
 import time
 import tracemalloc
 
@@ -91,10 +101,45 @@ def python_frame(frame, preds):
                 python_frechet(p, g)
 
 
+HERE = os.path.dirname(os.path.abspath(__file__))
+DEVKIT_PYTHON = os.path.join(os.path.dirname(HERE), '.venv-devkit', 'bin', 'python')
+DEVKIT_META = {'method': 'bench', 'e-mail': 'bench@example.com', 'institution / company': 'hgeo',
+               'country / region': 'US', 'authors': ['hgeo']}
+
+
+def devkit_ms_per_frame(python, gt, sub, tokens):
+    """The real devkit's evaluate() on each token alone (benchmarks/_devkit_runner.py): ms per frame."""
+    env = dict(os.environ, OMP_NUM_THREADS='1', OPENBLAS_NUM_THREADS='1', MKL_NUM_THREADS='1')
+    with tempfile.TemporaryDirectory() as tmp:
+        jobs = []
+        for i, t in enumerate(tokens):
+            gp, pp = os.path.join(tmp, f'gt{i}.pkl'), os.path.join(tmp, f'pred{i}.pkl')
+            with open(gp, 'wb') as f:
+                pickle.dump({t: gt[t]}, f)
+            with open(pp, 'wb') as f:
+                pickle.dump(dict(DEVKIT_META, results={t: sub['results'][t]}), f)
+            jobs.append({'id': str(i), 'benchmark': 'centerline', 'gt': gp, 'pred': pp, 'argsort': 'default'})
+        manifest, out = os.path.join(tmp, 'manifest.json'), os.path.join(tmp, 'out.json')
+        with open(manifest, 'w') as f:
+            json.dump(jobs, f)
+        subprocess.run([python, os.path.join(HERE, '_devkit_runner.py'), manifest, out], env=env, check=True,
+                       stdout=subprocess.DEVNULL)
+        with open(out) as f:
+            results = json.load(f)
+    errors = [r['error'] for r in results if 'error' in r]
+    if errors:
+        raise SystemExit(f'devkit failed: {errors[0]}')
+    return [1e3 * r['seconds'] / r['frames'] for r in results]
+
+
 def main():
     parser = argparse.ArgumentParser()
     parser.add_argument('--frames', type=int, default=100)
-    parser.add_argument('--reference-frames', type=int, default=3)
+    parser.add_argument('--reference-frames', type=int, default=3,
+                        help='frames timed with the pure-Python strawman (0: skip)')
+    parser.add_argument('--devkit-frames', type=int, default=3,
+                        help='frames timed with the real devkit when its interpreter exists (0: skip)')
+    parser.add_argument('--devkit-python', default=DEVKIT_PYTHON)
     args = parser.parse_args()
     gt, sub = scene(args.frames)
     tokens = list(gt)
@@ -118,16 +163,29 @@ def main():
         start = time.perf_counter()
         python_frame(gt[t], sub['results'][t])
         ref.append((time.perf_counter() - start) * 1e3)
+    devkit = []
+    if args.devkit_frames > 0 and os.path.exists(args.devkit_python):
+        devkit = devkit_ms_per_frame(args.devkit_python, gt, sub, tokens[: args.devkit_frames])
 
     median = statistics.median(per_frame)
-    print(f'frames: {len(tokens)} x (50 GT, 300 pred) lanes, 1 thread')
+    n = len(tokens)
+    print(f'frames: {n} x (50 GT, 300 pred) lanes, 1 thread')
     print('metrics: ' + ', '.join(f'{k}={v:.4f}' for k, v in metrics.items()))
     print(f'median ms/frame (frame scored alone): {median:.2f}')
-    print(f'ms/frame (100-frame evaluation / 100): {whole:.2f}')
-    print(f'peak traced memory (100-frame evaluation): {peak / 2**20:.1f} MiB')
-    print(f'pure-Python reference distance stage: {statistics.median(ref):.0f} ms/frame '
-          f'(median of {len(ref)} frames)')
-    print(f'speed-up vs reference: {statistics.median(ref) / median:.0f}x')
+    print(f'ms/frame ({n}-frame evaluation / {n}): {whole:.2f}')
+    print(f'peak traced memory ({n}-frame evaluation): {peak / 2**20:.1f} MiB')
+    if devkit:
+        ours_same = statistics.median(per_frame[: len(devkit)])
+        print(f'real devkit (openlanev2 2.1.0) evaluate(), frame alone: {statistics.median(devkit):.0f} ms/frame '
+              f'(median of {len(devkit)} frames; ours on the same frames {ours_same:.2f})')
+        print(f'speed-up vs real devkit (median devkit / median ours): {statistics.median(devkit) / median:.0f}x')
+    else:
+        print(f'real devkit: not timed ({args.devkit_python} missing; build it with `make devkit`)')
+    if ref:
+        print(f'pure-Python strawman distance stage (ours, not the devkit): {statistics.median(ref):.0f} ms/frame '
+              f'(median of {len(ref)} frames)')
+        print(f'speed-up vs pure-Python strawman (overstates the gain over the devkit): '
+              f'{statistics.median(ref) / median:.0f}x')
 
 
 if __name__ == '__main__':
