@@ -193,9 +193,32 @@ def _point_at(p0, p1, t, edge):
     return point
 
 
-def _dedupe(points: np.ndarray) -> np.ndarray:
+def dedupe_polyline(points: np.ndarray, tol: float = 0.0, xy_only: bool = False) -> np.ndarray:
+    """Drop each point that repeats the point before it.
+
+    A point is dropped when its step from its predecessor (in the input) is at most ``tol``
+    metres: with ``tol = 0`` only exact repeats go. ``xy_only`` measures the step in x/y
+    alone, so a point straight above its predecessor goes too (the planar normals of a
+    polyline need non-zero x/y steps). The first point is always kept.
+
+    Args:
+        points: polyline vertices.
+        tol: largest step, metres, that counts as a repeat.
+        xy_only: measure steps in x/y only.
+
+    Returns:
+        the remaining vertices, in order.
+
+    Shape:
+        - points: :math:`(N, 3)`
+        - output: :math:`(M, 3)`, :math:`M \\le N`
+    """
+    points = _check_points("dedupe_polyline: points", points)
+    if len(points) < 2:
+        return points
+    step = np.diff(points[:, :2] if xy_only else points, axis=0)
     keep = np.ones(len(points), dtype=bool)
-    keep[1:] = np.any(np.diff(points, axis=0) != 0.0, axis=1)
+    keep[1:] = np.linalg.norm(step, axis=1) > tol if tol > 0.0 else np.any(step != 0.0, axis=1)
     return points[keep]
 
 
@@ -232,7 +255,7 @@ def clip_polyline_to_rect(points: np.ndarray, x_range, y_range) -> list[Piece]:
 
     inside = (x.min() >= x_range[0]) & (x.max() <= x_range[1]) & (y.min() >= y_range[0]) & (y.max() <= y_range[1])
     if inside:
-        arr = _dedupe(points)
+        arr = dedupe_polyline(points)
         if len(arr) < 2 or s_vertex[-1] < _EPS_LENGTH:
             return []
         return [Piece(arr, True, True, (0.0, float(s_vertex[-1])))]
@@ -243,7 +266,7 @@ def clip_polyline_to_rect(points: np.ndarray, x_range, y_range) -> list[Piece]:
 
     def close():
         if current:
-            arr = _dedupe(np.array(current))
+            arr = dedupe_polyline(np.array(current))
             if len(arr) >= 2 and polyline_length(arr) >= _EPS_LENGTH:
                 pieces.append(Piece(arr, meta["start"], meta["end"], (float(meta["s0"]), float(meta["s1"]))))
         current.clear()
@@ -291,7 +314,7 @@ def resample_polyline(points: np.ndarray, n: int) -> np.ndarray:
     if len(points) < 1 or n < 2:
         raise ValueError(f"resample_polyline: expected points (N>=1, 3) and n >= 2, got "
                          f"{points.shape} and n={n}")
-    points = _dedupe(points)
+    points = dedupe_polyline(points)
     if len(points) == 1:
         return np.repeat(points, n, axis=0)
     s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(points, axis=0), axis=1))])
@@ -370,7 +393,7 @@ def clip_polygon_to_rect(ring: np.ndarray, x_range, y_range) -> list[np.ndarray]
     if len(ring) == 0:
         return []
     closed = ring if np.array_equal(ring[0], ring[-1]) else np.vstack([ring, ring[:1]])
-    if len(_dedupe(closed)) < 4:
+    if len(dedupe_polyline(closed)) < 4:
         raise ValueError(f"clip_polygon_to_rect: need at least 3 distinct vertices, got {ring.shape}")
     poly = Polygon(closed[:, :2])
     if not poly.is_valid:

@@ -19,7 +19,15 @@ import sumolib
 
 from simdata.records import RoadMap
 from simdata.roadmap.areas import boundary_areas, crossing_areas
-from simdata.roadmap.lanes import build_lane, centerline_world, is_degenerate, joint_normals, vehicle_lanes
+from simdata.roadmap.junctions import connector_nodes
+from simdata.roadmap.lanes import (
+    build_lane,
+    centerline_world,
+    is_connector,
+    is_degenerate,
+    joint_normals,
+    vehicle_lanes,
+)
 from simdata.roadmap.stop_lines import build_stop_lines
 from simdata.roadmap.topology import bypass_lanes, lane_edge_pairs, successor_graph
 from simdata.roadmap.traffic_elements import build_lights, build_signs, light_attribute
@@ -28,8 +36,9 @@ __all__ = ["extract_roadmap", "light_attribute", "read_net"]
 
 
 def read_net(net_path: Path):
-    """Parse a ``.net.xml`` with internal lanes and pedestrian connections."""
-    return sumolib.net.readNet(str(net_path), withInternal=True, withPedestrianConnections=True)
+    """Parse a ``.net.xml`` with internal lanes, pedestrian connections and TLS programmes."""
+    return sumolib.net.readNet(str(net_path), withInternal=True, withPedestrianConnections=True,
+                               withPrograms=True)
 
 
 def extract_roadmap(net_path: Path) -> RoadMap:
@@ -40,7 +49,9 @@ def extract_roadmap(net_path: Path) -> RoadMap:
     graph = bypass_lanes(successor_graph(sumo_lanes), dropped)
     centerlines = {lane_id: centerline_world(sumo_lanes[lane_id]) for lane_id in graph}
     starts, ends = joint_normals(centerlines, graph)
-    lanes = {lane_id: build_lane(sumo_lanes[lane_id], starts.get(lane_id), ends.get(lane_id))
+    junctions = connector_nodes(net)
+    lanes = {lane_id: build_lane(sumo_lanes[lane_id], is_connector(sumo_lanes[lane_id], junctions),
+                                 starts.get(lane_id), ends.get(lane_id))
              for lane_id in sorted(graph)}
     lane_list = [lanes[lane_id] for lane_id in sorted(lanes)]
     lane_index = {lane.id: i for i, lane in enumerate(lane_list)}

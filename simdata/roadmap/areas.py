@@ -7,6 +7,11 @@ boundaries, except holes lying inside a junction shape (gaps between turning lan
 curbs) and sliver holes. Rings are oriented (exterior counter-clockwise, holes clockwise,
 so the drivable side is always on the left), simplified, and cut into pieces of at most
 ``BOUNDARY_PIECE_LENGTH`` metres. z comes from the nearest lane centerline point.
+
+Short pieces: a ring is cut into ``ceil(length / BOUNDARY_PIECE_LENGTH)`` pieces of equal
+arc length, so a cut ring never leaves a sliver (every piece of a cut ring is longer than
+half of ``BOUNDARY_PIECE_LENGTH``); a ring shorter than ``MIN_BOUNDARY_LENGTH`` (1 m) is
+not a curb but a seam of the lane union, and is dropped whole.
 """
 
 from __future__ import annotations
@@ -20,6 +25,7 @@ from shapely.geometry.polygon import orient
 from simdata.records import Area, AreaCategory, Lane
 
 BOUNDARY_PIECE_LENGTH = 50.0  # metres
+MIN_BOUNDARY_LENGTH = 1.0  # metres; shorter boundary rings are dropped
 _CLOSING = 0.05  # metres, buffer out/in to fuse lane seams
 _MIN_HOLE_AREA = 1.0  # m^2, smaller holes are seams
 _SIMPLIFY = 0.02  # metres
@@ -105,6 +111,16 @@ def split_polyline(points: np.ndarray, max_length: float) -> list[np.ndarray]:
     return pieces
 
 
+def boundary_pieces(rings: list[np.ndarray]) -> list[np.ndarray]:
+    """Cut rings into boundary pieces (module rule): equal pieces <= ``BOUNDARY_PIECE_LENGTH``,
+    rings shorter than ``MIN_BOUNDARY_LENGTH`` dropped."""
+    pieces = []
+    for ring in rings:
+        if len(ring) >= 2 and LineString(ring).length >= MIN_BOUNDARY_LENGTH:
+            pieces.extend(split_polyline(ring, BOUNDARY_PIECE_LENGTH))
+    return pieces
+
+
 def boundary_areas(net, lanes: list[Lane]) -> list[Area]:
     """Road boundaries (open polylines) of the drivable surface, ids ``boundary_<k>``."""
     if not lanes:
@@ -112,10 +128,9 @@ def boundary_areas(net, lanes: list[Lane]) -> list[Area]:
     centerline_points = np.vstack([lane.centerline for lane in lanes])
     z_tree = cKDTree(centerline_points[:, :2])
     areas = []
-    for ring in boundary_rings(drivable_surface(lanes), junction_polygons(net)):
-        for piece in split_polyline(ring, BOUNDARY_PIECE_LENGTH):
-            _, nearest = z_tree.query(piece)
-            points_world = np.column_stack([piece, centerline_points[nearest, 2]])
-            areas.append(Area(id=f"boundary_{len(areas):04d}", category=AreaCategory.ROAD_BOUNDARY,
-                              points=points_world))
+    for piece in boundary_pieces(boundary_rings(drivable_surface(lanes), junction_polygons(net))):
+        _, nearest = z_tree.query(piece)
+        points_world = np.column_stack([piece, centerline_points[nearest, 2]])
+        areas.append(Area(id=f"boundary_{len(areas):04d}", category=AreaCategory.ROAD_BOUNDARY,
+                          points=points_world))
     return areas

@@ -41,6 +41,12 @@ def is_intersection(node) -> bool:
             and len(normal_vehicle_edges(node.getOutgoing())) >= 2)
 
 
+def connector_nodes(net) -> set[str]:
+    """Ids of the junctions whose internal lanes are connectors: intersections and roundabout nodes."""
+    ring_nodes = {node_id for ring in net.getRoundabouts() for node_id in ring.getNodes()}
+    return {node.getID() for node in net.getNodes() if is_intersection(node) or node.getID() in ring_nodes}
+
+
 def is_signalised(sumo_lane) -> bool:
     """True if any vehicle connection of the lane is controlled by a traffic light."""
     return any(c.getTLSID() and c.getTLLinkIndex() >= 0 for c in vehicle_connections(sumo_lane))

@@ -1,31 +1,36 @@
 """Vehicle lanes of a SUMO network as world-frame ``Lane`` records (centerline + lanelines).
 
+Connectors (``is_intersection_or_connector``): a SUMO internal lane is a connector when
+its junction is a real intersection (``junctions.is_intersection``: >= 3 legs, >= 2 edges
+in and out) or a node of a roundabout (the ring's internal lanes are where entering,
+circulating and leaving traffic meet, so they are connectors like an intersection's), or
+when it is a turnaround (SUMO direction ``t`` / ``T``). The internal lanes of every other
+node -- lane drops and lane additions, merges, forks, splits, bends -- are ordinary road:
+``is_intersection_or_connector = False`` and painted like the edges around them.
+
 Laneline rules (OpenLane-V2 types):
 
-* junction-internal lanes: NONE on both sides (no paint inside junctions);
-* borders of connected lanes meet exactly at the connection (``joint_normals``);
-* normal lanes: DASH towards an adjacent vehicle lane of the same edge (same direction),
-  SOLID otherwise -- the road edge on the right, and on the left either the opposite
-  direction (two-way road) or the road edge (one-way road). Both cases are SOLID, so the
-  rule needs no look-up of the opposite edge.
+* connectors: NONE on both sides (no paint inside junctions);
+* every other lane, normal or internal: DASH towards an adjacent vehicle lane of the same
+  edge (same direction), SOLID otherwise -- the road edge on the right, and on the left
+  either the opposite direction (two-way road) or the road edge (one-way road). Both
+  cases are SOLID, so the rule needs no look-up of the opposite edge. SUMO gives the
+  parallel internal lanes of one (incoming edge, outgoing edge) pair one internal edge, so
+  the rule carries a road's paint through a lane drop or a bend unchanged;
+* borders of connected lanes meet exactly at the connection (``joint_normals``).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from simdata.geometry import dedupe_polyline, polyline_length
 from simdata.records import Lane, LanelineType
-from simdata.roadmap.polyline import (
-    clean_polyline,
-    end_normal,
-    mitre_normals,
-    offset_polyline,
-    polyline_length,
-    start_normal,
-)
+from simdata.roadmap.polyline import end_normal, mitre_normals, offset_polyline, start_normal
 
 PEDESTRIAN_FUNCTIONS = frozenset({"crossing", "walkingarea"})
 MIN_LANE_LENGTH = 0.1  # metres; shorter lanes are dropped and bypassed in the topology
+TURNAROUND_DIRECTIONS = frozenset("tT")
 
 
 def is_vehicle_lane(sumo_lane) -> bool:
@@ -44,8 +49,9 @@ def vehicle_lanes(net) -> dict[str, object]:
 
 
 def centerline_world(sumo_lane) -> np.ndarray:
-    """(N, 3) centerline in driving direction, without junction centre points."""
-    return clean_polyline(sumo_lane.getShape3D())
+    """(N, 3) centerline in driving direction, without repeated points (x/y steps > 1 micron)."""
+    return dedupe_polyline(np.asarray(sumo_lane.getShape3D(), dtype=np.float64).reshape(-1, 3),
+                           tol=1e-6, xy_only=True)
 
 
 def is_degenerate(sumo_lane) -> bool:
@@ -61,9 +67,28 @@ def _neighbour_is_vehicle_lane(sumo_lane, step: int) -> bool:
     return 0 <= k < len(lanes) and is_vehicle_lane(lanes[k])
 
 
-def laneline_types(sumo_lane) -> tuple[LanelineType, LanelineType]:
+def is_turnaround(sumo_lane) -> bool:
+    """True for the via lane of a turnaround connection (SUMO direction ``t`` / ``T``)."""
+    lane_id = sumo_lane.getID()
+    return any(conn.getViaLaneID() == lane_id and conn.getDirection() in TURNAROUND_DIRECTIONS
+               for from_lane in sumo_lane.getIncoming() for conn in from_lane.getOutgoing())
+
+
+def is_connector(sumo_lane, connector_nodes: set[str]) -> bool:
+    """Whether a lane is an intersection connector (module rule).
+
+    ``connector_nodes`` are the ids of the junctions whose internal lanes all are
+    connectors (``junctions.connector_nodes``).
+    """
+    edge = sumo_lane.getEdge()
+    if edge.getFunction() != "internal":
+        return False
+    return edge.getFromNode().getID() in connector_nodes or is_turnaround(sumo_lane)
+
+
+def laneline_types(sumo_lane, connector: bool) -> tuple[LanelineType, LanelineType]:
     """(left, right) laneline types following the module rules."""
-    if sumo_lane.getEdge().getFunction() == "internal":
+    if connector:
         return LanelineType.NONE, LanelineType.NONE
     left = LanelineType.DASH if _neighbour_is_vehicle_lane(sumo_lane, +1) else LanelineType.SOLID
     right = LanelineType.DASH if _neighbour_is_vehicle_lane(sumo_lane, -1) else LanelineType.SOLID
@@ -97,15 +122,16 @@ def joint_normals(centerlines: dict[str, np.ndarray], graph: dict[str, set[str]]
     return starts, ends
 
 
-def build_lane(sumo_lane, first_normal: np.ndarray | None = None, last_normal: np.ndarray | None = None) -> Lane:
+def build_lane(sumo_lane, connector: bool, first_normal: np.ndarray | None = None,
+               last_normal: np.ndarray | None = None) -> Lane:
     """One ``Lane`` record: centerline, borders offset by +-width/2 (left = +), types, metadata.
 
-    ``first_normal`` / ``last_normal`` override the border offset direction at the ends
-    (see ``joint_normals``).
+    ``connector`` is ``is_connector(sumo_lane, ...)``. ``first_normal`` / ``last_normal``
+    override the border offset direction at the ends (see ``joint_normals``).
     """
     points_world = centerline_world(sumo_lane)
     half_width = 0.5 * sumo_lane.getWidth()
-    left_type, right_type = laneline_types(sumo_lane)
+    left_type, right_type = laneline_types(sumo_lane, connector)
     edge = sumo_lane.getEdge()
     return Lane(
         id=sumo_lane.getID(),
@@ -114,7 +140,7 @@ def build_lane(sumo_lane, first_normal: np.ndarray | None = None, last_normal: n
         right_laneline=offset_polyline(points_world, -half_width, first_normal, last_normal),
         left_type=left_type,
         right_type=right_type,
-        is_intersection_or_connector=edge.getFunction() == "internal",
+        is_intersection_or_connector=connector,
         width=float(sumo_lane.getWidth()),
         speed=float(sumo_lane.getSpeed()),
         edge_id=edge.getID(),

@@ -1,31 +1,22 @@
-"""Polyline geometry in the world frame (x east, y north, z up).
+"""Polyline geometry in the world frame (x east, y north, z up): border offsets and tangents.
 
-Every function takes and returns ``(N, 3)`` float arrays; x/y are treated in the
-plane and z is carried along unchanged.
+Generic polyline helpers (length, de-duplication, clipping, resampling) are in
+:mod:`simdata.geometry`. Every function takes and returns ``(N, 3)`` float arrays; x/y
+are treated in the plane and z is carried along unchanged.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from simdata.geometry import polyline_length
+
+__all__ = [  # polyline_length lives in simdata.geometry; re-exported for callers of this module
+    "end_direction", "end_normal", "mitre_normals", "offset_polyline", "point_before_end",
+    "polyline_length", "start_direction", "start_normal",
+]
+
 _MAX_MITER = 3.0  # cap on 1/cos(half turn angle) so sharp kinks do not spike
-
-
-def clean_polyline(points_world) -> np.ndarray:
-    """Drop consecutive points that coincide in x/y (SUMO shapes sometimes repeat a point)."""
-    pts = np.asarray(points_world, dtype=np.float64).reshape(-1, 3)
-    if len(pts) < 2:
-        return pts
-    step = np.linalg.norm(np.diff(pts[:, :2], axis=0), axis=1)
-    keep = np.concatenate([[True], step > 1e-6])
-    return pts[keep]
-
-
-def polyline_length(points_world: np.ndarray) -> float:
-    """3-D arc length of a polyline."""
-    if len(points_world) < 2:
-        return 0.0
-    return float(np.linalg.norm(np.diff(points_world, axis=0), axis=1).sum())
 
 
 def _segment_left_normals(points_world: np.ndarray) -> np.ndarray:

@@ -1,12 +1,26 @@
 """Traffic-light heads and turn-arrow road signs as world-frame panels, with lcte links.
 
+Heads: per (traffic light, incoming edge), the approach's TLS link indices are grouped by
+their *signal signature* -- the colour each shows in every phase of every programme of
+the TLS (programmes by id, phases in order; ``G``/``g`` green, ``y``/``Y`` yellow,
+``r``/``R``/``s``/``u`` red, anything else unknown). One head per group: the links of a
+head show the same colour in every phase, so ``light_attribute`` is exact. The ordinary
+approach has one group (one head); a protected left, or any movement with a phase of its
+own, gets a head of its own. A head's ``link_indices`` are its group's; its lcte lanes are
+the incoming lanes whose connections use those indices plus those connections' via lanes.
+Ids: ``tl_<tls>_<edge>`` for the main group (most links; ties: lowest link index), then
+``tl_<tls>_<edge>_<k>``, k = 1, 2, ... in order of their lowest link index.
+
 Placement (a front camera at 1.5 m, x forward, must see them while approaching and
 while waiting at the stop line):
 
-* Light: one head per (traffic light, incoming edge). It hangs on a mast arm over the
-  middle of the approach's lanes at the *far side* of the junction (where the approach's
-  straight-ahead ray leaves the junction shape, +1 m, clamped to 10..40 m past the stop
-  line), centre 5 m above the road, 0.4 x 1.1 m, facing the approaching traffic.
+* Light: the main head hangs on a mast arm over the middle of the approach's lanes at the
+  *far side* of the junction (where the approach's straight-ahead ray leaves the junction
+  shape, +1 m, clamped to 10..40 m past the stop line), centre 5 m above the road,
+  0.4 x 1.1 m, facing the approaching traffic. Every further head of the approach hangs
+  beside it, ``LIGHT_PITCH`` apart, on the side of its lanes: to the left when its lanes
+  lie (on average) at least as far left as the main head's (a left-arrow head), else to
+  the right; further heads on the same side go further out.
 * Sign: at the roadside right of the approach, 1 m outside its right border and 10 m
   before the stop line, 0.8 x 0.8 m, centre 2.5 m up; one sign per (approach, attribute),
   in attribute order on a two-column board (0.9 m pitch, second column further right,
@@ -34,7 +48,7 @@ from simdata.roadmap.junctions import (
 )
 from simdata.roadmap.polyline import end_direction, point_before_end, start_direction
 
-LIGHT_WIDTH, LIGHT_HEIGHT, LIGHT_ELEVATION = 0.4, 1.1, 5.0
+LIGHT_WIDTH, LIGHT_HEIGHT, LIGHT_ELEVATION, LIGHT_PITCH = 0.4, 1.1, 5.0, 0.7
 LIGHT_MIN_REACH, LIGHT_MAX_REACH, LIGHT_FALLBACK_REACH = 10.0, 40.0, 12.0
 SIGN_SIZE, SIGN_ELEVATION, SIGN_PITCH = 0.8, 2.5, 0.9
 SIGN_SETBACK, SIGN_KERB_GAP = 10.0, 1.0
@@ -63,9 +77,11 @@ def light_attribute(te: TrafficElement, state: str) -> TEAttribute:
 
     Each of the head's link indices maps its state char to a colour: ``G``/``g`` green,
     ``y``/``Y`` yellow, ``r``/``R``/``s``/``u`` red, anything else (``o``/``O`` off) unknown.
-    The head shows the colour most of its links have -- in SUMO's layouts the straight-through
-    movement has the most links, so it decides. Ties go to the more restrictive colour
-    (yellow > red > green > unknown). No links, or an index past the string: unknown.
+    The head shows the colour its links have. ``build_lights`` gives a head only links with
+    the same signal signature, so for the states of the net's programme they always agree;
+    should they not (a state from elsewhere), the head shows the colour most of its links
+    have, ties going to the more restrictive colour (yellow > red > green > unknown).
+    No links, or an index past the string: unknown.
     """
     if not te.link_indices or max(te.link_indices) >= len(state):
         return TEAttribute.UNKNOWN
@@ -105,42 +121,91 @@ def _light_reach(node, start_xy: np.ndarray, direction: np.ndarray) -> float:
     return float(np.clip(reach, LIGHT_MIN_REACH, LIGHT_MAX_REACH))
 
 
-def light_head(net, node, edge, tls_id: str, lanes: dict[str, Lane]) -> TrafficElement | None:
-    """The head for one (traffic light, approach edge), or None if none of its lanes are kept."""
+def programme_states(tls) -> list[str]:
+    """State strings of every phase of every programme of a TLS (programmes by id, phases in order)."""
+    programs = tls.getPrograms()
+    return [phase.state for pid in sorted(programs) for phase in programs[pid].getPhases()]
+
+
+def signal_signature(states: list[str], index: int) -> tuple[TEAttribute, ...]:
+    """The colour link ``index`` shows in each state (unknown where a state is too short)."""
+    return tuple(STATE_COLOUR.get(state[index], TEAttribute.UNKNOWN) if index < len(state) else TEAttribute.UNKNOWN
+                 for state in states)
+
+
+def _controlled_connections(edge, tls_id: str) -> list:
+    """(incoming SUMO lane, connection) for the approach's connections controlled by ``tls_id``."""
+    return [(sumo_lane, conn) for sumo_lane in approach_lanes(edge) for conn in vehicle_connections(sumo_lane)
+            if conn.getTLSID() == tls_id and conn.getTLLinkIndex() >= 0]
+
+
+def signal_groups(edge, tls_id: str, states: list[str]) -> list[list[tuple]]:
+    """The approach's controlled connections grouped by signal signature, main group first.
+
+    Main group: the most link indices (ties: the lowest index); the others follow in order
+    of their lowest link index.
+    """
+    groups: dict[tuple, list[tuple]] = {}
+    for sumo_lane, conn in _controlled_connections(edge, tls_id):
+        groups.setdefault(signal_signature(states, conn.getTLLinkIndex()), []).append((sumo_lane, conn))
+
+    def indices(group):
+        return {conn.getTLLinkIndex() for _, conn in group}
+
+    ordered = sorted(groups.values(), key=lambda g: min(indices(g)))
+    main = min(ordered, key=lambda g: (-len(indices(g)), min(indices(g))))
+    return [main] + [g for g in ordered if g is not main]
+
+
+def _mean_lane_index(group: list[tuple]) -> float:
+    return float(np.mean([sumo_lane.getIndex() for sumo_lane, _ in group]))
+
+
+def light_heads(net, node, edge, tls_id: str, states: list[str], lanes: dict[str, Lane]) -> list[TrafficElement]:
+    """The heads for one (traffic light, approach edge): one per signal group with a kept lane."""
     approach = _kept_approach_lanes(edge, lanes)
     if not approach:
-        return None
-    indices, lane_ids = set(), set()
-    for sumo_lane in approach_lanes(edge):
-        for conn in vehicle_connections(sumo_lane):
-            if conn.getTLSID() == tls_id and conn.getTLLinkIndex() >= 0:
-                indices.add(conn.getTLLinkIndex())
-                lane_ids.add(sumo_lane.getID())
-                lane_ids.update(via_chain(net, conn))
+        return []
     ends_world = np.stack([lane.centerline[-1] for lane in approach])
     direction = np.sum([end_direction(lane.centerline) for lane in approach], axis=0)
     direction /= np.linalg.norm(direction)
+    left = np.array([-direction[1], direction[0], 0.0])
     stop_center = ends_world.mean(axis=0)
     reach = _light_reach(node, stop_center[:2], direction)
-    center = stop_center + direction * reach + np.array([0.0, 0.0, LIGHT_ELEVATION])
-    return TrafficElement(
-        id=f"tl_{tls_id}_{edge.getID()}", category=TECategory.TRAFFIC_LIGHT, attribute=TEAttribute.UNKNOWN,
-        center=center, normal=-direction, width=LIGHT_WIDTH, height=LIGHT_HEIGHT,
-        lane_ids=tuple(sorted(i for i in lane_ids if i in lanes)), tls_id=tls_id,
-        link_indices=tuple(sorted(indices)))
+    main_center = stop_center + direction * reach + np.array([0.0, 0.0, LIGHT_ELEVATION])
+    groups = signal_groups(edge, tls_id, states)
+    main_side = _mean_lane_index(groups[0])
+    slots = {+1: 0, -1: 0}
+    heads = []
+    for k, group in enumerate(groups):
+        side = 0
+        if k:
+            side = +1 if _mean_lane_index(group) >= main_side else -1
+            slots[side] += 1
+        lane_ids = {sumo_lane.getID() for sumo_lane, _ in group}
+        for _, conn in group:
+            lane_ids.update(via_chain(net, conn))
+        kept = tuple(sorted(i for i in lane_ids if i in lanes))
+        if not kept:
+            continue
+        heads.append(TrafficElement(
+            id=f"tl_{tls_id}_{edge.getID()}" + (f"_{k}" if k else ""), category=TECategory.TRAFFIC_LIGHT,
+            attribute=TEAttribute.UNKNOWN, center=main_center + left * side * LIGHT_PITCH * slots.get(side, 0),
+            normal=-direction, width=LIGHT_WIDTH, height=LIGHT_HEIGHT, lane_ids=kept, tls_id=tls_id,
+            link_indices=tuple(sorted({conn.getTLLinkIndex() for _, conn in group}))))
+    return heads
 
 
 def build_lights(net, lanes: dict[str, Lane]) -> list[TrafficElement]:
-    """All light heads of the network."""
+    """All light heads of the network (``net`` read with its TLS programmes)."""
+    states = {tls.getID(): programme_states(tls) for tls in net.getTrafficLights()}
     heads = []
     for node in sorted(net.getNodes(), key=lambda n: n.getID()):
         for edge in incoming_approaches(node):
             tls_ids = {c.getTLSID() for sl in approach_lanes(edge) for c in vehicle_connections(sl)
                        if c.getTLSID() and c.getTLLinkIndex() >= 0}
             for tls_id in sorted(tls_ids):
-                head = light_head(net, node, edge, tls_id, lanes)
-                if head is not None and head.lane_ids:
-                    heads.append(head)
+                heads.extend(light_heads(net, node, edge, tls_id, states.get(tls_id, []), lanes))
     return heads
 
 
