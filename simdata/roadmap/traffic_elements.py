@@ -175,13 +175,14 @@ def light_heads(net, node, edge, tls_id: str, states: list[str], lanes: dict[str
     main_center = stop_center + direction * reach + np.array([0.0, 0.0, LIGHT_ELEVATION])
     groups = signal_groups(edge, tls_id, states)
     main_side = _mean_lane_index(groups[0])
-    slots = {+1: 0, -1: 0}
+    used = {+1: 0, -1: 0}  # heads already beside the main one, per side (+1 left, -1 right)
     heads = []
     for k, group in enumerate(groups):
-        side = 0
+        lateral = 0.0
         if k:
             side = +1 if _mean_lane_index(group) >= main_side else -1
-            slots[side] += 1
+            used[side] += 1
+            lateral = side * used[side] * LIGHT_PITCH
         lane_ids = {sumo_lane.getID() for sumo_lane, _ in group}
         for _, conn in group:
             lane_ids.update(via_chain(net, conn))
@@ -190,7 +191,7 @@ def light_heads(net, node, edge, tls_id: str, states: list[str], lanes: dict[str
             continue
         heads.append(TrafficElement(
             id=f"tl_{tls_id}_{edge.getID()}" + (f"_{k}" if k else ""), category=TECategory.TRAFFIC_LIGHT,
-            attribute=TEAttribute.UNKNOWN, center=main_center + left * side * LIGHT_PITCH * slots.get(side, 0),
+            attribute=TEAttribute.UNKNOWN, center=main_center + left * lateral,
             normal=-direction, width=LIGHT_WIDTH, height=LIGHT_HEIGHT, lane_ids=kept, tls_id=tls_id,
             link_indices=tuple(sorted({conn.getTLLinkIndex() for _, conn in group}))))
     return heads
