@@ -10,8 +10,9 @@ Conventions:
       ``[s0/L, s1/L]`` of each laneline), extended by the lane width at ends the boundary cut,
       and clipped exactly at the range boundary like the centerline; then resampled to 10
       points. Every laneline point lies inside the range.
-    * **Slivers.** A piece cut by the boundary and shorter than ``MIN_CLIPPED_PIECE_M`` is
-      dropped; a lane inside the range is kept whatever its length.
+    * **Slivers.** A lane or road-boundary piece cut by the boundary and shorter than
+      ``MIN_CLIPPED_PIECE_M``, and a cut crossing smaller than ``MIN_CLIPPED_AREA_M2``, are
+      dropped; an element wholly inside the range is kept whatever its size.
     * **Topology.** A road-map edge ``i -> j`` survives between the piece holding the end of
       ``i`` and the piece holding the start of ``j``, only when both exist (the connection
       point is inside the range). ``topology_lsls`` equals ``topology_lclc`` (same pieces).
@@ -59,6 +60,8 @@ TE_MIN_BOX_PX = 4.0
 #: metres: a lane piece cut by the range boundary and shorter than this is dropped (a sliver at the
 #: edge of the view carries no structure); whole lanes are always kept
 MIN_CLIPPED_PIECE_M = 1.0
+#: square metres: the same for a crossing polygon cut by the boundary
+MIN_CLIPPED_AREA_M2 = 0.5
 
 
 @dataclass(frozen=True)
@@ -226,14 +229,21 @@ def _lane_segments(roadmap: RoadMap, pieces, centerlines_ego, ids, ego_SE3_world
     return out
 
 
+def _ring_area(ring: np.ndarray) -> float:
+    x, y = ring[:, 0], ring[:, 1]
+    return 0.5 * abs(float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))))
+
+
 def _areas(roadmap: RoadMap, ego_SE3_world, x_range, y_range) -> list[dict]:
     out = []
     for area in roadmap.areas:
         points_ego = transform_points(ego_SE3_world, area.points)
         if area.category == AreaCategory.PEDESTRIAN_CROSSING:
-            parts = clip_polygon_to_rect(points_ego, x_range, y_range)
+            parts = [ring for ring in clip_polygon_to_rect(points_ego, x_range, y_range)
+                     if _ring_area(ring) >= MIN_CLIPPED_AREA_M2]
         else:
-            parts = [p.points for p in clip_polyline_to_rect(points_ego, x_range, y_range)]
+            parts = [p.points for p in clip_polyline_to_rect(points_ego, x_range, y_range)
+                     if (p.starts_at_start and p.ends_at_end) or p.s_range[1] - p.s_range[0] >= MIN_CLIPPED_PIECE_M]
         for k, part in enumerate(parts):
             out.append({"id": stable_id("area", area.id, k), "category": int(area.category),
                         "points": resample_polyline(part, AREA_POINTS)})

@@ -81,7 +81,8 @@ class Lane:
         right_laneline: (K, 3) right border, driving direction.
         left_type: laneline type of the left border.
         right_type: laneline type of the right border.
-        is_intersection_or_connector: True for junction-internal lanes.
+        is_intersection_or_connector: True for the internal lanes of intersections, roundabouts and
+            turnarounds (internal lanes of lane drops, merges, forks and bends are road).
         width: lane width, metres.
         speed: speed limit, m/s.
         edge_id: SUMO edge id.
@@ -152,7 +153,7 @@ class TrafficElement:
     corners into CAM_FRONT gives the 2-D box.
 
     Attributes:
-        id: stable id (``tl_<tls>_<edge>`` / ``sign_<edge>_<attr>``).
+        id: stable id (``tl_<tls>_<edge>[_<k>]`` per signal group / ``sign_<edge>_<attr>``).
         category: ``TECategory``.
         attribute: static attribute for signs; ``UNKNOWN`` for lights (state comes per frame).
         center: (3,) world position of the panel centre.

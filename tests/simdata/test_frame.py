@@ -295,3 +295,14 @@ def test_lanelines_are_clipped_exactly_when_a_lane_crosses_the_boundary_obliquel
         pts = np.asarray(seg[key])
         assert pts[:, 0].max() <= 51.2 + 1e-9 and pts[:, 1].max() <= 25.6 + 1e-9, key
         assert pts[-1, 1] == pytest.approx(25.6, abs=1e-6) or pts[-1, 0] == pytest.approx(51.2, abs=1e-6), key
+
+
+def test_boundary_and_crossing_slivers_at_the_crop_edge_are_dropped():
+    from simdata.records import Area
+
+    edge = Area("boundary_0", 2, [[51.1, 0.0, 0.0], [60.0, 0.0, 0.0]])  # 0.1 m inside the range
+    inner = Area("boundary_1", 2, [[10.0, 0.0, 0.0], [10.5, 0.0, 0.0]])  # whole, 0.5 m: kept
+    crossing = Area("c0", 1, [[51.0, 0, 0], [53, 0, 0], [53, 2, 0], [51, 2, 0], [51.0, 0, 0]])  # 0.4 m^2 inside
+    ego = EgoFrame(timestamp=0, world_SE3_ego=se3(np.eye(3), np.zeros(3)), tls_states={}, sim_time=0.0)
+    ann = annotate(RoadMap(lanes=(), lane_edges=(), areas=(edge, inner, crossing)), ego, Rig.nuscenes())
+    assert [a["id"] for a in ann.lanesegment["area"]] == [stable_id("area", "boundary_1", 0)]
