@@ -32,10 +32,14 @@ THRESHOLDS = (0.5, 1.0, 1.5)
 NUM_SAMPLES = 100
 BUFFER = 2.0
 FAR = 100.0
-DIVIDER_TOL = 0.3  # m: two lanelines coincide where they are this close
+DIVIDER_TOL = 0.6  # m: two lanelines coincide where they are this close (lanes are ~3 m wide)
+DIVIDER_DUP_TOL = 1.0  # m: a group member this close to the lines kept is a copy (curved copies drift)
 DIVIDER_SHARED = 0.5  # of the shorter line: shared by two lanes
 DIVIDER_COVERED = 0.9  # of a group member: a duplicate of the lines kept
 DIVIDER_STEP = 0.5  # m between the samples of a laneline
+DIVIDER_JOIN = 0.6  # m: a divider that ends where another starts continues it
+DIVIDER_TURN = 0.7  # cos of the largest turn (about 45 deg) where two dividers join
+DIVIDER_MIN_LENGTH = 2.0  # m: shorter dividers (slivers clipped at the BEV edge) are dropped
 KEYS = {'ped_crossing': 'AP_ped', 'divider': 'AP_div', 'boundary': 'AP_boun'}
 
 
@@ -139,10 +143,54 @@ def divider_lines(frame: dict) -> list:
     for members in groups.values():
         kept = []
         for i in sorted(members, key=lambda k: (-length[k], k)):
-            if not kept or max(_covered(dense[i], dense[k]) for k in kept) < DIVIDER_COVERED:
+            if not kept or max(_covered(dense[i], dense[k], DIVIDER_DUP_TOL) for k in kept) < DIVIDER_COVERED:
                 kept.append(i)
         out += sorted(kept)
-    return [lines[i] for i in sorted(out)]
+    chained = _chain([np.asarray(lines[i]) for i in sorted(out)])
+    return [x for x in chained if _length(x) >= DIVIDER_MIN_LENGTH]
+
+
+def _length(line: np.ndarray) -> float:
+    xy = np.asarray(line, dtype=np.float64)[:, :2]
+    return float(np.sum(np.hypot(*np.diff(xy, axis=0).T)))
+
+
+def _ends(line: np.ndarray):
+    """(point, outward unit tangent) of the start and of the end of a polyline, in (x, y)."""
+    xy = np.asarray(line, dtype=np.float64)[:, :2]
+    out = []
+    for tip, inner in ((xy[0], xy[1:]), (xy[-1], xy[-2::-1])):
+        away = tip - inner
+        far = np.flatnonzero(np.hypot(away[:, 0], away[:, 1]) > 1e-6)
+        t = away[far[0]] if len(far) else np.zeros(2)
+        out.append((tip, t / max(np.hypot(*t), 1e-12)))
+    return out
+
+
+def _chain(lines: list) -> list:
+    """Join dividers that continue each other: one ends within `DIVIDER_JOIN` of where the other
+    starts, turning by less than about 45 degrees, and neither end has another such partner
+    (a line shifting laterally, cut into lane segments, is one painted line)."""
+    lines = list(lines)
+    while True:
+        ends = [_ends(x) for x in lines]
+        cand = {}
+        for i in range(len(lines)):
+            for j in range(i + 1, len(lines)):
+                for a in (0, 1):
+                    for b in (0, 1):
+                        (pa, ta), (pb, tb) = ends[i][a], ends[j][b]
+                        if np.hypot(*(pa - pb)) < DIVIDER_JOIN and -float(ta @ tb) > DIVIDER_TURN:
+                            cand.setdefault((i, a), []).append((j, b))
+                            cand.setdefault((j, b), []).append((i, a))
+        pair = next(((k, v[0]) for k, v in cand.items() if len(v) == 1 and len(cand[v[0]]) == 1), None)
+        if pair is None:
+            return lines
+        (i, a), (j, b) = pair
+        first = lines[i][::-1] if a == 0 else lines[i]
+        second = lines[j] if b == 0 else lines[j][::-1]
+        joined = np.concatenate([first, second[1:] if np.hypot(*(first[-1, :2] - second[0, :2])) < 1e-3 else second])
+        lines = [x for k, x in enumerate(lines) if k not in (i, j)] + [joined]
 
 
 def gt_vectors(frame: dict) -> dict:

@@ -94,7 +94,9 @@ def ref_iou_distance(g, p):
 def ref_lane_matrix(gts, preds):
     out = np.full((len(gts), len(preds)), 1024.0)
     for i, g in enumerate(gts):
-        r = max(0.5, 1 - 5e-3 * min(float(np.linalg.norm(p)) for p in g))
+        # the devkit's ego distance is BLAS nrm2: for float32 GT the float64 norm rounded to float32
+        r = max(0.5, 1 - 5e-3 * min(float(np.asarray(np.linalg.norm(np.asarray(p, np.float64)), np.asarray(p).dtype))
+                                    for p in g))
         for j, p in enumerate(preds):
             if ref_chamfer(g, p) * r < 3.0:
                 out[i, j] = ref_frechet(p, g) * r
