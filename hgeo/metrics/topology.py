@@ -15,6 +15,8 @@ import numpy as np
 THRESHOLD = 0.5
 FILL = 0.5 + float(np.finfo(np.float32).eps)
 EPS32 = np.finfo(np.float32).eps
+#: matrix entries stacked into one `vertex_aps` call at most (about 1.6 MB per float64 temporary)
+STACK_ENTRIES = 200_000
 
 
 def matched_adjacency(gt: np.ndarray, pred: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
@@ -83,21 +85,12 @@ def vertex_aps(gt: np.ndarray, pred: np.ndarray) -> np.ndarray:
     return ap
 
 
-def frame_vertex_aps(gt: np.ndarray, pred: np.ndarray) -> np.ndarray:
-    """Vertex APs of a frame: all rows, then all columns.
-
-    Args:
-        gt: (G, H) GT adjacency.
-        pred: (G, H) predicted adjacency in GT index space (`matched_adjacency`).
-
-    Returns:
-        float64 (G + H,).
-    """
-    return np.concatenate([vertex_aps(gt, pred), vertex_aps(gt.T, pred.T)])
-
-
 def topology_score(items) -> float:
     """TOP: mean of all vertex APs over frames (and thresholds, when items repeat frames).
+
+    Every frame contributes its rows (outgoing edges) and its columns (incoming edges). Rows are
+    independent, so all matrices with the same number of columns are stacked and scored in one
+    `vertex_aps` call instead of one call per frame, threshold and direction.
 
     Args:
         items: iterable of (gt (G, H), pred (P, Q), rows (P,), cols (Q,)); frames whose
@@ -106,11 +99,25 @@ def topology_score(items) -> float:
     Returns:
         float; 0.0 when no frame remains.
     """
-    aps = [
-        frame_vertex_aps(gt, matched_adjacency(gt, pred, rows, cols))
-        for gt, pred, rows, cols in items
-        if 0 not in gt.shape
-    ]
+    by_width: dict[int, tuple[list, list]] = {}
+    aps = []
+
+    def flush(width: int) -> None:
+        gts, preds = by_width.pop(width)
+        aps.append(vertex_aps(np.concatenate(gts), np.concatenate(preds)))
+
+    for gt, pred, rows, cols in items:
+        if 0 in gt.shape:
+            continue
+        matched = matched_adjacency(gt, pred, rows, cols)
+        for g, p in ((gt, matched), (gt.T, matched.T)):
+            gts, preds = by_width.setdefault(g.shape[1], ([], []))
+            gts.append(g)
+            preds.append(p)
+            if len(gts) * g.shape[0] * g.shape[1] > STACK_ENTRIES:  # bound the stacked temporaries
+                flush(g.shape[1])
+    for width in list(by_width):
+        flush(width)
     if not aps:
         return 0.0
     return float(np.concatenate(aps).mean())
