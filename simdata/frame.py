@@ -60,6 +60,8 @@ TE_MIN_BOX_PX = 4.0
 #: metres: a lane piece cut by the range boundary and shorter than this is dropped (a sliver at the
 #: edge of the view carries no structure); whole lanes are always kept
 MIN_CLIPPED_PIECE_M = 1.0
+#: a rendered traffic element less visible than this in CAM_FRONT is dropped (issue 4)
+MIN_TE_VISIBLE = 0.2
 #: square metres: the same for a crossing polygon cut by the boundary
 MIN_CLIPPED_AREA_M2 = 0.5
 
@@ -152,7 +154,7 @@ def project_traffic_element(te: TrafficElement, ego_SE3_world: np.ndarray, cam: 
     return np.stack([lo, hi])
 
 
-def _traffic_elements(roadmap: RoadMap, ego: EgoFrame, ego_SE3_world, cam: Camera):
+def _traffic_elements(roadmap: RoadMap, ego: EgoFrame, ego_SE3_world, cam: Camera, visibility=None):
     kept, entries = [], []
     if not roadmap.traffic_elements:
         return kept, entries
@@ -165,6 +167,8 @@ def _traffic_elements(roadmap: RoadMap, ego: EgoFrame, ego_SE3_world, cam: Camer
         box = project_traffic_element(te, ego_SE3_world, cam)
         if box is None:
             continue
+        if visibility is not None and visibility.get(te.id, 0.0) < MIN_TE_VISIBLE:
+            continue  # occluded in the rendered CAM_FRONT (e.g. behind a vehicle)
         if te.category == TECategory.TRAFFIC_LIGHT:
             attribute = light_attribute(te, ego.tls_states.get(te.tls_id, ""))
         else:
@@ -266,7 +270,7 @@ def _check_unique(*groups: list[dict]) -> None:
 
 
 def annotate(roadmap: RoadMap, ego: EgoFrame, rig: Rig, *, x_range=(-51.2, 51.2),
-             y_range=(-25.6, 25.6)) -> FrameAnnotation:
+             y_range=(-25.6, 25.6), visibility: dict[str, float] | None = None) -> FrameAnnotation:
     """Both OpenLane-V2 annotation blocks of one frame.
 
     Args:
@@ -275,6 +279,9 @@ def annotate(roadmap: RoadMap, ego: EgoFrame, rig: Rig, *, x_range=(-51.2, 51.2)
         rig: the camera rig; traffic elements are boxed in its CAM_FRONT.
         x_range: BEV range along ego x, metres.
         y_range: BEV range along ego y, metres.
+        visibility: when the frame was rendered, the visible fraction of each world traffic
+            element's panel in CAM_FRONT (from the label buffer); elements under
+            ``MIN_TE_VISIBLE`` (or absent) are dropped. ``None`` keeps every element in view.
 
     Returns:
         the annotation (see the module docstring for the conventions).
@@ -293,7 +300,7 @@ def annotate(roadmap: RoadMap, ego: EgoFrame, rig: Rig, *, x_range=(-51.2, 51.2)
     pieces, centerlines_ego = _clip_lanes(roadmap, ego_SE3_world, x_range, y_range)
     ids = [stable_id("lane", roadmap.lanes[lp.lane_index].id, lp.piece_index) for lp in pieces]
     lclc = _lane_topology(roadmap, pieces)
-    kept, te_entries = _traffic_elements(roadmap, ego, ego_SE3_world, rig.front)
+    kept, te_entries = _traffic_elements(roadmap, ego, ego_SE3_world, rig.front, visibility)
     lcte = _lane_te_topology(roadmap, pieces, kept)
 
     centerlines = [{"id": lane_id, "points": resample_polyline(lp.piece.points, CENTERLINE_POINTS),

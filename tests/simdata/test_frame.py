@@ -306,3 +306,20 @@ def test_boundary_and_crossing_slivers_at_the_crop_edge_are_dropped():
     ego = EgoFrame(timestamp=0, world_SE3_ego=se3(np.eye(3), np.zeros(3)), tls_states={}, sim_time=0.0)
     ann = annotate(RoadMap(lanes=(), lane_edges=(), areas=(edge, inner, crossing)), ego, Rig.nuscenes())
     assert [a["id"] for a in ann.lanesegment["area"]] == [stable_id("area", "boundary_1", 0)]
+
+
+def test_occluded_traffic_elements_are_dropped_with_their_lcte_columns():
+    from simdata.records import TrafficElement
+
+    c = np.array([[0.0, 0.0, 0.0], [60.0, 0.0, 0.0]])
+    lane = Lane("l0", c, c + [0, 1.6, 0], c - [0, 1.6, 0], 1, 1, False, 3.2, 13.9, "e0")
+    signs = tuple(TrafficElement(f"s{k}", 2, 4, [30.0, y, 3.0], [-1.0, 0, 0], 1.0, 1.0, ("l0",))
+                  for k, y in enumerate((-3.0, 3.0)))
+    roadmap = RoadMap(lanes=(lane,), lane_edges=(), traffic_elements=signs)
+    ego = EgoFrame(timestamp=0, world_SE3_ego=se3(np.eye(3), np.zeros(3)), tls_states={}, sim_time=0.0)
+    both = annotate(roadmap, ego, Rig.nuscenes())
+    assert len(both.centerline["traffic_element"]) == 2
+    one = annotate(roadmap, ego, Rig.nuscenes(), visibility={"s0": 0.9, "s1": 0.1})
+    assert [t["id"] for t in one.centerline["traffic_element"]] == [stable_id("te", "s0")]
+    assert np.asarray(one.centerline["topology_lcte"]).shape == (1, 1)
+    assert np.asarray(one.lanesegment["topology_lste"]).shape == (1, 1)
