@@ -1,0 +1,128 @@
+"""``Batch``: the padded tensors one training step sees, and ``collate`` that builds it.
+
+Shapes follow ``docs/hgeo_design.md`` (B batch, N max lanes, T max traffic elements in the batch;
+padding is zeros, ``lane_valid`` / ``te_valid`` mark real rows).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields, replace
+from typing import Any
+
+import torch
+
+CAMERAS = ("CAM_FRONT", "CAM_FRONT_RIGHT", "CAM_FRONT_LEFT", "CAM_BACK", "CAM_BACK_LEFT", "CAM_BACK_RIGHT")
+
+
+@dataclass(frozen=True)
+class Batch:
+    """A collated batch.
+
+    Attributes:
+        images: (B, 6, 3, H, W) float32, ImageNet-normalised.
+        intrinsics: (B, 6, 3, 3) float32, K of the resized images.
+        ego_SE3_cam: (B, 6, 4, 4) float32, camera -> ego (OpenCV camera axes).
+        prior_bev: (B, C, Hb, Wb) float32 IPM evidence in [0, 1], fused over cameras, masked beyond the IPM range.
+        lanes: (B, N, 11, 3) float32 metres (ego).  lane_valid: (B, N) bool.
+        te_boxes: (B, T, 4) float32 normalised cxcywh of CAM_FRONT.  te_labels: (B, T) int64 0..12.
+        te_valid: (B, T) bool.
+        topology_ll: (B, N, N) float32 0/1.  topology_lt: (B, N, T) float32 0/1.
+        tokens: (split, segment_id, timestamp) per sample.
+        image_hw: (H0, W0) of the original CAM_FRONT image per sample, pixels (for submissions:
+            te box pixels = normalised box * (W0, H0)).
+    """
+
+    images: torch.Tensor
+    intrinsics: torch.Tensor
+    ego_SE3_cam: torch.Tensor
+    prior_bev: torch.Tensor
+    lanes: torch.Tensor
+    lane_valid: torch.Tensor
+    te_boxes: torch.Tensor
+    te_labels: torch.Tensor
+    te_valid: torch.Tensor
+    topology_ll: torch.Tensor
+    topology_lt: torch.Tensor
+    tokens: list[tuple[str, str, str]]
+    image_hw: list[tuple[int, int]]
+
+    def to(self, device: torch.device | str, non_blocking: bool = False) -> Batch:
+        """A copy with every tensor on ``device``."""
+        return replace(self, **{f.name: getattr(self, f.name).to(device, non_blocking=non_blocking)
+                                for f in fields(self) if isinstance(getattr(self, f.name), torch.Tensor)})
+
+    def pin_memory(self) -> Batch:
+        return replace(self, **{f.name: getattr(self, f.name).pin_memory()
+                                for f in fields(self) if isinstance(getattr(self, f.name), torch.Tensor)})
+
+    def __len__(self) -> int:
+        return self.images.shape[0]
+
+
+def _pad(items: list[torch.Tensor], dims: tuple[int, ...], size: int) -> torch.Tensor:
+    """Stack ``items``, zero-padding each along ``dims`` to ``size``."""
+    out = []
+    for x in items:
+        pad = [0] * (2 * x.dim())
+        for d in dims:
+            pad[2 * (x.dim() - 1 - d) + 1] = size - x.shape[d]
+        out.append(torch.nn.functional.pad(x, pad) if any(pad) else x)
+    return torch.stack(out)
+
+
+def collate(samples: list[dict[str, Any]]) -> Batch:
+    """Collate dataset samples (``OpenLaneDataset.__getitem__`` dicts) into a ``Batch``.
+
+    Each sample holds ``images (6,3,H,W)``, ``intrinsics (6,3,3)``, ``ego_SE3_cam (6,4,4)``,
+    ``prior_bev (C,Hb,Wb)``, ``lanes (n,11,3)``, ``te_boxes (t,4)``, ``te_labels (t,)``,
+    ``topology_ll (n,n)``, ``topology_lt (n,t)``, ``token`` and ``image_hw``.
+    Lanes and traffic elements are zero-padded to the batch maximum (at least 1, so no dimension is empty).
+
+    Raises:
+        ValueError: on an empty list or inconsistent per-sample shapes.
+    """
+    if not samples:
+        raise ValueError("collate: empty list of samples")
+    for s in samples:
+        n, t = s["lanes"].shape[0], s["te_boxes"].shape[0]
+        if s["topology_ll"].shape != (n, n) or s["topology_lt"].shape != (n, t) or s["te_labels"].shape != (t,):
+            raise ValueError(f"collate: sample {s.get('token')} has lanes {tuple(s['lanes'].shape)}, te_boxes "
+                             f"{tuple(s['te_boxes'].shape)}, te_labels {tuple(s['te_labels'].shape)}, topology_ll "
+                             f"{tuple(s['topology_ll'].shape)}, topology_lt {tuple(s['topology_lt'].shape)}")
+    N = max(1, max(s["lanes"].shape[0] for s in samples))
+    T = max(1, max(s["te_boxes"].shape[0] for s in samples))
+    f32 = torch.float32
+    lane_valid = torch.zeros(len(samples), N, dtype=torch.bool)
+    te_valid = torch.zeros(len(samples), T, dtype=torch.bool)
+    for b, s in enumerate(samples):
+        lane_valid[b, : s["lanes"].shape[0]] = True
+        te_valid[b, : s["te_boxes"].shape[0]] = True
+    try:
+        stacked = {k: torch.stack([torch.as_tensor(s[k], dtype=f32) for s in samples])
+                   for k in ("images", "intrinsics", "ego_SE3_cam", "prior_bev")}
+    except RuntimeError as e:
+        shapes = {k: [tuple(s[k].shape) for s in samples] for k in ("images", "intrinsics", "ego_SE3_cam", "prior_bev")}
+        raise ValueError(f"collate: per-sample shapes differ: {shapes}") from e
+    return Batch(
+        **stacked,
+        lanes=_pad([torch.as_tensor(s["lanes"], dtype=f32) for s in samples], (0,), N),
+        lane_valid=lane_valid,
+        te_boxes=_pad([torch.as_tensor(s["te_boxes"], dtype=f32) for s in samples], (0,), T),
+        te_labels=_pad([torch.as_tensor(s["te_labels"], dtype=torch.int64) for s in samples], (0,), T),
+        te_valid=te_valid,
+        topology_ll=_pad([torch.as_tensor(s["topology_ll"], dtype=f32) for s in samples], (0, 1), N),
+        topology_lt=_pad_lt(samples, N, T),
+        tokens=[tuple(s["token"]) for s in samples],
+        image_hw=[tuple(s["image_hw"]) for s in samples],
+    )
+
+
+def _pad_lt(samples, N: int, T: int) -> torch.Tensor:
+    out = torch.zeros(len(samples), N, T)
+    for b, s in enumerate(samples):
+        x = torch.as_tensor(s["topology_lt"], dtype=torch.float32)
+        out[b, : x.shape[0], : x.shape[1]] = x
+    return out
+
+
+__all__ = ["CAMERAS", "Batch", "collate"]

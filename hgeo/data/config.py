@@ -1,0 +1,124 @@
+"""Frozen configuration of the data pipeline: image size, road-structure prior, IPM grid.
+
+``DataConfig`` is one table of ``hgeo.config.Config`` (``[data]`` with a ``[data.prior]`` sub-table).
+``DataConfig.from_dict`` rejects unknown keys, naming the key.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field, fields
+from typing import Any
+
+#: road-structure categories of the prior -> semantic class names (``manifest.json`` ``semantic_classes``)
+#: that make them up. The first names present in a dataset's manifest are used; older datasets
+#: (``lane_marking`` / ``crosswalk``) are covered by the fallbacks.
+CATEGORY_SOURCES: dict[str, tuple[str, ...]] = {
+    "divider": ("lane_divider_dashed", "lane_divider_solid", "lane_marking"),
+    "divider_dashed": ("lane_divider_dashed",),
+    "divider_solid": ("lane_divider_solid",),
+    "road_boundary": ("road_boundary",),
+    "ped_crossing": ("ped_crossing", "crosswalk"),
+    "stop_line": ("stop_line",),
+}
+
+PRIOR_SOURCES = ("gt", "noisy", "none")
+
+
+@dataclass(frozen=True)
+class PriorConfig:
+    """``[data.prior]``: the perspective road maps and their degradation.
+
+    Attributes:
+        source: ``gt`` (one-hot maps from the rendered semantic images), ``noisy`` (the same,
+            degraded by a seeded segmenter model: ``hgeo.data.priors.degrade``) or ``none`` (zeros).
+        classes: road-structure categories, keys of ``CATEGORY_SOURCES``; C = len(classes).
+        target_miou: ``noisy`` only: the degradation strength is set so that the perspective maps'
+            mean IoU against ``gt`` lands near this value (1.0 = no degradation).
+        seed: ``noisy`` only: base seed; each frame/camera derives its own from it and the token,
+            so a frame's noisy prior is the same in every epoch and every worker.
+        cache: read ``{split}/{seg}/prior/{ts}.npz`` (written by ``hgeo prior``) when it exists
+            and matches this config; otherwise compute on the fly.
+    """
+
+    source: str = "noisy"
+    classes: tuple[str, ...] = ("divider", "road_boundary", "ped_crossing", "stop_line")
+    target_miou: float = 0.6
+    seed: int = 0
+    cache: bool = True
+
+    def __post_init__(self):
+        if self.source not in PRIOR_SOURCES:
+            raise ValueError(f"prior.source must be one of {PRIOR_SOURCES}, got {self.source!r}")
+        object.__setattr__(self, "classes", tuple(self.classes))
+        bad = [c for c in self.classes if c not in CATEGORY_SOURCES]
+        if bad or not self.classes:
+            raise ValueError(f"prior.classes must be a non-empty subset of {tuple(CATEGORY_SOURCES)}, got {self.classes!r}")
+        if not 0.0 < self.target_miou <= 1.0:
+            raise ValueError(f"prior.target_miou must be in (0, 1], got {self.target_miou}")
+
+
+@dataclass(frozen=True)
+class DataConfig:
+    """``[data]``: what the dataset produces.
+
+    Attributes:
+        image_size: (width, height) the six images are resized to; K is scaled to match.
+        bev_size: (H, W) BEV cells; H along x (row 0 = front), W along y (column 0 = left).
+        bev_range: (x_half, y_half) metres: the grid covers x in [-x_half, x_half], y in [-y_half, y_half].
+        ipm_range: (x_half, y_half) metres: IPM evidence is zeroed for |x| > x_half or |y| > y_half.
+        z0: height of the flat ground plane in the ego frame, metres.
+        max_lanes / max_te: instances kept per frame (extra ones are dropped with a warning-free cut).
+        normalize: ImageNet mean/std normalisation of the images.
+        prior: the road-structure prior (``PriorConfig``).
+    """
+
+    image_size: tuple[int, int] = (320, 180)
+    bev_size: tuple[int, int] = (200, 100)
+    bev_range: tuple[float, float] = (51.2, 25.6)
+    ipm_range: tuple[float, float] = (30.0, 15.0)
+    z0: float = 0.0
+    max_lanes: int = 200
+    max_te: int = 50
+    normalize: bool = True
+    prior: PriorConfig = field(default_factory=PriorConfig)
+
+    def __post_init__(self):
+        for name in ("image_size", "bev_size", "bev_range", "ipm_range"):
+            v = tuple(getattr(self, name))
+            if len(v) != 2 or any(x <= 0 for x in v):
+                raise ValueError(f"data.{name} must be two positive numbers, got {v!r}")
+            object.__setattr__(self, name, v)
+        if isinstance(self.prior, dict):
+            object.__setattr__(self, "prior", PriorConfig.from_dict(self.prior))
+
+    @property
+    def cell_size(self) -> tuple[float, float]:
+        """(dx, dy) metres per BEV cell."""
+        return 2 * self.bev_range[0] / self.bev_size[0], 2 * self.bev_range[1] / self.bev_size[1]
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any], where: str = "data") -> DataConfig:
+        return _from_dict(cls, d, where)
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+def _from_dict(cls, d: dict[str, Any], where: str):
+    known = {f.name: f for f in fields(cls)}
+    unknown = sorted(set(d) - set(known))
+    if unknown:
+        raise ValueError(f"unknown key {where}.{unknown[0]} (known: {', '.join(known)})")
+    kw = {}
+    for k, v in d.items():
+        if k == "prior" and cls is DataConfig:
+            v = _from_dict(PriorConfig, v, f"{where}.prior") if isinstance(v, dict) else v
+        elif isinstance(v, list):
+            v = tuple(v)
+        kw[k] = v
+    return cls(**kw)
+
+
+PriorConfig.from_dict = classmethod(lambda cls, d, where="data.prior": _from_dict(cls, d, where))
+
+__all__ = ["CATEGORY_SOURCES", "DataConfig", "PriorConfig"]

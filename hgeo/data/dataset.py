@@ -1,0 +1,206 @@
+"""``OpenLaneDataset``: OpenLane-V2 frames (as ``simdata generate`` writes them) as torch samples.
+
+A sample is a dict (``hgeo.data.collate`` turns a list of them into a ``Batch``):
+
+- ``images (6, 3, H, W)`` float32, resized to ``cfg.image_size``, ImageNet-normalised;
+  ``intrinsics (6, 3, 3)`` scaled to that size; ``ego_SE3_cam (6, 4, 4)``;
+- ``prior_bev (C, Hb, Wb)``: the perspective road maps (``cfg.prior.source``) of the semantic
+  images at their on-disk resolution, warped by ``hgeo.ipm.ipm`` with the on-disk K;
+  cached in ``{split}/{seg}/prior/{ts}.npz`` by ``hgeo prior`` and read back when the cache key matches;
+- ``lanes (n, 11, 3)`` (201-point JSON centerlines ``[::20]``), ``te_boxes (t, 4)`` normalised
+  cxcywh of the original CAM_FRONT image, ``te_labels (t,)`` attributes, ``topology_ll (n, n)``,
+  ``topology_lt (n, t)``; ``token (split, segment, timestamp)``; ``image_hw`` of the original CAM_FRONT.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import json
+from functools import lru_cache
+from pathlib import Path
+
+import cv2
+import numpy as np
+import torch
+from torch.utils.data import Dataset
+
+from hgeo.data.batch import CAMERAS
+from hgeo.data.config import DataConfig
+from hgeo.data.priors import perspective_maps
+
+IMAGENET_MEAN = np.array([0.485, 0.456, 0.406], np.float32)
+IMAGENET_STD = np.array([0.229, 0.224, 0.225], np.float32)
+LANE_STRIDE = 20  # 201 points -> 11
+
+
+@lru_cache(maxsize=8)
+def _manifest_classes(root: str) -> dict[str, int]:
+    p = Path(root) / "manifest.json"
+    if not p.exists():
+        return {}
+    return dict(json.loads(p.read_text()).get("semantic_classes", {}))
+
+
+def prior_cache_key(cfg: DataConfig) -> str:
+    """A short hash of everything the cached ``prior_bev`` depends on."""
+    p = cfg.prior
+    blob = json.dumps([p.source, list(p.classes), p.target_miou, p.seed, list(cfg.bev_size),
+                       list(cfg.bev_range), list(cfg.ipm_range), cfg.z0, 1], sort_keys=True)
+    return hashlib.sha1(blob.encode()).hexdigest()[:16]
+
+
+def prior_cache_path(root: Path, split: str, seg: str, ts: str) -> Path:
+    return Path(root) / split / seg / "prior" / f"{ts}.npz"
+
+
+def ego_SE3_cam_of(cam: dict) -> np.ndarray:
+    T = np.eye(4)
+    T[:3, :3] = np.asarray(cam["extrinsic"]["rotation"], np.float64)
+    T[:3, 3] = np.asarray(cam["extrinsic"]["translation"], np.float64)
+    return T
+
+
+class OpenLaneDataset(Dataset):
+    """Frames of one split of an OpenLane-V2 layout dataset.
+
+    Args:
+        root: dataset folder (holds ``data_dict_subset_B.json``).
+        split: ``train`` / ``val`` / ``test``.
+        cfg: what to produce (``DataConfig``).
+        subset: data_dict subset name.
+        with_images: False skips image decoding (``images`` becomes an empty (6, 3, 0, 0) tensor;
+            used by ``hgeo prior``).
+    """
+
+    def __init__(self, root: str | Path, split: str, cfg: DataConfig | None = None, subset: str = "subset_B",
+                 with_images: bool = True):
+        self.root, self.split, self.cfg = Path(root), split, cfg or DataConfig()
+        dd = self.root / f"data_dict_{subset}.json"
+        if not dd.exists():
+            raise FileNotFoundError(f"{dd} not found (is {self.root} a dataset written by `simdata generate`?)")
+        data = json.loads(dd.read_text())
+        if split not in data:
+            raise ValueError(f"split {split!r} not in {dd} (has {sorted(data)})")
+        self.tokens: list[tuple[str, str, str]] = [
+            (split, seg, Path(f).stem) for seg, frames in sorted(data[split].items()) for f in sorted(frames)]
+        self.with_images = with_images
+        self.semantic_classes = _manifest_classes(str(self.root))
+
+    def __len__(self) -> int:
+        return len(self.tokens)
+
+    def info(self, idx: int) -> dict:
+        split, seg, ts = self.tokens[idx]
+        return json.loads((self.root / split / seg / "info" / f"{ts}.json").read_text())
+
+    # ------------------------------------------------------------------ prior
+    def perspective(self, idx: int, meta: dict | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(maps (6, C, h, w) float32, K (6, 3, 3), ego_SE3_cam (6, 4, 4)) at the semantic images' resolution."""
+        meta = meta or self.info(idx)
+        split, seg, ts = self.tokens[idx]
+        sems, Ks, Ts = [], [], []
+        for cam in CAMERAS:
+            c = meta["sensor"][cam]
+            img_rel = Path(c["image_path"])
+            sem_path = self.root / split / seg / "semantic" / cam / f"{ts}.png"
+            sem = cv2.imread(str(sem_path), cv2.IMREAD_UNCHANGED)
+            if sem is None:
+                raise FileNotFoundError(f"{sem_path} missing: prior.source={self.cfg.prior.source!r} needs the "
+                                        f"rendered semantic images (or set prior.source = 'none'); image {img_rel}")
+            if sem.ndim == 3:
+                sem = sem[..., 0]
+            K = np.asarray(c["intrinsic"]["K"], np.float64)
+            h0 = 2.0 * K[1, 2]  # image on disk; the semantic PNG may differ in size
+            if abs(sem.shape[0] - h0) > 1.5:
+                s = sem.shape[0] / h0
+                K = np.diag([s, s, 1.0]) @ K
+            sems.append(sem)
+            Ks.append(K)
+            Ts.append(ego_SE3_cam_of(c))
+        maps = perspective_maps(sems, self.cfg.prior, self.semantic_classes, (split, seg, ts))
+        return maps, np.stack(Ks), np.stack(Ts)
+
+    def compute_prior(self, idx: int, meta: dict | None = None) -> torch.Tensor:
+        """``prior_bev (C, Hb, Wb)`` computed from the semantic images (no cache)."""
+        from hgeo.ipm import ipm
+
+        C = len(self.cfg.prior.classes)
+        if self.cfg.prior.source == "none":
+            return torch.zeros(C, *self.cfg.bev_size)
+        maps, K, T = self.perspective(idx, meta)
+        return ipm(torch.from_numpy(maps), torch.from_numpy(K).float(), torch.from_numpy(T).float(), self.cfg)
+
+    def prior(self, idx: int, meta: dict | None = None) -> torch.Tensor:
+        """``prior_bev``, from the cache when it exists and its key matches, else computed."""
+        if self.cfg.prior.cache and self.cfg.prior.source != "none":
+            p = prior_cache_path(self.root, *self.tokens[idx])
+            if p.exists():
+                try:
+                    with np.load(p) as z:
+                        if str(z["key"]) == prior_cache_key(self.cfg):
+                            return torch.from_numpy(z["prior_bev"].astype(np.float32))
+                except (OSError, KeyError, ValueError):
+                    pass
+        return self.compute_prior(idx, meta)
+
+    # ------------------------------------------------------------------ sample
+    def __getitem__(self, idx: int) -> dict:
+        split, seg, ts = self.tokens[idx]
+        meta = self.info(idx)
+        W, H = self.cfg.image_size
+        images, Ks, Ts = [], [], []
+        hw0 = None
+        for cam in CAMERAS:
+            c = meta["sensor"][cam]
+            K = np.asarray(c["intrinsic"]["K"], np.float64)
+            if self.with_images:
+                path = self.root / c["image_path"]
+                img = cv2.imread(str(path), cv2.IMREAD_COLOR)
+                if img is None:
+                    raise FileNotFoundError(f"{path} missing or unreadable")
+                h0, w0 = img.shape[:2]
+                img = cv2.cvtColor(cv2.resize(img, (W, H), interpolation=cv2.INTER_AREA), cv2.COLOR_BGR2RGB)
+                img = img.astype(np.float32) / 255.0
+                if self.cfg.normalize:
+                    img = (img - IMAGENET_MEAN) / IMAGENET_STD
+                images.append(img.transpose(2, 0, 1))
+            else:
+                h0, w0 = round(2 * K[1, 2]), round(2 * K[0, 2])
+            if cam == "CAM_FRONT":
+                hw0 = (h0, w0)
+            S = np.diag([W / w0, H / h0, 1.0])
+            Ks.append(S @ K)
+            Ts.append(ego_SE3_cam_of(c))
+        ann = meta.get("annotation") or {}
+        lanes = [np.asarray(l["points"], np.float32)[::LANE_STRIDE] for l in ann.get("lane_centerline", [])]
+        lanes = lanes[: self.cfg.max_lanes]
+        n = len(lanes)
+        tes = ann.get("traffic_element", [])[: self.cfg.max_te]
+        t = len(tes)
+        boxes = np.zeros((t, 4), np.float32)
+        for k, te in enumerate(tes):
+            (x1, y1), (x2, y2) = np.asarray(te["points"], np.float32)
+            boxes[k] = [(x1 + x2) / 2 / hw0[1], (y1 + y2) / 2 / hw0[0], abs(x2 - x1) / hw0[1], abs(y2 - y1) / hw0[0]]
+        boxes = np.clip(boxes, 0.0, 1.0)
+        ll = np.asarray(ann.get("topology_lclc", []), np.float32).reshape(-1, len(ann.get("lane_centerline", [])) or 0)
+        lt = np.asarray(ann.get("topology_lcte", []), np.float32).reshape(len(ann.get("lane_centerline", [])), -1) \
+            if ann.get("lane_centerline") else np.zeros((0, 0), np.float32)
+        ll = ll[:n, :n] if ll.size else np.zeros((n, n), np.float32)
+        lt = lt[:n, :t] if lt.size else np.zeros((n, t), np.float32)
+        return {
+            "images": torch.from_numpy(np.stack(images)) if images else torch.zeros(6, 3, 0, 0),
+            "intrinsics": torch.from_numpy(np.stack(Ks)).float(),
+            "ego_SE3_cam": torch.from_numpy(np.stack(Ts)).float(),
+            "prior_bev": self.prior(idx, meta),
+            "lanes": torch.from_numpy(np.stack(lanes)) if lanes else torch.zeros(0, 11, 3),
+            "te_boxes": torch.from_numpy(boxes),
+            "te_labels": torch.tensor([int(te["attribute"]) for te in tes], dtype=torch.int64),
+            "topology_ll": torch.from_numpy(np.ascontiguousarray(ll)),
+            "topology_lt": torch.from_numpy(np.ascontiguousarray(lt)),
+            "token": (split, seg, ts),
+            "image_hw": hw0,
+        }
+
+
+__all__ = ["IMAGENET_MEAN", "IMAGENET_STD", "OpenLaneDataset", "prior_cache_key", "prior_cache_path"]

@@ -1,0 +1,175 @@
+"""Inverse perspective mapping: per-camera perspective road maps -> one BEV evidence map.
+
+The ground is the plane ``z = z0`` of the ego frame. For a ground point ``(x, y, z0)`` the camera
+sees pixel ``p ~ K @ cam_SE3_ego[:3] @ (x, y, z0, 1)``; dropping the constant z column gives the
+3x3 homography ``H = K @ [r1, r2, r3 * z0 + t]`` (``r_k`` columns of ``cam_SE3_ego``'s rotation,
+``t`` its translation) from ``(x, y, 1)`` to homogeneous pixels. Every BEV cell centre is mapped
+through ``H`` of each camera, the perspective maps are sampled there with
+``torch.nn.functional.grid_sample`` (bilinear, zeros outside the image), cells behind a camera
+(``depth <= 0.1 m``) get nothing, and the cameras are fused **additively** per class, then
+**clamped to [0, 1]** (overlapping views of the same marking reinforce rather than average;
+evidence seen by one camera only is kept at full strength). Cells beyond the IPM range
+(``|x| > ipm_range[0]`` or ``|y| > ipm_range[1]``) are zeroed: far away the flat-ground
+assumption and the pixel footprint make the projection unreliable.
+
+BEV grid: ``bev_cell_centers`` is the one definition (``docs/hgeo_design.md``): row 0 is the
+front (largest x), column 0 is the left (largest y).
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+
+from hgeo.data.config import DataConfig
+
+MIN_DEPTH = 0.1  # m: ground points closer to the image plane than this (or behind it) are not sampled
+
+
+def bev_cell_centers(cfg: DataConfig | None = None, *, device=None, dtype=torch.float32) -> torch.Tensor:
+    """Ego ``(x, y)`` of every BEV cell centre.
+
+    Cell ``(i, j)``: ``x = X - (i + 0.5) * dx``, ``y = Y - (j + 0.5) * dy`` with ``(X, Y) = cfg.bev_range``
+    and ``(dx, dy) = cfg.cell_size``.
+
+    Args:
+        cfg: the data config (``bev_size``, ``bev_range``); default ``DataConfig()``.
+
+    Returns:
+        Tensor of cell centres, metres.
+
+    Shape:
+        - Output: :math:`(H, W, 2)` with ``(H, W) = cfg.bev_size``, last axis ``(x, y)``.
+    """
+    cfg = cfg or DataConfig()
+    H, W = cfg.bev_size
+    dx, dy = cfg.cell_size
+    x = cfg.bev_range[0] - (torch.arange(H, device=device, dtype=torch.float64) + 0.5) * dx
+    y = cfg.bev_range[1] - (torch.arange(W, device=device, dtype=torch.float64) + 0.5) * dy
+    xx, yy = torch.meshgrid(x, y, indexing="ij")
+    return torch.stack([xx, yy], dim=-1).to(dtype)
+
+
+def ipm_range_mask(cfg: DataConfig | None = None, *, device=None) -> torch.Tensor:
+    """True for the BEV cells inside the IPM range.
+
+    Shape:
+        - Output: :math:`(H, W)` bool.
+    """
+    cfg = cfg or DataConfig()
+    c = bev_cell_centers(cfg, device=device)
+    return (c[..., 0].abs() <= cfg.ipm_range[0]) & (c[..., 1].abs() <= cfg.ipm_range[1])
+
+
+def _check(name: str, t: torch.Tensor, shape: tuple) -> None:
+    ok = t.dim() == len(shape) and all(s is None or a == s for a, s in zip(t.shape, shape))
+    if not ok:
+        want = "(" + ", ".join("*" if s is None else str(s) for s in shape) + ")"
+        raise ValueError(f"{name} must have shape {want}, got {tuple(t.shape)}")
+
+
+def ground_homography(intrinsics: torch.Tensor, ego_SE3_cam: torch.Tensor, z0: float = 0.0) -> torch.Tensor:
+    """Homographies from ego ground-plane points ``(x, y, 1)`` at ``z = z0`` to homogeneous pixels.
+
+    Args:
+        intrinsics: camera matrices K, pixels.
+        ego_SE3_cam: camera -> ego transforms (OpenCV camera axes: x right, y down, z forward).
+        z0: ground height in the ego frame, metres.
+
+    Returns:
+        ``H`` with ``p ~ H @ (x, y, 1)``.
+
+    Shape:
+        - intrinsics: :math:`(*, 3, 3)`; ego_SE3_cam: :math:`(*, 4, 4)` (same leading dims).
+        - Output: :math:`(*, 3, 3)`.
+
+    Raises:
+        ValueError: on shapes that do not match.
+    """
+    if intrinsics.shape[-2:] != (3, 3) or ego_SE3_cam.shape[-2:] != (4, 4) \
+            or intrinsics.shape[:-2] != ego_SE3_cam.shape[:-2]:
+        raise ValueError(f"intrinsics must be (*, 3, 3) and ego_SE3_cam (*, 4, 4) with the same leading dims, "
+                         f"got {tuple(intrinsics.shape)} and {tuple(ego_SE3_cam.shape)}")
+    cam_SE3_ego = torch.linalg.inv(ego_SE3_cam.to(torch.float64))
+    R, t = cam_SE3_ego[..., :3, :3], cam_SE3_ego[..., :3, 3]
+    M = torch.stack([R[..., :, 0], R[..., :, 1], R[..., :, 2] * z0 + t], dim=-1)
+    return (intrinsics.to(torch.float64) @ M).to(intrinsics.dtype)
+
+
+def project_bev_to_images(cfg: DataConfig, intrinsics: torch.Tensor, ego_SE3_cam: torch.Tensor,
+                          image_hw: tuple[int, int]) -> tuple[torch.Tensor, torch.Tensor]:
+    """Pixel coordinates of every BEV cell centre (on the ground plane) in every camera.
+
+    Args:
+        cfg: data config (grid, ``z0``).
+        intrinsics: K per camera, for images of size ``image_hw``.
+        ego_SE3_cam: camera -> ego per camera.
+        image_hw: (h, w) of the perspective maps, pixels.
+
+    Returns:
+        ``(grid, visible)``: ``grid`` normalised to [-1, 1] for ``grid_sample`` (``align_corners=False``),
+        ``visible`` True where the cell is in front of the camera (depth > ``MIN_DEPTH``).
+
+    Shape:
+        - intrinsics: :math:`(B, N, 3, 3)`, ego_SE3_cam: :math:`(B, N, 4, 4)`.
+        - Output: grid :math:`(B, N, H, W, 2)`, visible :math:`(B, N, H, W)`.
+    """
+    _check("intrinsics", intrinsics, (None, None, 3, 3))
+    _check("ego_SE3_cam", ego_SE3_cam, (intrinsics.shape[0], intrinsics.shape[1], 4, 4))
+    Hm = ground_homography(intrinsics.to(torch.float64), ego_SE3_cam.to(torch.float64), cfg.z0)  # (B,N,3,3)
+    c = bev_cell_centers(cfg, device=intrinsics.device, dtype=torch.float64)                      # (H,W,2)
+    xy1 = torch.cat([c, torch.ones_like(c[..., :1])], dim=-1)                                     # (H,W,3)
+    p = torch.einsum("bnij,hwj->bnhwi", Hm, xy1)
+    depth = p[..., 2]
+    visible = depth > MIN_DEPTH
+    uv = p[..., :2] / depth.clamp(min=MIN_DEPTH).unsqueeze(-1)
+    h, w = image_hw
+    grid = torch.stack([uv[..., 0] / w * 2 - 1, uv[..., 1] / h * 2 - 1], dim=-1)
+    grid = torch.where(visible.unsqueeze(-1), grid, torch.full_like(grid, -2.0))  # off-image -> zeros
+    return grid.to(intrinsics.dtype if intrinsics.is_floating_point() else torch.float32), visible
+
+
+def ipm(maps: torch.Tensor, intrinsics: torch.Tensor, ego_SE3_cam: torch.Tensor,
+        cfg: DataConfig | None = None, fuse: bool = True) -> torch.Tensor:
+    """Warp perspective per-class maps of every camera onto the BEV ground plane and fuse them.
+
+    Args:
+        maps: per-camera, per-class evidence in [0, 1] (one-hot or soft), in the images' pixel grid.
+        intrinsics: K of images the size of ``maps`` (scale K with the maps).
+        ego_SE3_cam: camera -> ego.
+        cfg: grid, IPM range and ``z0``; default ``DataConfig()``.
+        fuse: sum over cameras, clamp to [0, 1] and mask beyond the IPM range (default); when False
+            return the raw per-camera warps (not masked).
+
+    Returns:
+        BEV evidence.
+
+    Shape:
+        - maps: :math:`(B, N, C, h, w)` (a single frame :math:`(N, C, h, w)` is accepted and gives an unbatched result).
+        - intrinsics: :math:`(B, N, 3, 3)`, ego_SE3_cam: :math:`(B, N, 4, 4)`.
+        - Output: :math:`(B, C, H, W)` when fused, :math:`(B, N, C, H, W)` otherwise, ``(H, W) = cfg.bev_size``.
+
+    Raises:
+        ValueError: on shapes that do not match.
+    """
+    cfg = cfg or DataConfig()
+    unbatched = maps.dim() == 4
+    if unbatched:
+        maps, intrinsics, ego_SE3_cam = maps[None], intrinsics[None], ego_SE3_cam[None]
+    _check("maps", maps, (None, None, None, None, None))
+    B, N, C, h, w = maps.shape
+    _check("intrinsics", intrinsics, (B, N, 3, 3))
+    _check("ego_SE3_cam", ego_SE3_cam, (B, N, 4, 4))
+    maps = maps.float()
+    grid, visible = project_bev_to_images(cfg, intrinsics.float(), ego_SE3_cam.float(), (h, w))
+    Hb, Wb = cfg.bev_size
+    warped = F.grid_sample(maps.reshape(B * N, C, h, w), grid.reshape(B * N, Hb, Wb, 2).float(),
+                           mode="bilinear", padding_mode="zeros", align_corners=False)
+    warped = warped.reshape(B, N, C, Hb, Wb) * visible.unsqueeze(2).to(warped.dtype)
+    if not fuse:
+        return warped[0] if unbatched else warped
+    out = warped.sum(1).clamp_(0.0, 1.0) * ipm_range_mask(cfg, device=maps.device).to(warped.dtype)
+    return out[0] if unbatched else out
+
+
+__all__ = ["MIN_DEPTH", "bev_cell_centers", "ground_homography", "ipm", "ipm_range_mask", "project_bev_to_images"]
