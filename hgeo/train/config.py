@@ -1,0 +1,59 @@
+"""`TrainConfig`: the `[train]` table of a run config."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Optimisation and bookkeeping settings.
+
+    Attributes:
+        steps: optimiser steps to run (the run length when `epochs` is 0).
+        epochs: when > 0, run this many passes over the training split instead of `steps`.
+        batch_size: frames per step (per process under DDP).
+        lr: peak AdamW learning rate (reached after warmup).
+        min_lr_ratio: cosine floor as a fraction of `lr`.
+        weight_decay: AdamW decoupled weight decay.
+        warmup_steps: linear warmup from 0 to `lr` over this many steps.
+        grad_clip: max global gradient L2 norm; 0 disables clipping.
+        seed: seeds Python, NumPy and torch (model init, sampling order).
+        amp: bfloat16/float16 autocast on CUDA (ignored on CPU).
+        compile: wrap the model in `torch.compile` on CUDA (ignored on CPU).
+        log_interval: steps between metric log lines (JSONL / TensorBoard / progress bar).
+        eval_interval: steps between evaluations on the eval split; 0 disables in-training eval.
+        ckpt_interval: steps between `last.pt` checkpoints (the final step always writes one).
+        num_workers: DataLoader worker processes.
+        eval_split: split scored during training when `eval_interval` > 0.
+    """
+
+    steps: int = 1000
+    epochs: int = 0
+    batch_size: int = 2
+    lr: float = 2e-4
+    min_lr_ratio: float = 0.01
+    weight_decay: float = 1e-2
+    warmup_steps: int = 100
+    grad_clip: float = 35.0
+    seed: int = 0
+    amp: bool = False
+    compile: bool = False
+    log_interval: int = 10
+    eval_interval: int = 0
+    ckpt_interval: int = 500
+    num_workers: int = 0
+    eval_split: str = 'val'
+
+    def __post_init__(self):
+        checks = (
+            ('steps', self.steps >= 1 or self.epochs > 0), ('epochs', self.epochs >= 0),
+            ('batch_size', self.batch_size >= 1), ('lr', self.lr > 0),
+            ('min_lr_ratio', 0 <= self.min_lr_ratio <= 1), ('weight_decay', self.weight_decay >= 0),
+            ('warmup_steps', self.warmup_steps >= 0), ('grad_clip', self.grad_clip >= 0),
+            ('log_interval', self.log_interval >= 1), ('eval_interval', self.eval_interval >= 0),
+            ('ckpt_interval', self.ckpt_interval >= 1), ('num_workers', self.num_workers >= 0),
+        )
+        for name, ok in checks:
+            if not ok:
+                raise ValueError(f'train.{name}: invalid value {getattr(self, name)!r}')

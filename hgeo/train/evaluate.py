@@ -1,0 +1,119 @@
+"""Run a checkpoint over a split, write the official submission and score it (OpenLane-V2 centerline)."""
+
+from __future__ import annotations
+
+import glob
+import json
+import os
+import pickle
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from hgeo.data.batch import CAMERAS
+from hgeo.train.submission import submission, to_submission
+
+
+class EvaluationError(RuntimeError):
+    """One-line failure of `hgeo eval`."""
+
+
+def parse_cams(text: str | None) -> tuple[str, ...]:
+    if not text:
+        return ()
+    cams = tuple(c.strip() for c in text.split(',') if c.strip())
+    bad = [c for c in cams if c not in CAMERAS]
+    if bad:
+        raise EvaluationError(f'--drop-cams: unknown camera {bad[0]!r} (cameras: {", ".join(CAMERAS)})')
+    return cams
+
+
+def drop_cameras(batch, cams):
+    """A copy of `batch` whose `cams` views are zeroed (images)."""
+    if not cams:
+        return batch
+    from dataclasses import replace
+    images = batch.images.clone()
+    for c in cams:
+        images[:, CAMERAS.index(c)] = 0
+    return replace(batch, images=images)
+
+
+def gt_collection(data_root, split: str, point_interval: int = 20) -> dict:
+    """`{token: frame}` GT of `split` from `DATA/data_dict_*_{split}.pkl`, centerlines taken
+    `[::point_interval]` when the collection keeps every point (train: 201 -> 11 points, as val/test)."""
+    from hgeo.metrics import GroundTruthError, load_ground_truth
+    paths = [p for p in sorted(glob.glob(os.path.join(data_root, f'data_dict_*_{split}.pkl')))
+             if not p.endswith('_lanesegnet.pkl')]
+    if not paths:
+        if glob.glob(os.path.join(data_root, 'data_dict_*.json')):
+            return load_ground_truth(data_root, 'centerline', point_interval, split)
+        raise EvaluationError(f'no GT collection data_dict_*_{split}.pkl in {data_root}')
+    try:
+        gt = load_ground_truth(paths[0], 'centerline', point_interval, split)
+    except GroundTruthError as e:
+        raise EvaluationError(str(e)) from None
+    for frame in gt.values():
+        for lane in frame['annotation']['lane_centerline']:
+            pts = np.asarray(lane['points'])
+            if len(pts) > 11:
+                lane['points'] = pts[::point_interval]
+    return gt
+
+
+@torch.no_grad()
+def predict(model, loader, device, drop_cams=(), score_threshold: float = 0.0, progress: bool = True) -> dict:
+    results = {}
+    from tqdm import tqdm
+    for batch in tqdm(loader, desc='eval', disable=not progress, leave=False):
+        batch = drop_cameras(batch, drop_cams).to(device)
+        outputs = model(batch)
+        results.update(to_submission(outputs, batch, score_threshold))
+    return results
+
+
+def evaluate(ckpt, data_root, *, split: str = 'val', drop_cams=(), out=None, batch_size: int = 1,
+             score_threshold: float = 0.0, point_interval: int = 20, progress: bool = True,
+             device: str | None = None, model_factory=None) -> dict:
+    """Score checkpoint `ckpt` on `data_root`'s `split`.
+
+    Writes `<out stem>.pkl` (the submission) next to `out` (metrics JSON) when `out` is given.
+
+    Returns:
+        {'DET_l', 'DET_t', 'TOP_ll', 'TOP_lt', 'OLS', 'frames', 'step', 'split', 'drop_cams'}.
+    """
+    from hgeo.data import OpenLaneDataset, collate
+    from hgeo.metrics import SubmissionError, evaluate_centerline
+    from hgeo.train.loop import load_model
+
+    if not Path(ckpt).exists():
+        raise EvaluationError(f'no checkpoint at {ckpt}')
+    device = device or ('cuda' if torch.cuda.is_available() else 'cpu')
+    drop_cams = parse_cams(drop_cams) if isinstance(drop_cams, str) else tuple(drop_cams)
+    model, cfg, state = load_model(ckpt, device, model_factory)
+    gt = gt_collection(data_root, split, point_interval)
+    try:
+        ds = OpenLaneDataset(data_root, split, cfg.data)
+    except (FileNotFoundError, ValueError, KeyError) as e:
+        raise EvaluationError(f'cannot read split {split!r} of {data_root}: {e}') from None
+    loader = torch.utils.data.DataLoader(ds, batch_size=batch_size, shuffle=False, collate_fn=collate)
+    results = predict(model, loader, device, drop_cams, score_threshold, progress)
+    results = {t: r for t, r in results.items() if t in gt}
+    sub = submission(results)
+    try:
+        metrics = evaluate_centerline(gt, sub, split=split)
+    except SubmissionError as e:
+        raise EvaluationError(f'malformed submission: {e}') from None
+    metrics = {k: float(v) for k, v in metrics.items()}
+    metrics.update(frames=len(results), step=int(state['step']), split=split, drop_cams=list(drop_cams),
+                   checkpoint=str(ckpt), git_revision=state.get('git_revision'))
+    if out:
+        out = Path(out)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        with open(out.with_suffix('.pkl'), 'wb') as f:
+            pickle.dump(sub, f)
+        tmp = out.with_suffix(out.suffix + '.tmp')
+        tmp.write_text(json.dumps(metrics, indent=2))
+        os.replace(tmp, out)
+    return metrics

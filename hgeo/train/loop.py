@@ -1,0 +1,329 @@
+"""Training loop: AdamW + warmup/cosine, grad clipping, seeded, AMP/compile on CUDA, DDP via torchrun.
+
+Run directory layout (`--out RUN`):
+    RUN/last.pt        latest good checkpoint (model/optimizer/scheduler/step/RNG, flat config, git rev)
+    RUN/config.json    the flat config of the run
+    RUN/metrics.jsonl  one JSON object per logged step (and per in-training evaluation)
+    RUN/tb/            TensorBoard events, when tensorboard is installed
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import random
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from hgeo.train.checkpoint import git_revision, load_checkpoint, save_checkpoint, set_rng_state, unwrap
+from hgeo.train.schedule import warmup_cosine
+
+
+class TrainingError(RuntimeError):
+    """A run that cannot start or continue; the message is one line for the CLI."""
+
+
+class NonFiniteLoss(TrainingError):
+    """The loss became NaN/inf; the last good checkpoint was kept."""
+
+
+def seed_everything(seed: int) -> None:
+    random.seed(seed)
+    np.random.seed(seed % 2**32)
+    torch.manual_seed(seed)
+
+
+@dataclass
+class Dist:
+    rank: int = 0
+    world: int = 1
+    local_rank: int = 0
+
+    @property
+    def main(self) -> bool:
+        return self.rank == 0
+
+
+def init_distributed() -> Dist:
+    world = int(os.environ.get('WORLD_SIZE', '1'))
+    if world <= 1:
+        return Dist()
+    import torch.distributed as dist
+    local = int(os.environ.get('LOCAL_RANK', '0'))
+    if torch.cuda.is_available():
+        torch.cuda.set_device(local)
+    if not dist.is_initialized():
+        dist.init_process_group('nccl' if torch.cuda.is_available() else 'gloo')
+    return Dist(dist.get_rank(), world, local)
+
+
+def build_model(model_cfg):
+    """(model, criterion, loss weights) of the real model."""
+    from hgeo.models import Criterion, HungarianMatcher, TopoModel
+    model = TopoModel(model_cfg)
+    criterion = Criterion(HungarianMatcher(model_cfg), model_cfg)
+    return model, criterion, model_cfg.loss_weights
+
+
+def weighted_total(losses: dict, weights) -> torch.Tensor:
+    from hgeo.models.criterion import total_loss
+    return total_loss(losses, weights)
+
+
+class EpochSampler(torch.utils.data.Sampler):
+    """Seeded per-epoch permutation (rank-strided under DDP) that can start mid-epoch (exact resume)."""
+
+    def __init__(self, n: int, seed: int, rank: int = 0, world: int = 1):
+        self.n, self.seed, self.rank, self.world = n, seed, rank, world
+        self.epoch, self.start = 0, 0
+
+    def set_position(self, epoch: int, start: int) -> None:
+        self.epoch, self.start = epoch, start
+
+    def per_rank(self) -> int:
+        return math.ceil(self.n / self.world)
+
+    def __iter__(self):
+        g = torch.Generator().manual_seed(self.seed * 1000003 + self.epoch)
+        order = torch.randperm(self.n, generator=g).tolist()
+        total = self.per_rank() * self.world
+        order = (order * (total // max(1, len(order)) + 1))[:total]  # pad like DistributedSampler
+        mine = order[self.rank::self.world]
+        return iter(mine[self.start:])
+
+    def __len__(self) -> int:
+        return self.per_rank() - self.start
+
+
+def _datasets(cfg, data_root, split):
+    from hgeo.data import OpenLaneDataset
+    return OpenLaneDataset(data_root, split, cfg.data)
+
+
+def _collate():
+    from hgeo.data import collate
+    return collate
+
+
+def _tensorboard(path: Path):
+    try:
+        from torch.utils.tensorboard import SummaryWriter
+    except Exception:  # noqa: BLE001 - tensorboard is optional
+        return None
+    try:
+        return SummaryWriter(str(path))
+    except Exception:  # noqa: BLE001
+        return None
+
+
+def _scalar(v) -> float:
+    return float(v.detach()) if torch.is_tensor(v) else float(v)
+
+
+def train(cfg, data_root, out_dir, *, resume: bool = False, stop_after: int | None = None,
+          model_factory=None, dataset=None, progress: bool = True, device: str | None = None) -> dict:
+    """Train `cfg` on `data_root`'s train split into `out_dir`.
+
+    Args:
+        cfg: `hgeo.config.Config`.
+        resume: continue from `out_dir/last.pt` exactly (same data order, RNG, optimiser state).
+        stop_after: stop once this global step is reached (tests: interrupt a run); the schedule
+            still follows `cfg.train.steps`.
+        model_factory: `f(model_cfg) -> (model, criterion, weights)` (tests); the real model by default.
+        dataset: a ready training dataset (tests); `OpenLaneDataset(data_root, 'train', cfg.data)` by default.
+
+    Returns:
+        {'step', 'loss', 'checkpoint', 'seconds'} of the finished run.
+
+    Raises:
+        NonFiniteLoss: a NaN/inf loss; `out_dir/last.pt` still holds the last good state.
+        TrainingError: anything else that stops the run, as one line.
+    """
+    tc = cfg.train
+    dist = init_distributed()
+    out = Path(out_dir)
+    ckpt_path = out / 'last.pt'
+    if dist.main:
+        out.mkdir(parents=True, exist_ok=True)
+    flat = cfg.flat()
+    state = None
+    if resume:
+        if not ckpt_path.exists():
+            raise TrainingError(f'--resume: no checkpoint at {ckpt_path}')
+        state = load_checkpoint(ckpt_path)
+        if state['config'] != flat:
+            diff = sorted(k for k in set(flat) | set(state['config']) if flat.get(k) != state['config'].get(k))
+            raise TrainingError(f'--resume: config differs from {ckpt_path} at {diff[0]} '
+                                f'({state["config"].get(diff[0])!r} in the checkpoint, {flat.get(diff[0])!r} now)')
+
+    seed_everything(tc.seed + dist.rank)
+    if device is None:
+        device = f'cuda:{dist.local_rank}' if torch.cuda.is_available() else 'cpu'
+    dev = torch.device(device)
+    cuda = dev.type == 'cuda'
+
+    ds = dataset if dataset is not None else _datasets(cfg, data_root, 'train')
+    if len(ds) == 0:
+        raise TrainingError(f'no training frames in {data_root}')
+    sampler = EpochSampler(len(ds), tc.seed, dist.rank, dist.world)
+    per_epoch = math.ceil(sampler.per_rank() / tc.batch_size)
+    total = tc.epochs * per_epoch if tc.epochs > 0 else tc.steps
+
+    model, criterion, weights = (model_factory or build_model)(cfg.model)
+    model.to(dev)
+    if hasattr(criterion, 'to'):
+        criterion.to(dev)
+    decay, no_decay = [], []
+    for name, p in model.named_parameters():
+        if p.requires_grad:
+            (no_decay if p.ndim <= 1 or name.endswith('.bias') else decay).append(p)
+    optimizer = torch.optim.AdamW([{'params': decay, 'weight_decay': tc.weight_decay},
+                                   {'params': no_decay, 'weight_decay': 0.0}], lr=tc.lr)
+    scheduler = warmup_cosine(optimizer, total, tc.warmup_steps, tc.min_lr_ratio)
+    step = 0
+    if state is not None:
+        model.load_state_dict(state['model'])
+        optimizer.load_state_dict(state['optimizer'])
+        scheduler.load_state_dict(state['scheduler'])
+        step = int(state['step'])
+        set_rng_state(state['rng'])
+    revision = git_revision()
+
+    train_model = model
+    if dist.world > 1:
+        from torch.nn.parallel import DistributedDataParallel
+        train_model = DistributedDataParallel(model, device_ids=[dist.local_rank] if cuda else None,
+                                              find_unused_parameters=True)
+    if tc.compile and cuda:
+        train_model = torch.compile(train_model)
+    amp_dtype = torch.bfloat16 if cuda and torch.cuda.is_bf16_supported() else torch.float16
+    use_amp = tc.amp and cuda
+    scaler = torch.amp.GradScaler('cuda', enabled=use_amp and amp_dtype == torch.float16)
+
+    def save(at: int) -> None:
+        if dist.main:
+            save_checkpoint(ckpt_path, model=model, optimizer=optimizer, scheduler=scheduler, step=at,
+                            config_flat=flat, revision=revision)
+
+    log = open(out / 'metrics.jsonl', 'a') if dist.main else None
+    tb = _tensorboard(out / 'tb') if dist.main else None
+    if dist.main:
+        (out / 'config.json').write_text(json.dumps({'config': flat, 'git_revision': revision}, indent=2))
+        if state is None:
+            save(0)  # a good checkpoint exists from the start
+
+    loader_kw = dict(batch_size=tc.batch_size, sampler=sampler, collate_fn=_collate(), num_workers=tc.num_workers,
+                     pin_memory=cuda, drop_last=False)
+    if tc.num_workers > 0:
+        loader_kw['persistent_workers'] = False
+
+    end = total if stop_after is None else min(total, stop_after)
+    bar = None
+    if progress and dist.main:
+        from tqdm import tqdm
+        bar = tqdm(total=end, initial=step, desc='train', unit='step', dynamic_ncols=True)
+    t_start = time.perf_counter()
+    last_loss = float('nan')
+    model.train()
+    try:
+        while step < end:
+            epoch, in_epoch = divmod(step, per_epoch)
+            sampler.set_position(epoch, in_epoch * tc.batch_size)
+            loader = torch.utils.data.DataLoader(ds, **loader_kw)
+            for batch in loader:
+                if step >= end:
+                    break
+                t0 = time.perf_counter()
+                batch = batch.to(dev, non_blocking=cuda)
+                with torch.autocast(dev.type, dtype=amp_dtype, enabled=use_amp):
+                    outputs = train_model(batch)
+                losses = criterion(outputs, batch)
+                loss = weighted_total(losses, weights)
+                if not torch.isfinite(loss).all():
+                    parts = ', '.join(f'{k}={_scalar(v):.4g}' for k, v in losses.items())
+                    good = load_checkpoint(ckpt_path)['step'] if ckpt_path.exists() else None
+                    raise NonFiniteLoss(f'loss is {_scalar(loss)} at step {step + 1} ({parts}); stopped, '
+                                        f'kept the last good checkpoint {ckpt_path} (step {good})')
+                optimizer.zero_grad(set_to_none=True)
+                scaler.scale(loss).backward()
+                scaler.unscale_(optimizer)
+                params = [p for g in optimizer.param_groups for p in g['params']]
+                grad_norm = torch.nn.utils.clip_grad_norm_(params, tc.grad_clip if tc.grad_clip > 0 else float('inf'))
+                if not torch.isfinite(grad_norm):
+                    good = load_checkpoint(ckpt_path)['step'] if ckpt_path.exists() else None
+                    raise NonFiniteLoss(f'gradient norm is {float(grad_norm)} at step {step + 1}; stopped, '
+                                        f'kept the last good checkpoint {ckpt_path} (step {good})')
+                lr = optimizer.param_groups[0]['lr']
+                scaler.step(optimizer)
+                scaler.update()
+                scheduler.step()
+                step += 1
+                last_loss = float(loss.detach())
+                if cuda:
+                    torch.cuda.synchronize(dev)
+                dt = time.perf_counter() - t0
+                if step % tc.log_interval == 0 or step == end:
+                    rec = {'step': step, 'epoch': epoch, 'lr': lr, 'loss': last_loss,
+                           'grad_norm': float(grad_norm), 'seconds': dt,
+                           **{k: _scalar(v) for k, v in losses.items()}}
+                    if log:
+                        log.write(json.dumps(rec) + '\n')
+                        log.flush()
+                    if tb:
+                        for k, v in rec.items():
+                            if k not in ('step', 'epoch'):
+                                tb.add_scalar(f'train/{k}', v, step)
+                    if bar:
+                        bar.set_postfix(loss=f'{last_loss:.3f}', lr=f'{lr:.2e}')
+                if bar:
+                    bar.update(1)
+                if step % tc.ckpt_interval == 0 or step == end:
+                    save(step)
+                if tc.eval_interval and step % tc.eval_interval == 0 and dist.main:
+                    _eval_during_training(cfg, data_root, ckpt_path, step, log, tb, save)
+                    model.train()
+    finally:
+        if bar:
+            bar.close()
+        if log:
+            log.close()
+        if tb:
+            tb.close()
+    if dist.world > 1:
+        import torch.distributed as tdist
+        tdist.barrier()
+    return {'step': step, 'loss': last_loss, 'checkpoint': str(ckpt_path),
+            'seconds': time.perf_counter() - t_start}
+
+
+def _eval_during_training(cfg, data_root, ckpt_path, step, log, tb, save):
+    from hgeo.train.evaluate import EvaluationError, evaluate
+    save(step)
+    try:
+        metrics = evaluate(ckpt_path, data_root, split=cfg.train.eval_split, progress=False)
+    except EvaluationError as e:
+        metrics = {'error': str(e)}
+    if log:
+        log.write(json.dumps({'step': step, 'eval': metrics}) + '\n')
+        log.flush()
+    if tb:
+        for k, v in metrics.items():
+            if isinstance(v, float):
+                tb.add_scalar(f'eval/{k}', v, step)
+    return metrics
+
+
+def load_model(ckpt_path, device='cpu', model_factory=None):
+    """(model in eval mode, Config, checkpoint dict) from a checkpoint."""
+    from hgeo.config import Config
+    state = load_checkpoint(ckpt_path)
+    cfg = Config.from_flat(state['config'], f'{ckpt_path} config')
+    model, _, _ = (model_factory or build_model)(cfg.model)
+    unwrap(model).load_state_dict(state['model'])
+    model.to(device).eval()
+    return model, cfg, state
