@@ -8,8 +8,9 @@ render a tiny scene. The verdict per (mitsuba version, library path, mtime) is c
 written atomically).
 
 Candidates, in order: ``$DRJIT_LIBLLVM_PATH`` (if set), then
-``/usr/lib/x86_64-linux-gnu/libLLVM-*.so*`` and ``/usr/lib/llvm-*/lib/libLLVM*.so*``, newest
-version first, duplicates (same real file) dropped.
+``/usr/lib/x86_64-linux-gnu/libLLVM-*.so*`` and ``/usr/lib/llvm-*/lib/libLLVM*.so*`` of major
+version >= ``MIN_LLVM_MAJOR`` (16), newest version first, duplicates (same real file) dropped.
+``$DRJIT_LIBLLVM_PATH`` is honoured whatever its version (it is still probed).
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ from pathlib import Path
 LLVM_VARIANT = "llvm_ad_rgb"
 SCALAR_VARIANT = "scalar_rgb"
 PROBE_TIMEOUT_S = 120.0
+MIN_LLVM_MAJOR = 16  # 14 and 15 abort inside drjit's JIT; globbed libraries below this are not probed
 CANDIDATE_GLOBS = ("/usr/lib/x86_64-linux-gnu/libLLVM-*.so*", "/usr/lib/llvm-*/lib/libLLVM*.so*")
 
 _PROBE = r"""
@@ -59,7 +61,8 @@ def candidates() -> list[str]:
     env = os.environ.get("DRJIT_LIBLLVM_PATH")
     found = []
     for pattern in CANDIDATE_GLOBS:
-        found += [p for p in glob.glob(pattern) if not p.endswith(".a")]
+        found += [p for p in glob.glob(pattern)
+                  if not p.endswith(".a") and _version_key(p)[0] >= MIN_LLVM_MAJOR]
     found.sort(key=lambda p: (_version_key(p), p), reverse=True)
     for p in ([env] if env else []) + found:
         real = os.path.realpath(p)

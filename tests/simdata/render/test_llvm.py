@@ -58,3 +58,10 @@ def test_candidates_newest_first_without_duplicates():
     assert len({os.path.realpath(p) for p in found}) == len(found)
     versions = [llvm._version_key(p) for p in found if p != os.environ.get("DRJIT_LIBLLVM_PATH")]
     assert versions == sorted(versions, reverse=True)
+
+
+def test_candidates_skip_llvm_older_than_16(monkeypatch):
+    monkeypatch.delenv("DRJIT_LIBLLVM_PATH", raising=False)
+    found = llvm.candidates()
+    assert all(llvm._version_key(p)[0] >= llvm.MIN_LLVM_MAJOR for p in found)
+    assert not any("LLVM-14" in p or "LLVM-15" in p for p in found)

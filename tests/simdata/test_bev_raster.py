@@ -1,0 +1,67 @@
+"""BEV road-structure raster: grid convention, widths, file round trip."""
+
+import numpy as np
+import pytest
+
+from simdata.bev_raster import CHANNELS, grid_shape, rasterize, read_bev, write_bev
+
+
+def _line(x0, y0, x1, y1, n=10):
+    return np.column_stack([np.linspace(x0, x1, n), np.linspace(y0, y1, n), np.zeros(n)]).tolist()
+
+
+def _ann(**kw):
+    ann = {"lane_segment": [], "area": [], "stop_line": []}
+    ann.update(kw)
+    return ann
+
+
+def test_shape_and_empty():
+    r = rasterize(_ann())
+    assert r.shape == (4, *grid_shape()) == (4, 410, 205) and r.dtype == np.uint8 and not r.any()
+    assert CHANNELS == ("divider", "boundary", "ped_crossing", "stop_line")
+
+
+def test_straight_divider_lands_in_the_expected_column():
+    # a dashed laneline at y = +3.5 m (left of the ego): column (25.6 - 3.5) / 0.25 - 0.5 = 87.9 -> 88
+    seg = {"left_laneline": _line(-40, 3.5, 40, 3.5), "left_laneline_type": 2,
+           "right_laneline": _line(-40, 0.0, 40, 0.0), "right_laneline_type": 0}
+    r = rasterize(_ann(lane_segment=[seg]))
+    cols = np.nonzero(r[0].any(axis=0))[0]
+    assert cols.tolist() == [88]  # 0.15 m -> 1 px; the NONE laneline is not drawn
+    rows = np.nonzero(r[0][:, 88])[0]
+    assert rows.min() == pytest.approx((51.2 - 40) / 0.25, abs=1) and rows.max() == pytest.approx(
+        (51.2 + 40) / 0.25, abs=1)
+    assert not r[1:].any()
+
+
+def test_front_is_row_zero_and_left_is_column_zero():
+    stop = {"points": _line(30.0, 10.0, 30.0, 12.0, 2)}  # ahead and to the left
+    r = rasterize(_ann(stop_line=[stop]))
+    rows, cols = np.nonzero(r[3])
+    assert rows.mean() == pytest.approx((51.2 - 30.0) / 0.25 - 0.5, abs=1.0)
+    assert cols.mean() == pytest.approx((25.6 - 11.0) / 0.25 - 0.5, abs=0.6)
+    assert np.ptp(rows) + 1 in (2, 3)  # 0.4 m stop line -> 2 px thick
+
+
+def test_crossing_is_filled_and_boundary_drawn():
+    ring = [[10, -2, 0], [14, -2, 0], [14, 2, 0], [10, 2, 0], [10, -2, 0]]
+    bound = {"category": 2, "points": _line(-50, -8, 50, -8)}
+    r = rasterize(_ann(area=[{"category": 1, "points": ring}, bound]))
+    area_px = (r[2] > 0).sum()
+    assert area_px == pytest.approx(16 / 0.0625, rel=0.15)
+    assert np.nonzero(r[1].any(axis=0))[0].mean() == pytest.approx((25.6 + 8) / 0.25 - 0.5, abs=1)
+
+
+def test_resolution_and_range_are_parameters():
+    r = rasterize(_ann(), resolution=0.5, x_range=(-10, 30), y_range=(-5, 5))
+    assert r.shape == (4, 80, 20)
+
+
+def test_write_read_roundtrip(tmp_path):
+    rng = np.random.default_rng(0)
+    r = (rng.random((4, 410, 205)) > 0.7).astype(np.uint8) * 255
+    path = write_bev(tmp_path, 123, r)
+    assert path == tmp_path / "bev" / "123.png"
+    np.testing.assert_array_equal(read_bev(path), r)
+    assert not list(tmp_path.rglob(".*"))
