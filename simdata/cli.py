@@ -1,11 +1,15 @@
-"""The `simdata` command: generate, validate and preview synthetic OpenLane-V2 data.
+"""The `simdata` command: generate, collect, validate, inspect and preview synthetic OpenLane-V2 data.
 
     simdata generate SCENE --out DIR --frames N --segments S --seed K --split train|val|test [--no-render]
+                     [--workers W | --ray [ADDRESS]] [--resume] [--only-segment I]
+    simdata collect DIR
     simdata validate DIR
+    simdata stats DIR [--out PNG]
     simdata preview DIR [--frame TOKEN] --out PNG
 
 SCENE is a preset name from scenes/ (``default``, ``tiny``, ``crossroad``, ...) or a path to a .toml.
-Errors are one clear line on stderr and exit status 2 (validate: 1 when the data has problems).
+Errors are one clear line on stderr and exit status 2 (validate: 1 when the data has problems;
+generate: 1 when some segments failed, the others being written).
 """
 
 from __future__ import annotations
@@ -15,20 +19,48 @@ import sys
 import warnings
 from pathlib import Path
 
+#: ``--ray`` given without an address: start a local Ray instance
+LOCAL_RAY = "local"
+
 
 def _cmd_generate(args) -> int:
     from simdata.generate import GenerateJob, generate
 
+    ray_address = None if args.ray in (None, LOCAL_RAY) else args.ray
     job = GenerateJob(scene=args.scene, out=Path(args.out), split=args.split,
                       frames=args.frames, segments=args.segments, seed=args.seed, workers=args.workers,
                       render=not args.no_render, subset=args.subset, resume=args.resume,
-                      backend=args.backend, ray_address=args.ray_address)
+                      backend="ray" if args.ray is not None else "process", ray_address=ray_address,
+                      only_segment=args.only_segment)
     with warnings.catch_warnings():
         warnings.simplefilter("always")
         warnings.formatwarning = lambda msg, *a, **k: f"simdata: warning: {msg}\n"
-        segments = generate(job, progress=not args.quiet)
-    frames = sum(len(v) for v in segments.values())
-    print(f"wrote {len(segments)} segments, {frames} frames to {job.out}/{job.split}")
+        summary = generate(job, progress=not args.quiet, raise_on_failure=False)
+    frames = sum(len(v) for v in summary.segments.values())
+    print(f"{job.out}/{job.split}: {len(summary.segments)} segments, {frames} frames; this run: {summary.line()}")
+    if summary.failures:
+        ids = ", ".join(f"{f.segment_id} (seed {f.seed})" for f in summary.failures)
+        print(f"simdata: {len(summary.failures)} segments failed: {ids}", file=sys.stderr)
+        return 1
+    return 0
+
+
+def _cmd_collect(args) -> int:
+    from simdata.collect import collect
+
+    for split, segments in collect(Path(args.dir)).items():
+        frames = sum(len(v) for v in segments.values())
+        print(f"{args.dir}/{split}: {len(segments)} segments, {frames} frames collected")
+    return 0
+
+
+def _cmd_stats(args) -> int:
+    from simdata.stats import dataset_stats, format_stats, plot_stats
+
+    stats = dataset_stats(Path(args.dir))
+    print(format_stats(stats))
+    out = plot_stats(stats, Path(args.out) if args.out else Path(args.dir) / "stats.png")
+    print(f"wrote {out}")
     return 0
 
 
@@ -69,17 +101,27 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--seed", type=int, default=0, help="run seed (default 0)")
     g.add_argument("--split", default="train", choices=("train", "val", "test"))
     g.add_argument("--workers", type=int, default=1, help="worker processes; output is identical for any count")
-    g.add_argument("--backend", default="process", choices=("process", "ray"),
-                   help="process: --workers local processes; ray: one Ray task per segment")
-    g.add_argument("--ray-address", default=None,
-                   help="Ray cluster to join (auto, ray://host:port); default: start a local Ray. "
-                        "--out must then be on a file system every node shares")
+    g.add_argument("--ray", nargs="?", const=LOCAL_RAY, default=None, metavar="ADDRESS",
+                   help="run one Ray task per segment instead of local processes: bare --ray starts a "
+                        "local Ray instance; ADDRESS joins a cluster (auto, host:port, ray://host:port), "
+                        "and --out must then be on a file system every node shares")
+    g.add_argument("--only-segment", type=int, default=None, metavar="I",
+                   help="build segment I alone (to reproduce a failure); other recorded segments are kept")
     g.add_argument("--subset", default="subset_B", help="subset name in data_dict_<subset>*.json/pkl")
     g.add_argument("--no-render", action="store_true", help="ground truth and calibration only, no images")
     g.add_argument("--resume", action="store_true",
                    help="keep finished segments of an interrupted run made from the same inputs")
     g.add_argument("--quiet", action="store_true", help="no progress bar")
     g.set_defaults(func=_cmd_generate)
+
+    c = sub.add_parser("collect", help="rebuild data_dict and the .pkl collections from manifest.json")
+    c.add_argument("dir")
+    c.set_defaults(func=_cmd_collect)
+
+    s = sub.add_parser("stats", help="counts and distributions of a dataset, printed and plotted")
+    s.add_argument("dir")
+    s.add_argument("--out", default=None, help="PNG of the distributions (default: DIR/stats.png)")
+    s.set_defaults(func=_cmd_stats)
 
     v = sub.add_parser("validate", help="check a data folder; exit 1 with a list of problems")
     v.add_argument("dir")

@@ -5,8 +5,10 @@ elements; topology-matrix shapes against the lists; for every lclc edge, that th
 lies within ``CONNECT_TOL`` of the start of lane j; lane ends that touch a lane start in the same
 direction without an edge (a connection the matrix misses); traffic-element boxes inside the image
 (its size from CAM_FRONT's K). For splits the manifest marks as rendered: every camera's JPEG,
-semantic and depth PNG exist, and the first frame of each segment has images of the size K implies.
-Per split: that the collected .pkl files hold exactly the frames of the data_dict.
+semantic and depth PNG exist and decode (OpenCV; a JPEG must end with its EOI marker and a PNG with
+its IEND chunk, so truncated files are found), and the first frame of each segment has images of
+the size K implies. Per split: that the collected .pkl files hold exactly the frames of the
+data_dict. Per segment recorded in ``manifest.json``: every file is there and matches its sha256.
 
 Every problem is one line that names the file.
 """
@@ -22,7 +24,7 @@ import numpy as np
 
 from simdata.records import AreaCategory, LanelineType, TEAttribute, TECategory
 from simdata.rig import Rig
-from simdata.writer import collection_path, info_paths
+from simdata.writer import collection_path, info_paths, sha256_file
 
 CAMERAS = Rig.nuscenes().names  # subset_B's six, CAM_FRONT first
 #: metres: an lclc edge must join the end of lane i to the start of lane j within this distance
@@ -245,10 +247,28 @@ def check_lanesegment_frame(rep: Report, path: Path, meta: dict) -> None:
         _check_connectivity(rep, path, lines, lsls, "lane_segment")
 
 
-def check_images(rep: Report, root: Path, meta: dict, seg_dir: Path, read_pixels: bool) -> None:
-    """A rendered frame has, per camera, its JPEG (at the size K implies), semantic and depth PNGs."""
+#: how an intact file of each kind ends: JPEG's EOI marker, PNG's IEND chunk (type + CRC)
+_IMAGE_TAILS = {".jpg": b"\xff\xd9", ".jpeg": b"\xff\xd9", ".png": b"IEND\xaeB`\x82"}
+
+
+def decode_image(rep: Report, path: Path):
+    """The decoded pixels of a JPEG or PNG, or None (reported) when it is truncated or corrupted."""
     import cv2
 
+    data = path.read_bytes()
+    tail = _IMAGE_TAILS.get(path.suffix.lower())
+    if tail is not None and not data.rstrip(b"\0").endswith(tail):
+        rep.add(path, f"image is truncated (no {path.suffix[1:].upper()} end marker)")
+        return None
+    pixels = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
+    if pixels is None:
+        rep.add(path, "image is corrupted (OpenCV cannot decode it)")
+    return pixels
+
+
+def check_images(rep: Report, root: Path, meta: dict, seg_dir: Path, read_pixels: bool) -> None:
+    """A rendered frame has, per camera, its JPEG (at the size K implies), semantic and depth PNGs,
+    all of which decode; ``read_pixels`` also checks the JPEG's size against K."""
     ts = meta.get("timestamp")
     for cam, block in meta.get("sensor", {}).items():
         image = root / block.get("image_path", "")
@@ -256,13 +276,45 @@ def check_images(rep: Report, root: Path, meta: dict, seg_dir: Path, read_pixels
         for path in (image, *others):
             if not path.is_file():
                 rep.add(path, "rendered image is missing")
-        if read_pixels and image.is_file():
-            K = np.asarray(block["intrinsic"]["K"], dtype=float)
-            pixels = cv2.imread(str(image), cv2.IMREAD_UNCHANGED)
-            expected = (round(2 * K[1, 2]), round(2 * K[0, 2]))
-            if pixels is None or pixels.shape[:2] != expected:
-                got = None if pixels is None else pixels.shape[:2]
-                rep.add(image, f"image is {got} (h, w), the intrinsics say {expected}")
+                continue
+            pixels = decode_image(rep, path)
+            if read_pixels and path == image and pixels is not None:
+                K = np.asarray(block["intrinsic"]["K"], dtype=float)
+                expected = (round(2 * K[1, 2]), round(2 * K[0, 2]))
+                if pixels.shape[:2] != expected:
+                    rep.add(image, f"image is {pixels.shape[:2]} (h, w), the intrinsics say {expected}")
+
+
+def check_checksums(rep: Report, root: Path) -> int:
+    """Every file of every segment recorded in ``manifest.json`` exists and matches its sha256.
+
+    Returns:
+        the number of files checked
+    """
+    try:
+        manifest = json.loads((root / "manifest.json").read_text())
+    except FileNotFoundError:
+        return 0  # not made by `simdata generate`; nothing to compare with
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        rep.add(root / "manifest.json", f"not valid JSON ({exc})")
+        return 0
+    checked = 0
+    splits = manifest.get("splits", {}) if isinstance(manifest, dict) else {}
+    for split, run in splits.items():
+        for record in run.get("segments", []) if isinstance(run, dict) else []:
+            seg_dir = root / split / str(record.get("segment_id"))
+            files = record.get("files")
+            if not isinstance(files, dict):
+                rep.add(seg_dir, "manifest.json records this segment without file checksums")
+                continue
+            for rel, digest in files.items():
+                path = seg_dir / rel
+                checked += 1
+                if not path.is_file():
+                    rep.add(path, "file is missing (recorded in manifest.json)")
+                elif sha256_file(path) != digest:
+                    rep.add(path, "checksum mismatch: the file changed after generation (truncated or corrupted?)")
+    return checked
 
 
 def _check_images_at(rep: Report, path: Path, meta: dict, root: Path, seg_dir: Path, first: bool) -> None:
@@ -331,6 +383,7 @@ def validate(root: Path) -> Report:
         rep.add(root, "no data_dict_*.json found (is this an OpenLane-V2 folder?)")
         return rep
     rendered = _rendered_splits(root)
+    check_checksums(rep, root)
     for dd_path in dicts:
         subset = dd_path.stem[len("data_dict_"):]
         listed = _frames_of(rep, dd_path, _load_json(rep, dd_path))

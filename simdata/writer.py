@@ -9,7 +9,8 @@ Layout (``DATA`` is ``--out``)::
     DATA/data_dict_{subset}.json                           {split: {segment_id: ["<ts>.json", ...]}}
     DATA/data_dict_{subset}_{split}.pkl                    official collection, centerline
     DATA/data_dict_{subset}_{split}_lanesegnet.pkl         collection of the -ls.json files
-    DATA/manifest.json                                     how it was made
+    DATA/manifest.json                                     how it was made: inputs and, per
+                                                           segment, the sha256 of every file
 
 Every file is written to a temporary name in the same folder and renamed into place, so a crash
 never leaves a half-written file behind.
@@ -17,6 +18,7 @@ never leaves a half-written file behind.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import pickle
@@ -45,6 +47,15 @@ def atomic_write_bytes(path: Path, data: bytes) -> None:
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+def sha256_file(path: Path, chunk: int = 1 << 20) -> str:
+    """Hex sha256 of a file, read in chunks (memory does not grow with the file)."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        while block := f.read(chunk):
+            h.update(block)
+    return h.hexdigest()
 
 
 def to_jsonable(obj: Any, decimals: int | None = None) -> Any:

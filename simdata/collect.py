@@ -1,0 +1,51 @@
+"""`simdata collect DIR`: the data_dict and the split collections (.pkl), rebuilt from ``manifest.json``.
+
+The manifest lists, per split, the segments that are done (every file recorded with its
+checksum); only those go into ``data_dict_<subset>.json`` and the official collections, in
+segment and timestamp order, so the result does not depend on how the segments were produced.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from simdata import writer
+
+
+def load_manifest(root: Path) -> dict:
+    path = Path(root) / "manifest.json"
+    try:
+        manifest = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise ValueError(f"{path}: no manifest.json (is this a `simdata generate` folder?)") from None
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"{path}: not valid JSON ({exc})") from None
+    if not isinstance(manifest, dict) or not isinstance(manifest.get("splits"), dict):
+        raise ValueError(f"{path}: expected {{\"splits\": {{split: {{\"segments\": [...]}}}}}}")  # noqa: TRY004
+    return manifest
+
+
+def split_segments(manifest: dict, split: str) -> dict[str, list[str]]:
+    """{segment_id: [frame file names]} of one split, from the manifest's segment records."""
+    from simdata.generate import frame_names
+
+    records = manifest["splits"].get(split, {}).get("segments", [])
+    return {r["segment_id"]: frame_names(r) for r in sorted(records, key=lambda r: r["segment_id"])}
+
+
+def collect(root: Path, splits: list[str] | None = None) -> dict[str, dict[str, list[str]]]:
+    """Write the data_dict and both collections of ``splits`` (default: every split in the manifest).
+
+    Returns:
+        {split: {segment_id: [frame file names]}}
+    """
+    root = Path(root)
+    manifest = load_manifest(root)
+    subset = manifest.get("subset", writer.DEFAULT_SUBSET)
+    out = {}
+    for split in splits if splits is not None else list(manifest["splits"]):
+        out[split] = segments = split_segments(manifest, split)
+        writer.update_data_dict(root, split, segments, subset)
+        writer.collect(root, split, subset)
+    return out
