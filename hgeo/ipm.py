@@ -18,6 +18,8 @@ front (largest x), column 0 is the left (largest y).
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import torch
 import torch.nn.functional as F
 
@@ -130,7 +132,7 @@ def project_bev_to_images(cfg: DataConfig, intrinsics: torch.Tensor, ego_SE3_cam
 
 
 def ipm(maps: torch.Tensor, intrinsics: torch.Tensor, ego_SE3_cam: torch.Tensor,
-        cfg: DataConfig | None = None, fuse: bool = True) -> torch.Tensor:
+        cfg: DataConfig | None = None, fuse: bool = True, supersample: int | None = None) -> torch.Tensor:
     """Warp perspective per-class maps of every camera onto the BEV ground plane and fuse them.
 
     Args:
@@ -140,6 +142,9 @@ def ipm(maps: torch.Tensor, intrinsics: torch.Tensor, ego_SE3_cam: torch.Tensor,
         cfg: grid, IPM range and ``z0``; default ``DataConfig()``.
         fuse: sum over cameras, clamp to [0, 1] and mask beyond the IPM range (default); when False
             return the raw per-camera warps (not masked).
+        supersample: sample ``s x s`` points per cell and keep their maximum (default
+            ``cfg.ipm_supersample``), so a 0.15 m marking inside a 0.512 m cell is not missed
+            between cell centres: a cell's evidence is "some part of the cell shows the class".
 
     Returns:
         BEV evidence.
@@ -161,11 +166,18 @@ def ipm(maps: torch.Tensor, intrinsics: torch.Tensor, ego_SE3_cam: torch.Tensor,
     _check("intrinsics", intrinsics, (B, N, 3, 3))
     _check("ego_SE3_cam", ego_SE3_cam, (B, N, 4, 4))
     maps = maps.float()
-    grid, visible = project_bev_to_images(cfg, intrinsics.float(), ego_SE3_cam.float(), (h, w))
+    ss = int(cfg.ipm_supersample if supersample is None else supersample)
+    if ss < 1:
+        raise ValueError(f"supersample must be >= 1, got {ss}")
     Hb, Wb = cfg.bev_size
-    warped = F.grid_sample(maps.reshape(B * N, C, h, w), grid.reshape(B * N, Hb, Wb, 2).float(),
+    fine = replace(cfg, bev_size=(Hb * ss, Wb * ss)) if ss > 1 else cfg
+    grid, visible = project_bev_to_images(fine, intrinsics.float(), ego_SE3_cam.float(), (h, w))
+    warped = F.grid_sample(maps.reshape(B * N, C, h, w), grid.reshape(B * N, Hb * ss, Wb * ss, 2).float(),
                            mode="bilinear", padding_mode="zeros", align_corners=False)
-    warped = warped.reshape(B, N, C, Hb, Wb) * visible.unsqueeze(2).to(warped.dtype)
+    warped = warped * visible.reshape(B * N, 1, Hb * ss, Wb * ss).to(warped.dtype)
+    if ss > 1:
+        warped = F.max_pool2d(warped, ss)
+    warped = warped.reshape(B, N, C, Hb, Wb)
     if not fuse:
         return warped[0] if unbatched else warped
     out = warped.sum(1).clamp_(0.0, 1.0) * ipm_range_mask(cfg, device=maps.device).to(warped.dtype)

@@ -67,6 +67,7 @@ class DataConfig:
         bev_range: (x_half, y_half) metres: the grid covers x in [-x_half, x_half], y in [-y_half, y_half].
         ipm_range: (x_half, y_half) metres: IPM evidence is zeroed for |x| > x_half or |y| > y_half.
         z0: height of the flat ground plane in the ego frame, metres.
+        ipm_supersample: IPM samples ``s x s`` points per BEV cell and keeps the maximum (``hgeo.ipm.ipm``).
         max_lanes / max_te: instances kept per frame (extra ones are dropped with a warning-free cut).
         normalize: ImageNet mean/std normalisation of the images.
         prior: the road-structure prior (``PriorConfig``).
@@ -77,6 +78,7 @@ class DataConfig:
     bev_range: tuple[float, float] = (51.2, 25.6)
     ipm_range: tuple[float, float] = (30.0, 15.0)
     z0: float = 0.0
+    ipm_supersample: int = 4
     max_lanes: int = 200
     max_te: int = 50
     normalize: bool = True

@@ -46,7 +46,7 @@ def prior_cache_key(cfg: DataConfig) -> str:
     """A short hash of everything the cached ``prior_bev`` depends on."""
     p = cfg.prior
     blob = json.dumps([p.source, list(p.classes), p.target_miou, p.seed, list(cfg.bev_size),
-                       list(cfg.bev_range), list(cfg.ipm_range), cfg.z0, 1], sort_keys=True)
+                       list(cfg.bev_range), list(cfg.ipm_range), cfg.z0, cfg.ipm_supersample, 1], sort_keys=True)
     return hashlib.sha1(blob.encode()).hexdigest()[:16]
 
 
