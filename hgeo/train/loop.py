@@ -71,6 +71,8 @@ def build_model(model_cfg):
 
 
 def weighted_total(losses: dict, weights) -> torch.Tensor:
+    if weights is None:  # stand-in criteria (tests): plain sum
+        return sum(losses.values())
     from hgeo.models.criterion import total_loss
     return total_loss(losses, weights)
 
@@ -234,7 +236,10 @@ def train(cfg, data_root, out_dir, *, resume: bool = False, stop_after: int | No
         while step < end:
             epoch, in_epoch = divmod(step, per_epoch)
             sampler.set_position(epoch, in_epoch * tc.batch_size)
-            loader = torch.utils.data.DataLoader(ds, **loader_kw)
+            # own generator: creating a loader must not draw from the global RNG (exact resume mid-epoch),
+            # and worker seeds depend only on (seed, epoch)
+            gen = torch.Generator().manual_seed(tc.seed * 7919 + epoch)
+            loader = torch.utils.data.DataLoader(ds, generator=gen, **loader_kw)
             for batch in loader:
                 if step >= end:
                     break

@@ -1,0 +1,90 @@
+"""Loop tests with the stand-in model (tests/hgeo/train/standin.py): exact resume, NaN stop."""
+
+import json
+
+import pytest
+import torch
+
+from hgeo.config import Config
+from hgeo.train.checkpoint import load_checkpoint
+from hgeo.train.config import TrainConfig
+from hgeo.train.loop import NonFiniteLoss, TrainingError, train
+from standin import StandInCriterion, StandInModel, SyntheticDataset, standin_factory
+
+
+def _cfg(**train):
+    base = Config.from_dict({})
+    kw = dict(steps=7, batch_size=2, lr=1e-2, warmup_steps=2, log_interval=1, ckpt_interval=100, seed=3)
+    kw.update(train)
+    return base.replace_train(**kw)
+
+
+def _losses(run):
+    return {r['step']: r['loss'] for r in map(json.loads, (run / 'metrics.jsonl').read_text().splitlines())
+            if 'loss' in r}
+
+
+def test_resume_continues_exactly(tmp_path):
+    cfg = _cfg()
+    ds = SyntheticDataset(5)  # 3 batches per epoch: the stop falls mid-epoch
+    full = tmp_path / 'full'
+    train(cfg, None, full, model_factory=standin_factory, dataset=ds, progress=False)
+    part = tmp_path / 'part'
+    r = train(cfg, None, part, stop_after=4, model_factory=standin_factory, dataset=ds, progress=False)
+    assert r['step'] == 4 and load_checkpoint(part / 'last.pt')['step'] == 4
+    train(cfg, None, part, resume=True, model_factory=standin_factory, dataset=ds, progress=False)
+    a, b = _losses(full), _losses(part)
+    assert sorted(b) == list(range(1, 8))
+    for step in range(1, 8):
+        assert a[step] == b[step], step  # bit-identical, including the next step after the resume
+    sa, sb = load_checkpoint(full / 'last.pt'), load_checkpoint(part / 'last.pt')
+    for k in sa['model']:
+        assert torch.equal(sa['model'][k], sb['model'][k])
+    assert sa['config'] == cfg.flat() and sa['git_revision']
+
+
+def test_resume_refuses_a_different_config(tmp_path):
+    ds = SyntheticDataset(4)
+    train(_cfg(steps=2), None, tmp_path, model_factory=standin_factory, dataset=ds, progress=False)
+    with pytest.raises(TrainingError, match='train.lr'):
+        train(_cfg(steps=2, lr=5e-3), None, tmp_path, resume=True, model_factory=standin_factory, dataset=ds,
+              progress=False)
+    with pytest.raises(TrainingError, match='no checkpoint'):
+        train(_cfg(), None, tmp_path / 'none', resume=True, model_factory=standin_factory, dataset=ds)
+
+
+class _NanAfter(StandInCriterion):
+    def __init__(self, good_steps):
+        super().__init__()
+        self.calls, self.good = 0, good_steps
+
+    def forward(self, outputs, batch):
+        self.calls += 1
+        losses = super().forward(outputs, batch)
+        if self.calls > self.good:
+            losses['lane_pts'] = losses['lane_pts'] * float('nan')
+        return losses
+
+
+def test_nan_loss_stops_and_keeps_last_good_checkpoint(tmp_path):
+    factory = lambda mc: (StandInModel(mc), _NanAfter(3), None)  # noqa: E731
+    cfg = _cfg(steps=10, ckpt_interval=2)
+    with pytest.raises(NonFiniteLoss) as e:
+        train(cfg, None, tmp_path, model_factory=factory, dataset=SyntheticDataset(4), progress=False)
+    msg = str(e.value)
+    assert 'loss is nan at step 4' in msg and 'lane_pts=nan' in msg and 'last.pt (step 2)' in msg
+    state = load_checkpoint(tmp_path / 'last.pt')
+    assert state['step'] == 2
+    assert all(torch.isfinite(v).all() for v in state['model'].values())
+    assert max(_losses(tmp_path)) == 3
+
+
+def test_epochs_set_the_run_length(tmp_path):
+    cfg = _cfg(steps=1, epochs=2, batch_size=2)
+    r = train(cfg, None, tmp_path, model_factory=standin_factory, dataset=SyntheticDataset(5), progress=False)
+    assert r['step'] == 6
+
+
+def test_train_config_rejects_bad_values():
+    with pytest.raises(ValueError, match='train.lr'):
+        TrainConfig(lr=0)
