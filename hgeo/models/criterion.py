@@ -1,0 +1,182 @@
+"""Criterion (unweighted named losses) and ``total_loss`` (the one place weights apply).
+
+Loss keys (always all present, zero when a part is switched off):
+``lane_cls`` sigmoid focal over all queries / #GT lanes; ``lane_pts`` matched L1 (normalised BEV
+coordinates, mean over points of |du|+|dv|+|dw|) / #GT lanes; ``te_cls`` softmax focal over the 14
+classes (unmatched -> no-object) / #GT TEs; ``te_l1`` (cxcywh, summed over 4) and ``te_giou`` (1 - GIoU)
+/ #GT TEs; ``topo_ll`` / ``topo_lt`` sigmoid focal over all query pairs (targets from the matched GT
+pairs) / #positive pairs; ``center`` L_c = matched L1 between P_c and the GT centre point (point K // 2),
+normalised coordinates, / #GT lanes; ``gcl`` the group InfoNCE mean over anchors; and
+``aux{k}_lane_cls`` / ``aux{k}_lane_pts`` for k = 0..L-2 (own Hungarian matching per layer).
+All normalisers are clamped to >= 1 and summed over the batch.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from .config import LossWeights, ModelConfig
+from .coords import to_normalized
+from .gcl import group_lanes, info_nce
+from .matcher import HungarianMatcher, box_cxcywh_to_xyxy, generalized_box_iou, lane_point_l1
+
+BASE_KEYS = ("lane_cls", "lane_pts", "te_cls", "te_l1", "te_giou", "topo_ll", "topo_lt", "center", "gcl")
+
+
+def _field(batch: Any, name: str):
+    return batch[name] if isinstance(batch, dict) else getattr(batch, name)
+
+
+def sigmoid_focal(logits: torch.Tensor, targets: torch.Tensor, alpha: float, gamma: float) -> torch.Tensor:
+    """Element-wise sigmoid focal loss (RetinaNet), summed."""
+    p = logits.sigmoid()
+    ce = F.binary_cross_entropy_with_logits(logits, targets, reduction="none")
+    p_t = p * targets + (1 - p) * (1 - targets)
+    a_t = alpha * targets + (1 - alpha) * (1 - targets)
+    return (a_t * (1 - p_t).pow(gamma) * ce).sum()
+
+
+def softmax_focal(logits: torch.Tensor, targets: torch.Tensor, gamma: float) -> torch.Tensor:
+    """logits (M, C), targets (M,) -> sum of (1 - p_t)^gamma * CE."""
+    logp = logits.log_softmax(-1).gather(-1, targets[:, None]).squeeze(-1)
+    return (-(1 - logp.exp()).pow(gamma) * logp).sum()
+
+
+def loss_names(cfg: ModelConfig) -> tuple[str, ...]:
+    """The exact keys ``Criterion`` returns for ``cfg``."""
+    aux = tuple(f"aux{k}_{n}" for k in range(cfg.decoder_layers - 1) for n in ("lane_cls", "lane_pts"))
+    return BASE_KEYS + aux
+
+
+class Criterion(nn.Module):
+    """``Criterion(matcher, cfg)(outputs, batch) -> dict[str, Tensor]`` of unweighted scalar losses
+    (keys: ``loss_names(cfg)``)."""
+
+    def __init__(self, matcher: HungarianMatcher, cfg: ModelConfig) -> None:
+        super().__init__()
+        self.matcher = matcher
+        self.cfg = cfg
+
+    def _lane_losses(self, logits, points, gt, matches, n_lanes):
+        B, Q = logits.shape
+        target = torch.zeros_like(logits)
+        pts_sum = logits.sum() * 0.0
+        for b, (pi, gi) in enumerate(matches):
+            if pi.numel():
+                target[b, pi.to(logits.device)] = 1.0
+                p = to_normalized(points[b, pi.to(points.device)], self.cfg)
+                g = to_normalized(gt[b, gi.to(gt.device)], self.cfg)
+                pts_sum = pts_sum + (p - g).abs().sum(-1).mean(-1).sum()
+        cls = sigmoid_focal(logits, target, self.cfg.focal_alpha, self.cfg.focal_gamma) / n_lanes
+        return cls, pts_sum / n_lanes
+
+    def forward(self, outputs: dict, batch: Any) -> dict[str, torch.Tensor]:
+        cfg = self.cfg
+        lanes, lane_valid = _field(batch, "lanes"), _field(batch, "lane_valid")
+        te_boxes, te_labels, te_valid = _field(batch, "te_boxes"), _field(batch, "te_labels"), _field(batch, "te_valid")
+        dev = outputs["lane_logits"].device
+        zero = outputs["lane_logits"].sum() * 0.0
+        n_lanes = lane_valid.sum().clamp(min=1).to(zero.dtype)
+        n_tes = te_valid.sum().clamp(min=1).to(zero.dtype)
+        m = self.matcher(outputs, batch)
+        lm, tm = m["lanes"], m["tes"]
+        losses: dict[str, torch.Tensor] = {}
+        losses["lane_cls"], losses["lane_pts"] = self._lane_losses(outputs["lane_logits"], outputs["lane_points"], lanes, lm, n_lanes)
+
+        # traffic elements
+        te_logits, te_pred = outputs["te_logits"], outputs["te_boxes"]
+        B, Qt, NC = te_logits.shape
+        te_target = torch.full((B, Qt), NC - 1, dtype=torch.long, device=dev)
+        l1, giou = zero, zero
+        for b, (pi, gi) in enumerate(tm):
+            if pi.numel():
+                pi_d, gi_d = pi.to(dev), gi.to(dev)
+                te_target[b, pi_d] = te_labels[b, gi_d]
+                pb, gb = te_pred[b, pi_d], te_boxes[b, gi_d]
+                l1 = l1 + (pb - gb).abs().sum()
+                giou = giou + (1 - torch.diag(generalized_box_iou(box_cxcywh_to_xyxy(pb), box_cxcywh_to_xyxy(gb)))).sum()
+        losses["te_cls"] = softmax_focal(te_logits.reshape(-1, NC), te_target.reshape(-1), cfg.focal_gamma) / n_tes
+        losses["te_l1"] = l1 / n_tes
+        losses["te_giou"] = giou / n_tes
+
+        # topology
+        topo_ll, topo_lt = outputs["topology_ll"], outputs["topology_lt"]
+        gt_ll, gt_lt = _field(batch, "topology_ll"), _field(batch, "topology_lt")
+        t_ll = torch.zeros_like(topo_ll)
+        t_lt = torch.zeros_like(topo_lt)
+        for b, (pi, gi) in enumerate(lm):
+            if pi.numel():
+                pi_d, gi_d = pi.to(dev), gi.to(dev)
+                t_ll[b][pi_d[:, None], pi_d[None, :]] = gt_ll[b][gi_d[:, None], gi_d[None, :]].to(t_ll.dtype)
+                ti, tg = tm[b]
+                if ti.numel():
+                    t_lt[b][pi_d[:, None], ti.to(dev)[None, :]] = gt_lt[b][gi_d[:, None], tg.to(dev)[None, :]].to(t_lt.dtype)
+        a, g = cfg.focal_alpha, cfg.focal_gamma
+        losses["topo_ll"] = sigmoid_focal(topo_ll, t_ll, a, g) / t_ll.sum().clamp(min=1)
+        losses["topo_lt"] = sigmoid_focal(topo_lt, t_lt, a, g) / t_lt.sum().clamp(min=1)
+
+        # GCL: centre (GAD) and contrastive
+        center = zero
+        if cfg.gcl.gad and "center_points" in outputs:
+            cp = outputs["center_points"]
+            mid = cfg.num_points // 2
+            for b, (pi, gi) in enumerate(lm):
+                if pi.numel():
+                    p = to_normalized(cp[b, pi.to(dev)], cfg)
+                    gc = to_normalized(lanes[b, gi.to(dev), mid], cfg)
+                    center = center + (p - gc).abs().sum()
+            center = center / n_lanes
+        losses["center"] = center
+        losses["gcl"] = self._gcl(outputs, lanes, lane_valid, lm) if cfg.gcl.contrastive and "gcl_embed" in outputs else zero
+
+        for k, aux in enumerate(outputs.get("aux", [])):
+            am = self.matcher.match_lanes(aux["lane_logits"], aux["lane_points"], lanes, lane_valid)
+            losses[f"aux{k}_lane_cls"], losses[f"aux{k}_lane_pts"] = self._lane_losses(
+                aux["lane_logits"], aux["lane_points"], lanes, am, n_lanes)
+        return losses
+
+    def _gcl(self, outputs, lanes, lane_valid, lm) -> torch.Tensor:
+        """Query groups: a matched query takes its GT lane's group; an unmatched query the group of the
+        nearest GT lane (lane L1 in normalised coordinates). Anchors = matched queries."""
+        z = outputs["gcl_embed"]
+        scores = outputs["lane_logits"].detach().sigmoid()
+        pts = to_normalized(outputs["lane_points"].detach(), self.cfg)
+        gcfg = self.cfg.gcl
+        total, count = z.sum() * 0.0, 0
+        for b, (pi, gi) in enumerate(lm):
+            if pi.numel() == 0:
+                continue
+            gt_groups = group_lanes(lanes[b], lane_valid[b], gcfg)
+            cols = lane_valid[b].nonzero().flatten()
+            d = lane_point_l1(pts[b], to_normalized(lanes[b, cols], self.cfg))  # (Q, n)
+            q_groups = gt_groups[cols[d.argmin(1)]]
+            q_groups[pi.to(z.device)] = gt_groups[gi.to(z.device)]
+            s, n = info_nce(z[b], q_groups, scores[b], pi.to(z.device), gcfg.score_threshold, gcfg.temperature)
+            total, count = total + s, count + n
+        return total / max(count, 1)
+
+
+def total_loss(losses: dict[str, torch.Tensor], weights: LossWeights) -> torch.Tensor:
+    """sum_k w_k * losses[k]: base keys use the field of the same name (``center`` = alpha, ``gcl`` = beta);
+    ``aux{k}_lane_cls`` / ``aux{k}_lane_pts`` use ``lane_cls`` / ``lane_pts`` times ``weights.aux``.
+    Unknown keys raise ``KeyError``."""
+    total = None
+    for name, value in losses.items():
+        if name.startswith("aux"):
+            base = name.split("_", 1)[1]
+            if base not in ("lane_cls", "lane_pts"):
+                raise KeyError(f"no weight for loss {name!r}")
+            w = getattr(weights, base) * weights.aux
+        elif hasattr(weights, name) and name != "aux":
+            w = getattr(weights, name)
+        else:
+            raise KeyError(f"no weight for loss {name!r}")
+        term = w * value
+        total = term if total is None else total + term
+    if total is None:
+        raise ValueError("no losses")
+    return total

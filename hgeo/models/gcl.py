@@ -1,0 +1,138 @@
+"""GCL: geometry-aware decoding (GAD), GT grouping and the group InfoNCE term.
+
+GAD (per decoder layer, normalised coordinates; additions in inverse-sigmoid space for the centre):
+``P_c = sigmoid(CenRegHead(Q) + logit(P_r))`` (the centre, (B, Q, 3)), ``P_I = InsRegHead(Q) + P_c``
+(the 11 points as offsets from the centre), and ``Q' = Q + Sinpos(P_c)`` is the query position of
+the cross-attention. P_r is the previous layer's (detached) P_c, a learned reference at layer 1.
+
+Grouping (from GT, metres): a lane is *curved* (group 0) when its total absolute turning angle
+exceeds ``curvature_threshold`` (rad); straight lanes are split by 2-means on the doubled heading
+angle (line orientation, direction-free) into G_l1 (group 1, the cluster whose orientation is closer
+to the ego x axis) and G_l2 (group 2), unless the two centres are less than
+``orientation_split_deg`` apart (then all straight lanes are group 1). Invalid lanes get -1.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from .config import GCLConfig
+from .coords import inverse_sigmoid
+
+CURVED, STRAIGHT_1, STRAIGHT_2 = 0, 1, 2
+
+
+def _mlp(i: int, h: int, o: int) -> nn.Sequential:
+    return nn.Sequential(nn.Linear(i, h), nn.ReLU(inplace=True), nn.Linear(h, o))
+
+
+class GADHeads(nn.Module):
+    """CenRegHead + InsRegHead of one decoder layer."""
+
+    def __init__(self, dim: int, num_points: int) -> None:
+        super().__init__()
+        self.num_points = num_points
+        self.cen = _mlp(dim, dim, 3)
+        self.ins = _mlp(dim, dim, num_points * 3)
+        nn.init.zeros_(self.cen[-1].weight)
+        nn.init.zeros_(self.cen[-1].bias)
+
+    def center(self, q: torch.Tensor, p_r: torch.Tensor) -> torch.Tensor:
+        """q (B, Q, D), p_r (B, Q, 3) normalised -> P_c (B, Q, 3)."""
+        return torch.sigmoid(self.cen(q) + inverse_sigmoid(p_r))
+
+    def instance(self, q: torch.Tensor, p_c: torch.Tensor) -> torch.Tensor:
+        """-> P_I (B, Q, K, 3) = InsRegHead(q) + P_c."""
+        B, Q, _ = q.shape
+        return self.ins(q).view(B, Q, self.num_points, 3) * 0.5 + p_c[:, :, None, :]
+
+
+class ProjectionHead(nn.Module):
+    """Query features (B, Q, D) -> L2-normalised z (B, Q, proj_dim)."""
+
+    def __init__(self, dim: int, proj_dim: int) -> None:
+        super().__init__()
+        self.mlp = _mlp(dim, dim, proj_dim)
+
+    def forward(self, q: torch.Tensor) -> torch.Tensor:
+        return F.normalize(self.mlp(q), dim=-1)
+
+
+def turning_angle(lanes: torch.Tensor) -> torch.Tensor:
+    """lanes (..., K, >=2) -> total absolute turning angle (...) in rad (zero-length segments ignored)."""
+    seg = lanes[..., 1:, :2] - lanes[..., :-1, :2]
+    length = seg.norm(dim=-1)
+    ang = torch.atan2(seg[..., 1], seg[..., 0])
+    d = ang[..., 1:] - ang[..., :-1]
+    d = torch.atan2(torch.sin(d), torch.cos(d)).abs()
+    ok = (length[..., 1:] > 1e-3) & (length[..., :-1] > 1e-3)
+    return (d * ok).sum(-1)
+
+
+def group_lanes(lanes: torch.Tensor, valid: torch.Tensor, cfg: GCLConfig) -> torch.Tensor:
+    """lanes (N, K, 3) metres, valid (N,) bool -> groups (N,) int64 in {-1, 0 curved, 1 G_l1, 2 G_l2}."""
+    N = lanes.shape[0]
+    groups = torch.full((N,), -1, dtype=torch.long, device=lanes.device)
+    if N == 0:
+        return groups
+    lanes = lanes.detach().double()
+    curved = turning_angle(lanes) > cfg.curvature_threshold
+    groups[valid & curved] = CURVED
+    straight = (valid & ~curved).nonzero().flatten()
+    if straight.numel() == 0:
+        return groups
+    chord = lanes[straight, -1, :2] - lanes[straight, 0, :2]
+    theta2 = 2 * torch.atan2(chord[:, 1], chord[:, 0])
+    pts = torch.stack([theta2.cos(), theta2.sin()], -1)  # (S, 2) on the unit circle
+    labels = torch.zeros(len(straight), dtype=torch.long, device=lanes.device)
+    if len(straight) >= 2:
+        # deterministic init: the first lane and the one farthest from it
+        c = torch.stack([pts[0], pts[(pts - pts[0]).norm(dim=-1).argmax()]])
+        for _ in range(cfg.kmeans_iters):
+            labels = torch.cdist(pts, c).argmin(1)
+            for k in range(2):
+                if (labels == k).any():
+                    m = pts[labels == k].mean(0)
+                    c[k] = m / m.norm().clamp(min=1e-9)
+        labels = torch.cdist(pts, c).argmin(1)
+        ang = torch.atan2(c[:, 1], c[:, 0])  # doubled orientation of the centres
+        sep = torch.atan2(torch.sin(ang[0] - ang[1]), torch.cos(ang[0] - ang[1])).abs() / 2  # line-angle gap
+        if (labels == 0).all() or (labels == 1).all() or sep < math.radians(cfg.orientation_split_deg):
+            labels = torch.zeros_like(labels)
+        elif ang[1].abs() < ang[0].abs():  # cluster closer to the ego x axis is G_l1
+            labels = 1 - labels
+    groups[straight] = STRAIGHT_1 + labels
+    return groups
+
+
+def info_nce(z: torch.Tensor, groups: torch.Tensor, scores: torch.Tensor, anchors: torch.Tensor,
+             score_threshold: float, temperature: float) -> tuple[torch.Tensor, int]:
+    """Group InfoNCE over one sample.
+
+    z (Q, Dz) L2-normalised; groups (Q,) int64 group per query (-1: none); scores (Q,) in [0, 1];
+    anchors (A,) int64 query indices (the queries matched to GT). For anchor a: positives
+    P_a = {p != a : groups[p] == groups[a], scores[p] > t_s}, negatives N_a = {n : groups[n] not in
+    {groups[a], -1}, scores[n] > t_s}, s_ij = z_i . z_j / temperature, and
+    ``l_a = -log( sum_{p in P_a} exp s_ap / (sum_{p in P_a} exp s_ap + sum_{n in N_a} exp s_an) )``.
+    Returns (sum of l_a over anchors with at least one positive, number of such anchors).
+    """
+    if anchors.numel() == 0:
+        return z.sum() * 0.0, 0
+    sim = z[anchors] @ z.T / temperature  # (A, Q)
+    ga = groups[anchors][:, None]
+    ok = (scores > score_threshold)[None, :] & (groups[None, :] >= 0)
+    not_self = torch.ones_like(sim, dtype=torch.bool)
+    not_self[torch.arange(len(anchors)), anchors] = False
+    pos = ok & (groups[None, :] == ga) & not_self
+    neg = ok & (groups[None, :] != ga)
+    has = pos.any(1) & (ga[:, 0] >= 0)
+    if not has.any():
+        return z.sum() * 0.0, 0
+    neg_inf = torch.finfo(sim.dtype).min
+    lp = torch.logsumexp(sim.masked_fill(~pos, neg_inf), 1)
+    la = torch.logsumexp(sim.masked_fill(~(pos | neg), neg_inf), 1)
+    return (la - lp)[has].sum(), int(has.sum())

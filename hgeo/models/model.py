@@ -1,0 +1,72 @@
+"""TopoModel: backbone + FPN-lite -> BEV encoder -> lane decoder (GAD, GAL, topology) + TE head."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import torch
+from torch import nn
+
+from .backbone import Backbone
+from .bev_encoder import BEVEncoder
+from .config import ModelConfig
+from .coords import to_meters
+from .decoder import LaneDecoder
+from .gcl import ProjectionHead
+from .heads import TEHead
+from .topology import LaneTETopology
+
+Outputs = dict[str, Any]
+
+
+def _field(batch: Any, name: str):
+    return batch[name] if isinstance(batch, dict) else getattr(batch, name)
+
+
+class TopoModel(nn.Module):
+    """``forward(batch) -> Outputs`` (docs/hgeo_design.md). Reads only ``images (B, 6, 3, H, W)``,
+    ``intrinsics (B, 6, 3, 3)``, ``ego_SE3_cam (B, 6, 4, 4)`` and ``prior_bev (B, C, Hp, Wp)`` (only when
+    GAL is on). Outputs:
+
+    - ``lane_logits (B, Q)``, ``lane_points (B, Q, 11, 3)`` metres (ego),
+    - ``te_logits (B, Qt, 14)`` (no-object last), ``te_boxes (B, Qt, 4)`` normalised cxcywh,
+    - ``topology_ll (B, Q, Q)``, ``topology_lt (B, Q, Qt)`` logits,
+    - ``aux``: list (L - 1) of ``{"lane_logits", "lane_points"}`` of the earlier layers (metres),
+    - ``center_points (B, Q, 3)`` metres (P_c of the last layer) when ``gcl.gad``,
+    - ``gcl_embed (B, Q, proj_dim)`` L2-normalised when ``gcl.contrastive``.
+    """
+
+    def __init__(self, cfg: ModelConfig) -> None:
+        super().__init__()
+        self.cfg = cfg
+        self.backbone = Backbone(cfg.backbone_channels, cfg.embed_dim)
+        self.bev_encoder = BEVEncoder(cfg)
+        self.decoder = LaneDecoder(cfg)
+        self.te_head = TEHead(cfg)
+        self.lt_topology = LaneTETopology(cfg.embed_dim)
+        self.projection = ProjectionHead(cfg.embed_dim, cfg.gcl.proj_dim) if cfg.gcl.contrastive else None
+
+    def forward(self, batch: Any) -> Outputs:
+        images = _field(batch, "images")
+        B, C, _, H, W = images.shape
+        feats = self.backbone(images.flatten(0, 1))
+        feats = feats.view(B, C, *feats.shape[1:])
+        bev = self.bev_encoder(feats, _field(batch, "intrinsics"), _field(batch, "ego_SE3_cam"), (H, W))
+        prior = _field(batch, "prior_bev") if self.cfg.gal.enabled else None
+        layers, q = self.decoder(bev, self.bev_encoder.pos[None], prior)
+        te_logits, te_boxes, te_q = self.te_head(feats[:, 0])
+        last = layers[-1]
+        out: Outputs = {
+            "lane_logits": last["logits"],
+            "lane_points": to_meters(last["points"], self.cfg),
+            "te_logits": te_logits,
+            "te_boxes": te_boxes,
+            "topology_ll": last["topology"],
+            "topology_lt": self.lt_topology(q, te_q),
+            "aux": [{"lane_logits": d["logits"], "lane_points": to_meters(d["points"], self.cfg)} for d in layers[:-1]],
+        }
+        if "center" in last:
+            out["center_points"] = to_meters(last["center"], self.cfg)
+        if self.projection is not None:
+            out["gcl_embed"] = self.projection(q)
+        return out
