@@ -38,7 +38,7 @@ def _to_px(pts: np.ndarray, cfg: DataConfig, s: int) -> np.ndarray:
     return np.round(np.stack([c, r], -1) * 16).astype(np.int32)  # cv2 shift=4
 
 
-def reference_from_ls(ls: dict, cfg: DataConfig) -> dict[str, np.ndarray]:
+def reference_from_ls(ls: dict, cfg: DataConfig, edges_are_dividers: bool = False) -> dict[str, np.ndarray]:
     """Rasterise a ``-ls.json`` annotation on a FINE x finer grid: dividers (solid/dashed lanelines,
     drawn continuous: the dash phase is not in the annotation), road boundaries (area category 2),
     ped crossings (area category 1, filled) and stop lines. Returns {category: (H*FINE, W*FINE) bool}."""
@@ -71,7 +71,8 @@ def reference_from_ls(ls: dict, cfg: DataConfig) -> dict[str, np.ndarray]:
     # lanelines along a road boundary are the boundary, not a divider (the vectormap rule)
     r = max(1, int(round(0.5 / px)))
     near = cv2.dilate(out["road_boundary"], cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1)))
-    out["divider"][near > 0] = 0
+    if not edges_are_dividers:  # legacy renders paint edge lines as plain "lane_marking"
+        out["divider"][near > 0] = 0
     return {k: v.astype(bool) for k, v in out.items()}
 
 
@@ -104,10 +105,16 @@ def reference_bev(root: Path, token: tuple[str, str, str], cfg: DataConfig) -> n
             layers = None
     if layers is None:
         ls = json.loads((root / split / seg / "info" / f"{ts}-ls.json").read_text())
-        layers = {k: _pool_any(v, cfg) for k, v in reference_from_ls(ls, cfg).items()}
+        legacy = "road_boundary" not in _classes(root)
+        layers = {k: _pool_any(v, cfg) for k, v in reference_from_ls(ls, cfg, legacy).items()}
     H, W = cfg.bev_size
     cats = {"divider_dashed": "divider", "divider_solid": "divider"}
     return np.stack([layers.get(cats.get(c, c), np.zeros((H, W), bool)) for c in cfg.prior.classes])
+
+
+def _classes(root: Path) -> dict:
+    from hgeo.data.dataset import _manifest_classes
+    return _manifest_classes(str(root))
 
 
 RASTER_RES = 0.25  # m/px of simdata's BEV raster

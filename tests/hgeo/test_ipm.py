@@ -1,0 +1,82 @@
+import numpy as np
+import pytest
+import torch
+
+from hgeo.data.config import DataConfig
+from hgeo.ipm import bev_cell_centers, ground_homography, ipm, ipm_range_mask
+
+
+def _front_cam():
+    K = torch.tensor([[250.0, 0, 160], [0, 250.0, 90], [0, 0, 1]])
+    T = torch.eye(4)
+    T[:3, :3] = torch.tensor([[0.0, 0, 1], [-1, 0, 0], [0, -1, 0]])  # OpenCV cam -> ego (x fwd, y left, z up)
+    T[:3, 3] = torch.tensor([1.7, 0.0, 1.55])
+    return K, T
+
+
+def test_cell_centers_convention():
+    c = bev_cell_centers(DataConfig())
+    assert c.shape == (200, 100, 2)
+    assert torch.allclose(c[0, 0], torch.tensor([51.2 - 0.256, 25.6 - 0.256]))
+    assert torch.allclose(c[-1, -1], torch.tensor([-51.2 + 0.256, -25.6 + 0.256]))
+
+
+def test_homography_matches_projection_and_round_trip():
+    K, T = _front_cam()
+    for z0 in (0.0, 0.3):
+        H = ground_homography(K.double(), T.double(), z0)
+        pts = np.array([[10.0, 2.0], [25.0, -3.5], [5.0, 0.0]])
+        cam_SE3_ego = np.linalg.inv(T.double().numpy())
+        for x, y in pts:
+            pc = cam_SE3_ego @ np.array([x, y, z0, 1.0])
+            uv = (K.double().numpy() @ pc[:3])
+            uv = uv[:2] / uv[2]
+            ph = H.numpy() @ np.array([x, y, 1.0])
+            assert np.allclose(ph[:2] / ph[2], uv, atol=1e-6)
+            back = np.linalg.inv(H.numpy()) @ np.array([*uv, 1.0])
+            assert np.allclose(back[:2] / back[2], [x, y], atol=1e-6)
+    # hand-computed: a ground point 10 m ahead on the axis -> u = cx, v = cy + f * 1.55 / (10 - 1.7)
+    H = ground_homography(K.double(), T.double(), 0.0).numpy()
+    p = H @ np.array([10.0, 0.0, 1.0])
+    assert np.allclose(p[:2] / p[2], [160.0, 90.0 + 250.0 * 1.55 / 8.3])
+
+
+def test_ipm_puts_a_painted_ground_point_in_its_cell():
+    K, T = _front_cam()
+    cfg = DataConfig()
+    x, y = 12.0, 1.5
+    H = ground_homography(K.double(), T.double()).numpy()
+    p = H @ np.array([x, y, 1.0])
+    u, v = p[:2] / p[2]
+    maps = torch.zeros(1, 2, 180, 320)
+    maps[0, 1, int(v) - 2:int(v) + 3, int(u) - 2:int(u) + 3] = 1.0
+    bev = ipm(maps, K[None], T[None], cfg)
+    assert bev.shape == (2, 200, 100) and bev[0].sum() == 0
+    i, j = np.unravel_index(bev[1].argmax().item(), (200, 100))
+    c = bev_cell_centers(cfg)[i, j]
+    assert abs(c[0] - x) < 1.0 and abs(c[1] - y) < 0.6
+    assert bev.max() <= 1.0 and bev.min() >= 0.0
+    # nothing behind the camera and nothing beyond the IPM range
+    assert bev[:, bev_cell_centers(cfg)[..., 0] < 1.7].sum() == 0
+    assert bev[:, ~ipm_range_mask(cfg)].sum() == 0
+
+
+def test_fusion_is_additive_and_clamped():
+    K, T = _front_cam()
+    maps = torch.full((1, 2, 1, 180, 320), 0.4)
+    bev = ipm(maps, K[None, None].expand(1, 2, 3, 3), T[None, None].expand(1, 2, 4, 4))
+    assert bev.shape == (1, 1, 200, 100)
+    assert torch.isclose(bev.max(), torch.tensor(0.8))
+    maps = torch.full((1, 3, 1, 180, 320), 0.4)
+    bev = ipm(maps, K[None, None].expand(1, 3, 3, 3), T[None, None].expand(1, 3, 4, 4))
+    assert torch.isclose(bev.max(), torch.tensor(1.0))
+
+
+def test_shape_errors():
+    K, T = _front_cam()
+    with pytest.raises(ValueError, match=r"\(1, 2, 3\)"):
+        ipm(torch.zeros(1, 2, 3), K, T)
+    with pytest.raises(ValueError, match="intrinsics"):
+        ipm(torch.zeros(1, 6, 2, 9, 16), torch.zeros(1, 5, 3, 3), torch.zeros(1, 6, 4, 4))
+    with pytest.raises(ValueError, match=r"\(3, 4\)"):
+        ground_homography(K, torch.zeros(3, 4))
