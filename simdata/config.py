@@ -569,12 +569,19 @@ class FramesConfig:
 @dataclass(frozen=True)
 class RigConfig:
     """``[rig]``. Attributes:
-        image_size: (width, height) of each camera image, pixels.
+        image_size: (width, height) of each camera image, pixels (the shipped presets use
+            640 x 360; ``hd.toml`` 1600 x 900). The code default stays the nuScenes 1600 x 900.
         cameras: camera rig name.
+        pose_jitter_deg: per-camera pose-angle std, degrees (``Rig.jittered``; 0 = none).
+        pose_jitter_m: per-camera lever-arm std, metres.
+        intrinsics_jitter: per-segment relative focal-length std.
     """
 
     image_size: tuple[int, int] = (1600, 900)
     cameras: str = "nuscenes"
+    pose_jitter_deg: float = 0.0
+    pose_jitter_m: float = 0.0
+    intrinsics_jitter: float = 0.0
 
     @classmethod
     def read(cls, t: _Table) -> RigConfig:
@@ -582,7 +589,23 @@ class RigConfig:
         if (not isinstance(size, list) or len(size) != 2
                 or not all(isinstance(v, int) and not isinstance(v, bool) and 16 <= v <= 8192 for v in size)):
             raise t.fail(t.key("image_size"), "[width, height], integers in [16, 8192]", size)
-        return cls((size[0], size[1]), t.get_str("cameras", "nuscenes", CAMERA_RIGS))
+        return cls((size[0], size[1]), t.get_str("cameras", "nuscenes", CAMERA_RIGS),
+                   float(t.get_number("pose_jitter_deg", 0.0, 0.0, 5.0)),
+                   float(t.get_number("pose_jitter_m", 0.0, 0.0, 0.5)),
+                   float(t.get_number("intrinsics_jitter", 0.0, 0.0, 0.2)))
+
+    def make_rig(self, rng: np.random.Generator | None = None, scale: float = 1.0):
+        """The rig at ``image_size * scale`` (see ``scaled_rig``), jittered with ``rng`` when given."""
+        from simdata.rig import Rig
+
+        rig = Rig.nuscenes(*self.image_size)
+        if scale != 1.0:
+            from simdata.render.renderer import scaled_rig
+            rig = scaled_rig(rig, scale)
+        if rng is not None:
+            rig = rig.jittered(rng, rotation_deg=self.pose_jitter_deg, translation_m=self.pose_jitter_m,
+                               focal_frac=self.intrinsics_jitter)
+        return rig
 
 
 @dataclass(frozen=True)

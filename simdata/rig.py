@@ -80,6 +80,15 @@ def intrinsics_from_hfov(hfov_deg: float, width: int, height: int) -> np.ndarray
                      [0.0, 0.0, 1.0]])
 
 
+def _rot_xyz(ang: np.ndarray) -> np.ndarray:
+    """R = Rz(c) @ Ry(b) @ Rx(a) for ``ang = (a, b, c)`` radians."""
+    a, b, c = ang
+    rx = np.array([[1, 0, 0], [0, math.cos(a), -math.sin(a)], [0, math.sin(a), math.cos(a)]])
+    ry = np.array([[math.cos(b), 0, math.sin(b)], [0, 1, 0], [-math.sin(b), 0, math.cos(b)]])
+    rz = np.array([[math.cos(c), -math.sin(c), 0], [math.sin(c), math.cos(c), 0], [0, 0, 1]])
+    return rz @ ry @ rx
+
+
 @dataclass(frozen=True)
 class Camera:
     """One pinhole camera, no distortion.
@@ -205,6 +214,40 @@ class Rig:
             if cam.name == name:
                 return cam
         raise KeyError(f"no camera {name!r} in rig {self.names}")
+
+    def jittered(self, rng: np.random.Generator, *, rotation_deg: float = 0.0, translation_m: float = 0.0,
+                 focal_frac: float = 0.0) -> Rig:
+        """This rig with seeded calibration noise; the result is the truth to render and to write.
+
+        Per camera: the pose is perturbed by a rotation of independent normal angles (std
+        ``rotation_deg``) about the camera's own x, y, z axes, applied on the camera side
+        (``ego_SE3_cam @ R``), and a normal translation (std ``translation_m`` per ego axis). The
+        focal length (``fx = fy``) is scaled by ``1 + N(0, focal_frac)`` (clipped to +-3 sigma);
+        the principal point stays at the image centre and pixels stay square (what the renderer
+        can reproduce). Zero stds draw nothing and return ``self``. Draw it once per segment.
+
+        Args:
+            rng: the segment's generator.
+            rotation_deg: pose-angle std, degrees.
+            translation_m: lever-arm std, metres.
+            focal_frac: relative focal-length std.
+        """
+        if rotation_deg == 0.0 and translation_m == 0.0 and focal_frac == 0.0:
+            return self
+        cams = []
+        for cam in self.cameras:
+            ang = np.radians(rng.normal(0.0, rotation_deg, 3)) if rotation_deg > 0 else np.zeros(3)
+            dt = rng.normal(0.0, translation_m, 3) if translation_m > 0 else np.zeros(3)
+            f = 1.0 + float(np.clip(rng.normal(0.0, focal_frac), -3 * focal_frac, 3 * focal_frac)) \
+                if focal_frac > 0 else 1.0
+            T = cam.ego_SE3_cam.copy()
+            T[:3, :3] = T[:3, :3] @ _rot_xyz(ang)
+            T[:3, 3] = T[:3, 3] + dt
+            K = cam.K.copy()
+            K[0, 0] *= f
+            K[1, 1] *= f
+            cams.append(Camera(cam.name, K, T, cam.width, cam.height))
+        return Rig(tuple(cams))
 
     def sensor_block(self, image_path_fn: Callable[[str], str]) -> dict:
         """The OpenLane-V2 ``sensor`` block.

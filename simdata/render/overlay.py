@@ -19,15 +19,49 @@ from simdata.render.renderer import CameraImages
 from simdata.render.world import SemanticClass
 from simdata.rig import Camera
 
-#: RGB colour per SemanticClass id
+#: viewing colour per class (Cityscapes-like), ``{SemanticClass: (r, g, b)}``
+PALETTE_RGB = {
+    SemanticClass.SKY: (70, 130, 180), SemanticClass.ROAD: (128, 64, 128),
+    SemanticClass.LANE_DIVIDER_DASHED: (255, 255, 255), SemanticClass.LANE_DIVIDER_SOLID: (255, 220, 0),
+    SemanticClass.ROAD_BOUNDARY: (255, 0, 255), SemanticClass.PED_CROSSING: (0, 255, 255),
+    SemanticClass.STOP_LINE: (255, 0, 0), SemanticClass.SIDEWALK: (244, 35, 232),
+    SemanticClass.TERRAIN: (152, 251, 152), SemanticClass.VEHICLE: (0, 0, 142),
+    SemanticClass.TRAFFIC_LIGHT: (250, 170, 30), SemanticClass.TRAFFIC_SIGN: (220, 220, 0),
+    SemanticClass.BUILDING: (70, 70, 70), SemanticClass.VEGETATION: (107, 142, 35),
+    SemanticClass.POLE: (153, 153, 153),
+}
+#: (256, 3) uint8 lookup table: class id -> RGB (unknown ids black)
 PALETTE = np.zeros((256, 3), dtype=np.uint8)
-for _cls, _rgb in {
-    SemanticClass.SKY: (70, 130, 180), SemanticClass.ROAD: (128, 64, 128), SemanticClass.LANE_MARKING: (255, 255, 255),
-    SemanticClass.CROSSWALK: (255, 200, 0), SemanticClass.STOP_LINE: (255, 0, 0), SemanticClass.SIDEWALK: (244, 35, 232),
-    SemanticClass.GROUND: (107, 142, 35), SemanticClass.VEHICLE: (0, 0, 142), SemanticClass.TRAFFIC_LIGHT: (250, 170, 30),
-    SemanticClass.TRAFFIC_SIGN: (220, 220, 0), SemanticClass.POLE: (153, 153, 153),
-}.items():
+for _cls, _rgb in PALETTE_RGB.items():
     PALETTE[int(_cls)] = _rgb
+
+
+def semantic_palette() -> dict[str, list[int]]:
+    """``{class name: [r, g, b]}`` for viewing ``semantic/`` images."""
+    return {c.name.lower(): list(PALETTE_RGB[c]) for c in SemanticClass}
+
+
+def palette_legend(row_h: int = 22, width: int = 260) -> np.ndarray:
+    """(n * row_h, width, 3) uint8 RGB legend: a swatch and ``id name`` per class."""
+    out = np.full((row_h * len(SemanticClass), width, 3), 255, np.uint8)
+    for k, c in enumerate(SemanticClass):
+        out[k * row_h + 2:(k + 1) * row_h - 2, 4:row_h + 10] = PALETTE_RGB[c]
+        cv2.putText(out, f"{int(c):2d} {c.name.lower()}", (row_h + 18, (k + 1) * row_h - 6),
+                    cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
+    return out
+
+
+def write_palette(root) -> list[Path]:
+    """Write ``root/palette.json`` (``{name: {"id", "rgb"}}``) and ``root/palette.png`` (legend), atomically."""
+    import json
+
+    from simdata.render.io import _atomic_write, _encode
+
+    root = Path(root)
+    data = {c.name.lower(): {"id": int(c), "rgb": list(PALETTE_RGB[c])} for c in SemanticClass}
+    _atomic_write(root / "palette.json", (json.dumps(data, indent=1) + "\n").encode())
+    _atomic_write(root / "palette.png", _encode(".png", np.ascontiguousarray(palette_legend()[..., ::-1])))
+    return [root / "palette.json", root / "palette.png"]
 
 
 def colourise(semantic: np.ndarray) -> np.ndarray:

@@ -7,9 +7,7 @@ Camera model (proved by ``tests/simdata/render``):
     * ``fov`` is the horizontal one from ``fx`` (``fov_axis='x'``), pixels are square
       (``fx == fy`` is required), the principal point is the image centre (required), so
       ``principal_point_offset`` is zero.
-    * Mitsuba's camera looks along local +z with +x to the *left* and +y *up*; the rig's camera
-      frame is OpenCV's (x right, y down, z forward). Hence
-      ``to_world = world_SE3_ego @ ego_SE3_cam @ diag(-1, -1, 1, 1)``.
+    * Mitsuba <-> OpenCV camera frames: :func:`mitsuba_to_world` (the one place it is written).
     * Film pixel ``(col, row)`` spans ``[col, col+1) x [row, row+1)``; its centre is
       ``(col + 0.5, row + 0.5)``, the rig's convention.
 Segmentation and depth: one ray per pixel centre from the same batch sensor
@@ -39,9 +37,6 @@ from simdata.rig import Camera, Rig
 
 #: Mitsuba camera axes (x left, y up, z forward) from OpenCV ones (x right, y down, z forward).
 CV_TO_MITSUBA = np.diag([-1.0, -1.0, 1.0, 1.0])
-SKY_RADIANCE = (0.55, 0.7, 0.95)
-SUN_IRRADIANCE = (3.2, 3.0, 2.7)
-SUN_AZIMUTH_DEG, SUN_ELEVATION_DEG = 135.0, 50.0
 NEAR_CLIP = 0.05
 FAR_CLIP = 5000.0
 LAMP_SAMPLING_WEIGHT = 0.0  # lamps are seen, not sampled as light sources
@@ -85,6 +80,26 @@ def scaled_rig(rig: Rig, scale: float) -> Rig:
         K = np.array([[cam.K[0, 0] * s, 0.0, w / 2], [0.0, cam.K[1, 1] * s, h / 2], [0.0, 0.0, 1.0]])
         cams.append(Camera(cam.name, K, cam.ego_SE3_cam.copy(), w, h))
     return Rig(tuple(cams))
+
+
+def mitsuba_to_world(world_SE3_cam: np.ndarray) -> np.ndarray:
+    """THE Mitsuba <-> OpenCV camera-frame conversion (the only place it is written down).
+
+    The rig's camera frame is OpenCV's: x right, y down, z forward (optical axis); its pose is
+    ``world_SE3_cam = world_SE3_ego @ ego_SE3_cam`` with ``ego_SE3_cam`` the written extrinsic.
+    Mitsuba's ``perspective`` sensor looks along its local +z with +x to the *left* and +y *up*
+    (so that image column grows to the right, row downwards). The two frames share z and differ
+    by a half turn about it, so Mitsuba's ``to_world`` is
+
+        ``to_world = world_SE3_cam @ diag(-1, -1, 1, 1)``  (``CV_TO_MITSUBA``, its own inverse).
+
+    Args:
+        world_SE3_cam: (4, 4) OpenCV camera -> world.
+
+    Returns:
+        (4, 4) Mitsuba sensor ``to_world``.
+    """
+    return np.asarray(world_SE3_cam, dtype=np.float64) @ CV_TO_MITSUBA
 
 
 def _check_camera(cam: Camera) -> float:
@@ -159,8 +174,7 @@ class Renderer:
 
     # ------------------------------------------------------------------ scene
     def _to_world(self, world_SE3_ego: np.ndarray, cam: Camera):
-        return self.mi.ScalarTransform4f(np.asarray(world_SE3_ego @ cam.ego_SE3_cam @ CV_TO_MITSUBA,
-                                                    dtype=np.float64))
+        return self.mi.ScalarTransform4f(mitsuba_to_world(world_SE3_ego @ cam.ego_SE3_cam))
 
     def _sensor(self, cam: Camera, fov: float, world_SE3_ego: np.ndarray, film: dict | None) -> dict:
         d = {"type": "perspective", "fov": fov, "fov_axis": "x", "near_clip": NEAR_CLIP,
@@ -176,12 +190,13 @@ class Renderer:
 
     def _load(self, world_SE3_ego: np.ndarray):
         mi = self.mi
-        el, az = math.radians(SUN_ELEVATION_DEG), math.radians(SUN_AZIMUTH_DEG)
+        look = self.world.appearance
+        el, az = math.radians(look.sun_elevation_deg), math.radians(look.sun_azimuth_deg)
         sun_dir = [-math.cos(el) * math.cos(az), -math.cos(el) * math.sin(az), -math.sin(el)]
         scene = {"type": "scene", "integrator": {"type": "path", "max_depth": self.max_depth},
-                 "sky": {"type": "constant", "radiance": {"type": "rgb", "value": list(SKY_RADIANCE)}},
+                 "sky": {"type": "constant", "radiance": {"type": "rgb", "value": list(look.sky_radiance)}},
                  "sun": {"type": "directional", "direction": sun_dir,
-                         "irradiance": {"type": "rgb", "value": list(SUN_IRRADIANCE)}}}
+                         "irradiance": {"type": "rgb", "value": list(look.sun_irradiance)}}}
         n = len(self.rig.cameras)
         if self.layout == "batch":
             batch = {"type": "batch", "film": self._film(n * self.width),
@@ -307,6 +322,79 @@ class Renderer:
             depth[i] = np.where(ok[i], (hit[i] - world_SE3_cam[:3, 3]) @ world_SE3_cam[:3, 2], 0.0)
         return semantic.reshape(n, h, w), depth.reshape(n, h, w)
 
+    def _intersect(self, origins: np.ndarray, dirs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(valid (N,) bool, hit points (N, 3))`` of world rays (the scene as currently updated)."""
+        mi = self.mi
+        if self.variant.startswith("scalar"):
+            ok, pts = np.zeros(len(origins), bool), np.zeros((len(origins), 3))
+            for k, (o, d) in enumerate(zip(origins, dirs)):
+                si = self.scene.ray_intersect(mi.Ray3f(mi.Point3f(*o), mi.Vector3f(*d)))
+                if si.is_valid():
+                    ok[k], pts[k] = True, np.asarray(si.p)
+            return ok, pts
+        o, d = np.ascontiguousarray(origins, np.float32), np.ascontiguousarray(dirs, np.float32)
+        ray = mi.Ray3f(mi.Point3f(o[:, 0], o[:, 1], o[:, 2]), mi.Vector3f(d[:, 0], d[:, 1], d[:, 2]))
+        si = self.scene.ray_intersect(ray)
+        p = np.asarray(si.p, dtype=np.float64)
+        p = p.T if p.ndim == 2 and p.shape[0] == 3 and p.shape[1] != 3 else p
+        return np.asarray(si.is_valid(), dtype=bool), p.reshape(-1, 3)
+
+    def te_visibility(self, ego: EgoFrame, elements, cam_name: str = "CAM_FRONT",
+                      tolerance: float = 0.05) -> dict[str, float]:
+        """Visible fraction of each traffic element's panel in one camera, from pixel-centre rays.
+
+        For every element whose panel projects into the image: the pixels whose centre ray meets
+        the panel rectangle (``te.center``, ``te.width`` x ``te.height``, facing ``te.normal``)
+        are the panel's pixels; a pixel is *visible* when the scene's first hit along that ray
+        lies on the element itself (within ``tolerance`` m of the panel plane's front, behind it
+        by at most the housing depth, and inside the rectangle + ``tolerance``). Returns
+        ``{te.id: visible / panel pixels}``; elements covering no pixel centre are left out.
+        Moves the scene to ``ego`` (like :meth:`update`).
+        """
+        from simdata.render.world import HOUSING_DEPTH
+
+        self.update(ego)
+        cam = self.rig.camera(cam_name)
+        world_SE3_cam = ego.world_SE3_ego @ cam.ego_SE3_cam
+        R, c = world_SE3_cam[:3, :3], world_SE3_cam[:3, 3]
+        Kinv = np.linalg.inv(cam.K)
+        out, jobs = {}, []
+        for te in elements:
+            n = np.asarray(te.normal, float)
+            up = np.array([0.0, 0.0, 1.0])
+            right = np.cross(n, up)
+            right /= np.linalg.norm(right)
+            corners = np.array([te.center + sx * right * te.width / 2 + sz * up * te.height / 2
+                                for sx in (-1, 1) for sz in (-1, 1)])
+            pc = (corners - c) @ R  # camera frame
+            if (pc[:, 2] <= 0.05).any() or (c - te.center) @ n <= 0:
+                continue  # behind the camera, or seen from behind
+            uv = (pc @ cam.K.T)[:, :2] / pc[:, 2:3]
+            c0, r0 = np.maximum(np.floor(uv.min(axis=0)).astype(int), 0)
+            c1, r1 = np.minimum(np.ceil(uv.max(axis=0)).astype(int), [cam.width - 1, cam.height - 1])
+            if c1 < c0 or r1 < r0:
+                continue
+            cols, rows = np.meshgrid(np.arange(c0, c1 + 1) + 0.5, np.arange(r0, r1 + 1) + 0.5)
+            d = np.column_stack([cols.ravel(), rows.ravel(), np.ones(cols.size)]) @ Kinv.T @ R.T
+            s = ((te.center - c) @ n) / (d @ n)
+            q = c + d * s[:, None] - te.center
+            on = (s > 0) & (np.abs(q @ right) <= te.width / 2) & (np.abs(q[:, 2]) <= te.height / 2)
+            if on.any():
+                jobs.append((te, right, d[on] / np.linalg.norm(d[on], axis=1, keepdims=True)))
+        if not jobs:
+            return out
+        dirs = np.concatenate([j[2] for j in jobs])
+        ok, hit = self._intersect(np.broadcast_to(c, dirs.shape), dirs)
+        k = 0
+        for te, right, d in jobs:
+            h, v = hit[k:k + len(d)] - te.center, ok[k:k + len(d)]
+            k += len(d)
+            along = h @ np.asarray(te.normal, float)
+            mine = v & (along <= tolerance + 0.02) & (along >= -HOUSING_DEPTH - tolerance) \
+                & (np.abs(h @ right) <= te.width / 2 + tolerance) & (np.abs(h[:, 2]) <= te.height / 2 + tolerance)
+            out[te.id] = float(mine.mean())
+        return out
+
     def render(self, ego: EgoFrame, *, rgb: bool = True) -> dict[str, CameraImages]:
         """All cameras of one frame, ``{CAM: CameraImages}`` in rig order (``rgb=False`` leaves RGB black)."""
         self.update(ego)
@@ -319,4 +407,4 @@ class Renderer:
 
 
 __all__ = ["CV_TO_MITSUBA", "CameraImages", "Renderer", "SemanticClass", "frame_seed", "linear_to_srgb8",
-           "mitsuba", "scaled_rig"]
+           "mitsuba", "mitsuba_to_world", "scaled_rig"]

@@ -7,6 +7,7 @@ from pathlib import Path
 from simdata.config import RenderConfig
 from simdata.records import EgoFrame, RoadMap
 from simdata.render.io import write_camera_images
+from simdata.render.overlay import semantic_palette, write_palette
 from simdata.render.renderer import CameraImages, Renderer
 from simdata.render.world import build_world, semantic_classes
 from simdata.rig import Rig
@@ -21,6 +22,8 @@ class SegmentRenderer:
         rig: the full-size rig (``Rig.nuscenes(*cfg.rig.image_size)``).
         render_cfg: ``[render]`` (``spp``, ``max_depth``, ``resolution_scale``).
         threads: drjit worker threads (None: drjit's default, all cores).
+        seed: the segment seed: appearance (asphalt, marking wear, car paints, sun / sky /
+            overcast) and the buildings and trees derive from it alone. None: a fixed default look.
 
     Attributes:
         rig: the rig **at the rendered size** (K scaled by ``resolution_scale``). The ``sensor``
@@ -29,8 +32,9 @@ class SegmentRenderer:
     """
 
     def __init__(self, net_path, roadmap: RoadMap, rig: Rig, render_cfg: RenderConfig, *,
-                 threads: int | None = None):
-        self.world = build_world(Path(net_path), roadmap)
+                 threads: int | None = None, seed: int | None = None):
+        self.roadmap = roadmap
+        self.world = build_world(Path(net_path), roadmap, seed=seed)
         self.renderer = Renderer(self.world, rig, spp=render_cfg.spp, max_depth=render_cfg.max_depth,
                                  resolution_scale=render_cfg.resolution_scale, threads=threads)
         self.rig = self.renderer.rig
@@ -44,6 +48,23 @@ class SegmentRenderer:
         """Write ``image/``, ``semantic/`` and ``depth/`` files of one frame into ``seg_dir``."""
         return write_camera_images(seg_dir, timestamp, images)
 
+    def te_visibility(self, ego: EgoFrame, cam: str = "CAM_FRONT") -> dict[str, float]:
+        """``{TrafficElement.id: visible fraction}`` of every world traffic element whose panel
+        covers a pixel centre of ``cam`` in this frame (see :meth:`Renderer.te_visibility`);
+        elements missing from the dict are not in view. Drop those below ~0.2."""
+        return self.renderer.te_visibility(ego, self.roadmap.traffic_elements, cam)
+
     @staticmethod
     def semantic_classes() -> dict[str, int]:
+        """``{name: id}`` for ``manifest.json`` ``semantic_classes``."""
         return semantic_classes()
+
+    @staticmethod
+    def semantic_palette() -> dict[str, list[int]]:
+        """``{name: [r, g, b]}`` viewing colours (``manifest.json`` may carry it too)."""
+        return semantic_palette()
+
+    @staticmethod
+    def write_palette(root) -> list[Path]:
+        """Write ``palette.json`` and ``palette.png`` (a legend) into ``root``."""
+        return write_palette(root)

@@ -40,19 +40,28 @@ from simdata.roadmap import light_attribute, read_net
 
 
 class SemanticClass(IntEnum):
-    """Per-pixel class ids written to ``semantic/{CAM}/{ts}.png``."""
+    """Per-pixel class ids written to ``semantic/{CAM}/{ts}.png`` (see ``docs/rendering.md``)."""
 
     SKY = 0
     ROAD = 1
-    LANE_MARKING = 2
-    CROSSWALK = 3
-    STOP_LINE = 4
-    SIDEWALK = 5
-    GROUND = 6
-    VEHICLE = 7
-    TRAFFIC_LIGHT = 8
-    TRAFFIC_SIGN = 9
-    POLE = 10
+    LANE_DIVIDER_DASHED = 2
+    LANE_DIVIDER_SOLID = 3
+    ROAD_BOUNDARY = 4
+    PED_CROSSING = 5
+    STOP_LINE = 6
+    SIDEWALK = 7
+    TERRAIN = 8
+    VEHICLE = 9
+    TRAFFIC_LIGHT = 10
+    TRAFFIC_SIGN = 11
+    BUILDING = 12
+    VEGETATION = 13
+    POLE = 14
+
+
+#: classes a ground-truth centerline point may land on (road surface, markings, or a vehicle on it)
+ROAD_SURFACE_CLASSES = (SemanticClass.ROAD, SemanticClass.LANE_DIVIDER_DASHED, SemanticClass.LANE_DIVIDER_SOLID,
+                        SemanticClass.PED_CROSSING, SemanticClass.STOP_LINE)
 
 
 def semantic_classes() -> dict[str, int]:
@@ -63,7 +72,12 @@ def semantic_classes() -> dict[str, int]:
 # --------------------------------------------------------------------------- constants
 
 MARKING_WIDTH = 0.15
-DASH_ON, DASH_OFF = 3.0, 5.0
+DASH_ON, DASH_OFF = 3.0, 6.0
+DOUBLE_YELLOW_WIDTH, DOUBLE_YELLOW_GAP = 0.12, 0.12  # each line; gap between them (centred on the laneline)
+OPPOSITE_MATCH_M = 0.5  # two left borders this close (mean distance), reversed, meet between opposite directions
+CURB_WIDTH = 0.3        # road_boundary curb band just outside a ROAD_BOUNDARY area polyline
+BUILDING_SETBACK, TREE_SETBACK = 12.0, 5.0  # metres from the nearest road / sidewalk point
+SCATTER_MARGIN = 80.0   # buildings / trees are scattered this far around the road bounding box
 STOP_LINE_WIDTH = 0.4
 ZEBRA_BAR, ZEBRA_GAP = 0.5, 0.5
 MARKING_LIFT = 0.01  # markings float this far above the road surface
@@ -75,7 +89,7 @@ HOUSING_DEPTH = 0.3
 SIGN_DEPTH = 0.04
 LAMP_LIFT = 0.012
 LAMP_HIDE = 0.1
-VEHICLE_POOLS = 4
+VEHICLE_POOLS = 8
 PARK_Z = -1000.0
 
 COLOURS = {  # linear RGB reflectance
@@ -84,8 +98,69 @@ COLOURS = {  # linear RGB reflectance
     "kerb": (0.4, 0.4, 0.38), "ground": (0.09, 0.17, 0.05), "housing": (0.03, 0.03, 0.03),
     "lamp_off": (0.06, 0.06, 0.06), "pole": (0.28, 0.28, 0.3), "sign_face": (0.03, 0.12, 0.55),
     "sign_back": (0.3, 0.3, 0.32), "arrow": (0.85, 0.85, 0.85), "prohibit": (0.7, 0.03, 0.03),
+    "yellow": (0.7, 0.5, 0.05), "foliage": (0.05, 0.14, 0.03),
 }
 VEHICLE_COLOURS = ((0.7, 0.7, 0.72), (0.05, 0.05, 0.06), (0.45, 0.04, 0.03), (0.1, 0.18, 0.4))
+
+
+@dataclass(frozen=True)
+class Appearance:
+    """Per-segment look, drawn from the segment seed by :func:`appearance` (deterministic).
+
+    Attributes:
+        sun_azimuth_deg, sun_elevation_deg: sun direction (azimuth from world +x, counter-clockwise).
+        sun_irradiance: directional sun (linear RGB); dimmed when overcast.
+        sky_radiance: constant environment (linear RGB); greyer when overcast.
+        overcast: True for an overcast segment.
+        asphalt: road reflectance (grey tone varies per segment).
+        marking_wear: 0 (fresh) .. 0.5 (worn): markings darken towards the asphalt.
+        vehicle_colours: ``VEHICLE_POOLS`` random car paints.
+        building_tone: base facade reflectance.
+    """
+
+    sun_azimuth_deg: float = 135.0
+    sun_elevation_deg: float = 50.0
+    sun_irradiance: tuple = (3.2, 3.0, 2.7)
+    sky_radiance: tuple = (0.55, 0.7, 0.95)
+    overcast: bool = False
+    asphalt: tuple = (0.07, 0.07, 0.075)
+    marking_wear: float = 0.0
+    vehicle_colours: tuple = VEHICLE_COLOURS * 2
+    building_tone: tuple = (0.35, 0.32, 0.3)
+
+    def marking(self, base) -> tuple:
+        w = self.marking_wear
+        return tuple(float((1 - w) * b + w * a) for b, a in zip(base, self.asphalt))
+
+
+def appearance(seed: int | None) -> Appearance:
+    """The seeded look of a segment (``None``: the fixed default look)."""
+    if seed is None:
+        return Appearance()
+    rng = np.random.default_rng([int(seed) & 0xFFFFFFFF, 0xA77E])
+    overcast = bool(rng.random() < 0.3)
+    el = float(rng.uniform(15.0, 75.0))
+    sun_scale = float(rng.uniform(0.15, 0.35)) if overcast else float(rng.uniform(0.8, 1.2))
+    warm = float(rng.uniform(0.0, 0.15)) * (1.0 - el / 90.0)
+    sun = tuple(3.1 * sun_scale * f for f in (1.0 + warm, 1.0, 1.0 - 1.5 * warm))
+    sky = tuple(float(v) for v in (rng.uniform(0.85, 1.1) * np.array([0.75, 0.78, 0.82])
+                                   if overcast else rng.uniform(0.85, 1.15) * np.array([0.5, 0.68, 0.98])))
+    g = float(rng.uniform(0.045, 0.12))
+    asphalt = (g, g, g * float(rng.uniform(1.0, 1.08)))
+    wear = float(rng.uniform(0.0, 0.5)) if rng.random() < 0.5 else 0.0
+    hsv = np.column_stack([rng.random(VEHICLE_POOLS), rng.uniform(0.0, 0.9, VEHICLE_POOLS),
+                           rng.uniform(0.03, 0.8, VEHICLE_POOLS)])
+    cars = tuple(tuple(float(c) for c in _hsv_to_rgb(*row)) for row in hsv)
+    b = float(rng.uniform(0.2, 0.5))
+    return Appearance(float(rng.uniform(0.0, 360.0)), el, sun, sky, overcast, asphalt, wear, cars,
+                      (b, b * float(rng.uniform(0.85, 1.0)), b * float(rng.uniform(0.7, 1.0))))
+
+
+def _hsv_to_rgb(h: float, s: float, v: float) -> tuple[float, float, float]:
+    i = int(h * 6.0) % 6
+    f = h * 6.0 - int(h * 6.0)
+    p, q, t = v * (1 - s), v * (1 - s * f), v * (1 - s * (1 - f))
+    return [(v, t, p), (q, v, p), (p, v, t), (p, q, v), (t, p, v), (v, p, q)][i]
 LAMP_RADIANCE = {TEAttribute.RED: (40.0, 2.0, 1.0), TEAttribute.YELLOW: (40.0, 22.0, 1.0),
                  TEAttribute.GREEN: (2.0, 35.0, 12.0)}
 LAMP_ORDER = (TEAttribute.RED, TEAttribute.YELLOW, TEAttribute.GREEN)  # top to bottom
@@ -129,6 +204,7 @@ class World:
     lights: tuple[TrafficElement, ...] = ()
     vehicle_slots: int = 0
     centre: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    appearance: Appearance = field(default_factory=Appearance)
 
     def part(self, name: str) -> MeshPart:
         for p in self.parts:
@@ -271,21 +347,148 @@ def _road(roadmap: RoadMap, net) -> tuple[np.ndarray, np.ndarray]:
     return _cat(pieces)
 
 
-def _markings(roadmap: RoadMap) -> tuple[np.ndarray, np.ndarray]:
-    pieces, seen = [], set()
-    for lane in roadmap.lanes:
-        if lane.is_intersection_or_connector:
-            continue
-        for line, kind in ((lane.left_laneline, lane.left_type), (lane.right_laneline, lane.right_type)):
+def _opposite_left_borders(lanes) -> set[int]:
+    """Indices of lanes whose left border runs, for at least half its length, within
+    ``OPPOSITE_MATCH_M`` of another edge's lane's left border heading the other way: the line
+    between opposite directions."""
+    pts, dirs, owner = [], [], []
+    for k, lane in enumerate(lanes):
+        p = _dense(lane.left_laneline, 1.0)
+        d = np.gradient(p[:, :2], axis=0)
+        d /= np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-12)
+        pts.append(p[:, :2])
+        dirs.append(d)
+        owner.append(np.full(len(p), k))
+    out: set[int] = set()
+    if len(lanes) < 2:
+        return out
+    P, D, O = np.concatenate(pts), np.concatenate(dirs), np.concatenate(owner)
+    edges = np.array([lane.edge_id for lane in lanes])
+    tree = cKDTree(P)
+    for k in range(len(lanes)):
+        mine = O == k
+        hits = tree.query_ball_point(P[mine], OPPOSITE_MATCH_M)
+        ok = [any(O[j] != k and edges[O[j]] != edges[k] and D[j] @ d < -0.5 for j in hs)
+              for hs, d in zip(hits, D[mine])]
+        if ok and np.mean(ok) >= 0.5:
+            out.add(k)
+    return out
+
+
+def _offset(points: np.ndarray, d: float) -> np.ndarray:
+    """The polyline moved ``d`` metres to its left (horizontal)."""
+    return points + np.column_stack([_left_normals(points) * d, np.zeros(len(points))])
+
+
+def marking_lines(roadmap: RoadMap) -> dict[str, list[np.ndarray]]:
+    """World polylines of every painted marking, drawn once per shared border:
+
+    * ``dashed_white``: dashed lanelines between same-direction lanes (pieces of ``DASH_ON`` m
+      every ``DASH_ON + DASH_OFF`` m, phase from the laneline start), ``MARKING_WIDTH`` wide;
+    * ``solid_white``: other solid lanelines (road edges), ``MARKING_WIDTH`` wide;
+    * ``double_yellow``: borders between opposite directions, two ``DOUBLE_YELLOW_WIDTH`` lines
+      ``DOUBLE_YELLOW_GAP`` apart, centred on the border (each returned polyline is one line).
+    None inside junctions.
+    """
+    lanes = [lane for lane in roadmap.lanes if not lane.is_intersection_or_connector]
+    opposite = _opposite_left_borders(lanes)
+    out = {"dashed_white": [], "solid_white": [], "double_yellow": []}
+    seen = set()
+    for k, lane in enumerate(lanes):
+        for side, line, kind in (("left", lane.left_laneline, lane.left_type),
+                                 ("right", lane.right_laneline, lane.right_type)):
+            if side == "left" and k in opposite:
+                key = tuple(np.round(np.sort(line[[0, -1], :2], axis=0).ravel(), 0)) + (-1,)
+                if key in seen:
+                    continue
+                seen.add(key)
+                d = 0.5 * (DOUBLE_YELLOW_GAP + DOUBLE_YELLOW_WIDTH)
+                dense = _dense(line)
+                out["double_yellow"] += [_offset(dense, d), _offset(dense, -d)]
+                continue
             if kind == LanelineType.NONE:
                 continue
             key = tuple(np.round(np.sort(line[[0, -1], :2], axis=0).ravel(), 1)) + (int(kind),)
             if key in seen:  # a border shared by two lanes is drawn once
                 continue
             seen.add(key)
-            parts = [_dense(line)] if kind == LanelineType.SOLID else dashes(line)
-            pieces += [ribbon(p, MARKING_WIDTH, MARKING_LIFT) for p in parts]
+            if kind == LanelineType.SOLID:
+                out["solid_white"].append(_dense(line))
+            else:
+                out["dashed_white"] += dashes(line)
+    return out
+
+
+def _markings(roadmap: RoadMap):
+    """(dashed, solid white, double yellow) meshes."""
+    lines = marking_lines(roadmap)
+    return (_cat([ribbon(p, MARKING_WIDTH, MARKING_LIFT) for p in lines["dashed_white"]]),
+            _cat([ribbon(p, MARKING_WIDTH, MARKING_LIFT) for p in lines["solid_white"]]),
+            _cat([ribbon(p, DOUBLE_YELLOW_WIDTH, MARKING_LIFT) for p in lines["double_yellow"]]))
+
+
+def _curbs(roadmap: RoadMap, road_union) -> tuple[np.ndarray, np.ndarray]:
+    """A raised ``CURB_WIDTH`` band (``KERB_HEIGHT``) just outside every ROAD_BOUNDARY polyline."""
+    pieces = []
+    for area in roadmap.areas:
+        if area.category != AreaCategory.ROAD_BOUNDARY:
+            continue
+        pts = _dense(area.points, 1.0)
+        if len(pts) < 2:
+            continue
+        probe = _offset(pts, CURB_WIDTH)[len(pts) // 2]
+        side = 1.0
+        if road_union is not None and road_union.contains(Point(*probe[:2])):
+            side = -1.0
+        centre = _offset(pts, side * (0.5 * CURB_WIDTH + 0.05))
+        top = ribbon(centre, CURB_WIDTH, KERB_HEIGHT)
+        face = strip(_offset(pts, side * 0.05), _offset(pts, side * 0.05) + np.array([0, 0, KERB_HEIGHT]))
+        pieces += [top, face]
     return _cat(pieces)
+
+
+def _scatter(rng, ref: np.ndarray, free: np.ndarray, count: int, setback: float, radius) -> np.ndarray:
+    """Up to ``count`` (x, y, r) spots at least ``setback + r`` from every ``free`` point (road,
+    sidewalks, poles) and from each other."""
+    lo = ref[:, :2].min(axis=0) - SCATTER_MARGIN
+    hi = ref[:, :2].max(axis=0) + SCATTER_MARGIN
+    tree = cKDTree(free[:, :2])
+    xy = rng.uniform(lo, hi, size=(count * 6, 2))
+    r = rng.uniform(*radius, size=len(xy))
+    d, _ = tree.query(xy)
+    keep = d >= setback + r
+    chosen: list[tuple[float, float, float]] = []
+    for (x, y), rr in zip(xy[keep], r[keep]):
+        if len(chosen) >= count:
+            break
+        if all((x - a) ** 2 + (y - b) ** 2 >= (rr + c + 1.0) ** 2 for a, b, c in chosen):
+            chosen.append((float(x), float(y), float(rr)))
+    return np.array(chosen).reshape(-1, 3)
+
+
+def _buildings(rng, ref, free, ground_z):
+    spots = _scatter(rng, ref, free, 40, BUILDING_SETBACK, (5.0, 11.0))
+    meshes = []
+    for x, y, r in spots:
+        size = (r * 1.4, r * 1.4 * float(rng.uniform(0.6, 1.0)), float(rng.uniform(6.0, 28.0)))
+        z0 = ground_z((x, y)) - 0.2
+        yaw = float(rng.uniform(0, math.pi))
+        meshes.append(oriented_box((x, y, z0 + size[2] / 2), (math.cos(yaw), math.sin(yaw), 0.0), size))
+    return _cat(meshes)
+
+
+def _trees(rng, ref, free, ground_z):
+    spots = _scatter(rng, ref, free, 120, TREE_SETBACK, (1.2, 3.0))
+    crown = trimesh.creation.icosphere(subdivisions=1, radius=1.0)
+    cv, cf = np.asarray(crown.vertices), np.asarray(crown.faces)
+    meshes = []
+    for x, y, r in spots:
+        z0 = ground_z((x, y)) - 0.1
+        trunk_h = float(rng.uniform(1.8, 3.0))
+        meshes.append(oriented_box((x, y, z0 + trunk_h / 2), (1, 0, 0), (0.35, 0.35, trunk_h)))
+        scale = np.array([r, r, r * float(rng.uniform(1.0, 1.6))])
+        meshes.append((cv * scale + np.array([x, y, z0 + trunk_h + scale[2] * 0.8]), cf))
+    return _cat(meshes)
 
 
 def _stop_lines(roadmap: RoadMap) -> tuple[np.ndarray, np.ndarray]:
@@ -508,15 +711,20 @@ def lamp_vertices(lights: tuple[TrafficElement, ...], tls_states: dict[str, str]
 # --------------------------------------------------------------------------- assembly
 
 
-def build_world(net_path, roadmap: RoadMap, *, vehicle_slots: int = 16) -> World:
+def build_world(net_path, roadmap: RoadMap, *, vehicle_slots: int = 16, seed: int | None = None) -> World:
     """All meshes of a network (see the module docstring).
 
     Args:
         net_path: the SUMO ``.net.xml`` (junction shapes, sidewalks).
         roadmap: its ``RoadMap``.
         vehicle_slots: boxes per vehicle pool (``VEHICLE_POOLS`` pools).
+        seed: the segment seed: asphalt tone, marking wear, car paints, lighting, and the placement
+            of buildings and trees derive from it alone (``None``: fixed default look, still
+            deterministic).
     """
     net = read_net(net_path)
+    look = appearance(seed)
+    rng = np.random.default_rng([0 if seed is None else int(seed) & 0xFFFFFFFF, 0x5CA7])
     parts: list[MeshPart] = []
 
     def add(name, cls, mesh, colour, **kw):
@@ -524,27 +732,31 @@ def build_world(net_path, roadmap: RoadMap, *, vehicle_slots: int = 16) -> World
         if len(f):
             parts.append(MeshPart(name, cls, np.asarray(v, float), np.asarray(f, np.int64), colour, **kw))
 
+    polys = [Polygon(np.vstack([lane.left_laneline[:, :2], lane.right_laneline[::-1, :2]])).buffer(0)
+             for lane in roadmap.lanes]
+    road_union = unary_union([p for p in polys if not p.is_empty]) if polys else None
+
     road = _road(roadmap, net)
-    add("road", SemanticClass.ROAD, road, COLOURS["road"])
-    add("lane_marking", SemanticClass.LANE_MARKING, _markings(roadmap), COLOURS["marking"])
-    add("stop_line", SemanticClass.STOP_LINE, _stop_lines(roadmap), COLOURS["stop_line"])
-    add("crosswalk", SemanticClass.CROSSWALK, _crosswalks(roadmap), COLOURS["crosswalk"])
+    add("road", SemanticClass.ROAD, road, look.asphalt)
+    dashed, solid, yellow = _markings(roadmap)
+    add("divider_dashed", SemanticClass.LANE_DIVIDER_DASHED, dashed, look.marking(COLOURS["marking"]))
+    add("divider_solid", SemanticClass.LANE_DIVIDER_SOLID, solid, look.marking(COLOURS["marking"]))
+    add("divider_yellow", SemanticClass.LANE_DIVIDER_SOLID, yellow, look.marking(COLOURS["yellow"]))
+    add("stop_line", SemanticClass.STOP_LINE, _stop_lines(roadmap), look.marking(COLOURS["stop_line"]))
+    add("crosswalk", SemanticClass.PED_CROSSING, _crosswalks(roadmap), look.marking(COLOURS["crosswalk"]))
     tops, kerbs = _sidewalks(net)
     add("sidewalk", SemanticClass.SIDEWALK, tops, COLOURS["sidewalk"])
-    add("kerb", SemanticClass.SIDEWALK, kerbs, COLOURS["kerb"])
+    add("kerb", SemanticClass.ROAD_BOUNDARY, kerbs, COLOURS["kerb"])
+    add("curb", SemanticClass.ROAD_BOUNDARY, _curbs(roadmap, road_union), COLOURS["kerb"])
 
     ref = road[0] if len(road[0]) else np.zeros((1, 3))
     if len(tops[0]):
         ref = np.vstack([ref, tops[0] - np.array([0, 0, KERB_HEIGHT])])
-    add("ground", SemanticClass.GROUND, _ground(ref), COLOURS["ground"])
+    add("terrain", SemanticClass.TERRAIN, _ground(ref), COLOURS["ground"])
     tree = cKDTree(ref[:, :2])
 
     def ground_z(p):
         return float(ref[tree.query(np.asarray(p)[:2])[1], 2])
-
-    polys = [Polygon(np.vstack([lane.left_laneline[:, :2], lane.right_laneline[::-1, :2]])).buffer(0)
-             for lane in roadmap.lanes]
-    road_union = unary_union([p for p in polys if not p.is_empty]) if polys else None
 
     lights = tuple(te for te in roadmap.traffic_elements if te.category == TECategory.TRAFFIC_LIGHT)
     signs = [te for te in roadmap.traffic_elements if te.category == TECategory.ROAD_SIGN]
@@ -565,16 +777,26 @@ def build_world(net_path, roadmap: RoadMap, *, vehicle_slots: int = 16) -> World
     add("sign_panel", SemanticClass.TRAFFIC_SIGN, _cat(faces), COLOURS["sign_face"])
     add("sign_symbol", SemanticClass.TRAFFIC_SIGN, _cat(symbols), COLOURS["arrow"])
     add("sign_prohibit", SemanticClass.TRAFFIC_SIGN, _cat(bars), COLOURS["prohibit"])
-    add("pole", SemanticClass.POLE, _cat(poles), COLOURS["pole"])
+    pole_mesh = _cat(poles)
+    add("pole", SemanticClass.POLE, pole_mesh, COLOURS["pole"])
 
-    world = World(parts=parts, lights=lights, vehicle_slots=vehicle_slots, centre=ref.mean(axis=0))
+    free = np.vstack([ref, pole_mesh[0]]) if len(pole_mesh[0]) else ref
+    te_xyz = np.array([te.center for te in roadmap.traffic_elements]).reshape(-1, 3)
+    if len(te_xyz):
+        free = np.vstack([free, te_xyz])
+    add("building", SemanticClass.BUILDING, _buildings(rng, ref, free, ground_z), look.building_tone)
+    add("vegetation", SemanticClass.VEGETATION, _trees(rng, ref, free, ground_z), COLOURS["foliage"])
+
+    world = World(parts=parts, lights=lights, vehicle_slots=vehicle_slots, centre=ref.mean(axis=0),
+                  appearance=look)
     unit_faces = np.asarray(trimesh.creation.box(extents=(1, 1, 1)).faces)
     box_faces = np.concatenate([unit_faces + 8 * k for k in range(vehicle_slots)])
     empty = EgoFrame(timestamp=0, world_SE3_ego=np.eye(4), tls_states={}, sim_time=0.0)
     for name, verts in world.frame_vertices(empty).items():
         if name.startswith("vehicle_"):
             k = int(name.split("_")[1])
-            parts.append(MeshPart(name, SemanticClass.VEHICLE, verts, box_faces, VEHICLE_COLOURS[k], dynamic=True))
+            parts.append(MeshPart(name, SemanticClass.VEHICLE, verts, box_faces, look.vehicle_colours[k],
+                                  dynamic=True))
         else:
             colour = TEAttribute[name.split("_")[1].upper()]
             n = len(lights)
@@ -584,5 +806,5 @@ def build_world(net_path, roadmap: RoadMap, *, vehicle_slots: int = 16) -> World
     return world
 
 
-__all__ = ["MeshPart", "SemanticClass", "World", "build_world", "lamp_vertices", "semantic_classes",
-           "vehicle_vertices"]
+__all__ = ["ROAD_SURFACE_CLASSES", "Appearance", "MeshPart", "SemanticClass", "World", "appearance", "build_world",
+           "lamp_vertices", "marking_lines", "semantic_classes", "vehicle_vertices"]

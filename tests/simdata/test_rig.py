@@ -138,3 +138,33 @@ def test_sensor_block(rig):
     p_cam = np.linalg.inv(r) @ (p_ego - t)
     uv = (k @ p_cam)[:2] / p_cam[2]
     np.testing.assert_allclose(uv, rig.front.project(p_ego[None])[0][0])
+
+
+def test_jittered_rig_is_seeded_small_and_renderable():
+    import math as _m
+
+    rig = Rig.nuscenes(640, 360)
+    assert rig.jittered(np.random.default_rng(0)) is rig  # zero jitter: the nominal rig
+    a = rig.jittered(np.random.default_rng(4), rotation_deg=0.5, translation_m=0.02, focal_frac=0.01)
+    b = rig.jittered(np.random.default_rng(4), rotation_deg=0.5, translation_m=0.02, focal_frac=0.01)
+    for ca, cb, c0 in zip(a.cameras, b.cameras, rig.cameras):
+        np.testing.assert_array_equal(ca.ego_SE3_cam, cb.ego_SE3_cam)
+        R = ca.ego_SE3_cam[:3, :3]
+        np.testing.assert_allclose(R @ R.T, np.eye(3), atol=1e-12)
+        angle = _m.degrees(_m.acos(np.clip((np.trace(c0.ego_SE3_cam[:3, :3].T @ R) - 1) / 2, -1, 1)))
+        assert 0 < angle < 3.0
+        assert np.linalg.norm(ca.ego_SE3_cam[:3, 3] - c0.ego_SE3_cam[:3, 3]) < 0.2
+        assert ca.K[0, 0] == pytest.approx(ca.K[1, 1], rel=1e-9) and ca.K[0, 2] == 320 and ca.K[1, 2] == 180
+        assert abs(ca.K[0, 0] / c0.K[0, 0] - 1) <= 0.03 + 1e-12
+    block = a.sensor_block(lambda cam: cam)
+    np.testing.assert_array_equal(block["CAM_FRONT"]["extrinsic"]["rotation"], a.front.ego_SE3_cam[:3, :3])
+
+
+def test_rig_config_jitter_keys():
+    from simdata import config
+
+    cfg = config.load_scene("default")
+    assert cfg.rig.image_size == (640, 360) and cfg.rig.pose_jitter_deg == 0.0
+    assert config.load_scene("hd").rig.image_size == (1600, 900)
+    rig = cfg.rig.make_rig(np.random.default_rng(0))
+    assert (rig.front.width, rig.front.height) == (640, 360)

@@ -1,0 +1,104 @@
+"""Issue 4 features: classes, marking geometry, seeded appearance, TE visibility, tiny render."""
+
+import numpy as np
+import pytest
+from scipy.spatial import cKDTree
+
+from simdata.geometry import inverse_se3
+from simdata.render.renderer import Renderer
+from simdata.render.world import (
+    BUILDING_SETBACK,
+    DASH_OFF,
+    DASH_ON,
+    TREE_SETBACK,
+    SemanticClass,
+    appearance,
+    build_world,
+    marking_lines,
+    semantic_classes,
+)
+from simdata.rig import Rig
+
+from .test_render import with_actors
+
+CLASSES = ["sky", "road", "lane_divider_dashed", "lane_divider_solid", "road_boundary", "ped_crossing",
+           "stop_line", "sidewalk", "terrain", "vehicle", "traffic_light", "traffic_sign", "building",
+           "vegetation", "pole"]
+
+
+def test_semantic_classes_are_the_issue_list():
+    assert list(semantic_classes()) == CLASSES
+    assert list(semantic_classes().values()) == list(range(len(CLASSES)))
+
+
+def test_dashes_are_3m_on_6m_off_and_opposite_directions_get_double_yellow(tiny_scene):
+    lines = marking_lines(tiny_scene.roadmap)
+    assert lines["double_yellow"] and len(lines["double_yellow"]) % 2 == 0
+    assert lines["solid_white"]
+    for piece in lines["dashed_white"]:
+        assert np.linalg.norm(np.diff(piece, axis=0), axis=1).sum() <= DASH_ON + 0.3
+    assert DASH_ON == 3.0 and DASH_OFF == 6.0
+
+
+def test_world_has_every_scenery_class_set_back_from_the_road(tiny_scene):
+    world = build_world(tiny_scene.net_path, tiny_scene.roadmap, seed=5)
+    classes = {p.semantic for p in world.parts}
+    assert {SemanticClass.BUILDING, SemanticClass.VEGETATION, SemanticClass.TERRAIN,
+            SemanticClass.ROAD_BOUNDARY, SemanticClass.POLE, SemanticClass.LANE_DIVIDER_SOLID} <= classes
+    road = cKDTree(world.part("road").vertices[:, :2])
+    for name, setback in (("building", BUILDING_SETBACK), ("vegetation", TREE_SETBACK)):
+        d, _ = road.query(world.part(name).vertices[:, :2])
+        assert d.min() > setback - 4.0, (name, d.min())  # road vertices are a few metres apart
+
+
+def test_appearance_is_seeded():
+    assert appearance(7) == appearance(7)
+    looks = [appearance(s) for s in range(40)]
+    assert len({a.asphalt for a in looks}) == 40 and len({a.sun_azimuth_deg for a in looks}) == 40
+    assert any(a.overcast for a in looks) and not all(a.overcast for a in looks)
+    assert len(set(looks[0].vehicle_colours)) == len(looks[0].vehicle_colours)
+
+
+@pytest.fixture(scope="module")
+def tiny_renderers(tiny_scene):
+    """The suite's tiny render: 6 cameras at 96 x 54, 1 spp, two renderers with one seed and one other."""
+    mk = [Renderer(build_world(tiny_scene.net_path, tiny_scene.roadmap, seed=s), Rig.nuscenes(96, 54), spp=1,
+                   max_depth=2, threads=2) for s in (11, 11, 12)]
+    return mk
+
+
+def test_tiny_render_same_seed_same_bytes(tiny_renderers, tiny_scene):
+    ego = tiny_scene.frames[1]
+    a, b, c = (r.render(ego) for r in tiny_renderers)
+    assert len(a) == 6
+    for cam in a:
+        assert a[cam].rgb.shape == (54, 96, 3)
+        assert a[cam].rgb.tobytes() == b[cam].rgb.tobytes(), cam
+        assert a[cam].semantic.tobytes() == b[cam].semantic.tobytes(), cam
+        assert a[cam].depth.tobytes() == b[cam].depth.tobytes(), cam
+    assert any(a[cam].rgb.tobytes() != c[cam].rgb.tobytes() for cam in a)  # another seed, another look
+
+
+def test_te_visibility_full_when_clear_and_drops_when_a_truck_is_in_front(tiny_scene):
+    from simdata.frame import project_traffic_element
+
+    r = Renderer(tiny_scene.world, Rig.nuscenes(640, 360), spp=1, max_depth=1)
+    tes = tiny_scene.roadmap.traffic_elements
+    for ego in tiny_scene.frames:
+        clear = with_actors(ego, np.zeros((0, 7)))
+        vis = r.te_visibility(clear, tes)
+        big = [te for te in tes if te.id in vis
+               and (b := project_traffic_element(te, inverse_se3(ego.world_SE3_ego), r.rig.front)) is not None
+               and (b[1] - b[0]).min() >= 4]
+        if big:
+            break
+    assert big, "no traffic element big enough in view"
+    te = big[0]
+    assert vis[te.id] > 0.9, vis
+    # a tall box halfway between the front camera and the element hides it
+    cam = r.rig.front
+    te_ego = (inverse_se3(ego.world_SE3_ego) @ np.append(te.center, 1.0))[:3]
+    mid = 0.5 * (cam.position_ego + te_ego)
+    blocker = [mid[0], mid[1], mid[2], 0.5, 6.0, 8.0, 0.0]
+    hidden = r.te_visibility(with_actors(ego, [blocker]), tes)
+    assert hidden.get(te.id, 0.0) < 0.2, hidden
