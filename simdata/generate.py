@@ -410,6 +410,19 @@ def _run_ray(job: GenerateJob, work: dict, on_done, on_fail) -> None:
             ray.shutdown()
 
 
+def _remove_leftovers(job: GenerateJob, work: dict) -> None:
+    """Temporary folders and files a killed run (SIGKILL: no clean-up) left behind for this work."""
+    split_dir = job.out / job.split
+    stale = [p for i in work for p in split_dir.glob(f".{segment_id(i)}.*")]
+    stale += [p for p in job.out.glob(".*.tmp") if p.name.startswith((f".{MANIFEST}.", ".data_dict_"))]
+    for path in stale:
+        log.info("removing %s, left by an interrupted run", path)
+        if path.is_dir():
+            shutil.rmtree(path, ignore_errors=True)
+        else:
+            path.unlink(missing_ok=True)
+
+
 def reproduce_command(job: GenerateJob, index: int) -> str:
     """The command line that builds segment ``index`` of ``job`` alone."""
     frames = f" --frames {job.frames}" if job.frames is not None else ""
@@ -436,6 +449,7 @@ def generate(job: GenerateJob, progress: bool = True, raise_on_failure: bool = T
     job.out.mkdir(parents=True, exist_ok=True)
     manifest = _Manifest(job, cfg)
     work = manifest.start()
+    _remove_leftovers(job, work)
     summary = RunSummary()
     bar = tqdm(total=len(work) * job.frames, desc=job.split, unit="frame", smoothing=0.0,
                disable=not progress, dynamic_ncols=True)

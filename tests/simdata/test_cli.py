@@ -68,3 +68,111 @@ def test_interrupt_leaves_only_complete_segments(tmp_path):
     for seg in segments:
         assert len(list((seg / "info").glob("*[0-9].json"))) == 6
         assert len(list((seg / "info").glob("*-ls.json"))) == 6
+
+
+def _tree_bytes(root, exclude=()):
+    return {str(p.relative_to(root)): p.read_bytes() for p in sorted(root.rglob("*"))
+            if p.is_file() and p.name not in exclude}
+
+
+def _generate_cmd(out, *extra):
+    return [sys.executable, "-m", "simdata.cli", "generate", "tiny", "--out", str(out), "--split", "val",
+            "--segments", "4", "--frames", "3", "--seed", "11", "--no-render", "--quiet", *extra]
+
+
+def test_sigkill_halfway_then_resume_is_byte_identical(tmp_path):
+    """SIGKILL to the whole process group once the first segment is recorded in the manifest, then
+    --resume: the dataset validates and every byte equals an uninterrupted run's."""
+    import os
+    import signal
+    import time
+
+    from simdata.validate import validate
+
+    ref = tmp_path / "ref"
+    subprocess.run(_generate_cmd(ref), check=True, capture_output=True)
+    out = tmp_path / "killed"
+    proc = subprocess.Popen(_generate_cmd(out, "--workers", "2"), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            start_new_session=True)
+
+    def recorded():
+        try:
+            return len(json.loads((out / "manifest.json").read_text())["splits"]["val"]["segments"])
+        except (OSError, ValueError, KeyError):
+            return 0
+
+    deadline = time.time() + 120
+    while recorded() < 1 and proc.poll() is None and time.time() < deadline:
+        time.sleep(0.05)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.communicate(timeout=60)
+    assert proc.returncode == -signal.SIGKILL, "the run finished before it could be killed"
+    assert 1 <= recorded() < 4
+    assert not (out / "data_dict_subset_B.json").exists()  # collections are built at the end only
+    resumed = subprocess.run(_generate_cmd(out, "--resume"), capture_output=True, text=True, check=False)
+    assert resumed.returncode == 0, resumed.stderr
+    assert validate(out).problems == []
+    a, b = _tree_bytes(ref), _tree_bytes(out)
+    assert a.keys() == b.keys()
+    assert [k for k in a if a[k] != b[k]] == []
+
+
+def test_failing_segment_exits_1_with_summary_and_repro(tmp_path):
+    out = tmp_path / "o"
+    (out / "val").mkdir(parents=True)
+    (out / "val" / "00002").write_text("blocker: a file where a segment folder goes")
+    proc = subprocess.run(_generate_cmd(out), capture_output=True, text=True, check=False)
+    assert proc.returncode == 1
+    assert "Traceback" not in proc.stderr
+    assert "FAILED segment 00002 (crossroad, seed" in proc.stderr
+    assert "--only-segment 2" in proc.stderr
+    assert "1 segments failed: 00002 (seed" in proc.stderr
+    assert "9 frames in" in proc.stdout and "frames/s" in proc.stdout and "1 failures" in proc.stdout
+    assert sorted(p.name for p in (out / "val").iterdir()) == ["00000", "00001", "00002", "00003"]
+    (out / "val" / "00002").unlink()
+    again = subprocess.run(_generate_cmd(out, "--only-segment", "2"), capture_output=True, text=True,
+                           check=False)
+    assert again.returncode == 0, again.stderr
+    dd = json.loads((out / "data_dict_subset_B.json").read_text())
+    assert sorted(dd["val"]) == ["00000", "00001", "00002", "00003"]
+
+
+def test_collect_rebuilds_from_the_manifest(tiny_dataset, tmp_path, capsys):
+    root = tmp_path / "d"
+    shutil.copytree(tiny_dataset, root)
+    before = _tree_bytes(root)
+    for p in root.glob("data_dict_*"):
+        p.unlink()
+    assert main(["collect", str(root)]) == 0
+    assert "2 segments, 8 frames collected" in capsys.readouterr().out
+    assert _tree_bytes(root) == before
+
+
+def test_stats_prints_and_plots(tiny_dataset, tmp_path, capsys):
+    out = tmp_path / "stats.png"
+    assert main(["stats", str(tiny_dataset), "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "segments: 2 (val 2)" in text and "frames: 8 (val 8)" in text
+    assert "lanes per frame: mean" in text and "traffic-element attributes" in text
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_ray_flag_on_a_local_instance(tmp_path):
+    """`--ray` with no address starts a local Ray; the bytes are those of the local-process run."""
+    import pytest
+
+    pytest.importorskip("ray")
+    ref, out = tmp_path / "ref", tmp_path / "ray"
+    cmd = [sys.executable, "-m", "simdata.cli", "generate", "tiny", "--split", "val", "--segments", "2",
+           "--frames", "2", "--seed", "3", "--no-render", "--quiet"]
+    subprocess.run([*cmd, "--out", str(ref)], check=True, capture_output=True)
+    proc = subprocess.run([*cmd, "--out", str(out), "--ray"], capture_output=True, text=True, check=False,
+                          env={**os_environ(), "RAY_ADDRESS": ""})
+    assert proc.returncode == 0, proc.stderr
+    assert _tree_bytes(out) == _tree_bytes(ref)
+
+
+def os_environ():
+    import os
+
+    return dict(os.environ)

@@ -98,17 +98,25 @@ class TestFailures:
         assert not (tmp_path / "out").exists()
 
     def test_failing_segment_is_named_and_cleaned_up(self, tmp_path):
-        """A failure inside a worker (here: a file where the segment folder must go) is one error that
-        names the segment, and its temporary folder is gone."""
+        """A failure inside a worker (here: a file where the segment folder must go) names the segment
+        and its seed, its temporary folder is gone, and the other segments are still generated."""
         from simdata.generate import GenerateError
 
-        blocker = tmp_path / "out" / "train" / "00000"
+        blocker = tmp_path / "out" / "train" / "00001"
         blocker.parent.mkdir(parents=True)
         blocker.write_text("not a folder")
-        with pytest.raises(GenerateError, match=r"segment 00000 \(crossroad, seed \d+\)"):
-            generate(GenerateJob(scene="tiny", out=tmp_path / "out", split="train", frames=2, segments=1,
-                                 seed=0, render=False), progress=False)
-        assert sorted(p.name for p in blocker.parent.iterdir()) == ["00000"]
+        seed = segment_seed(0, "train", 1)
+        with pytest.raises(GenerateError, match=rf"segment 00001 \(crossroad, seed {seed}\)") as err:
+            generate(GenerateJob(scene="tiny", out=tmp_path / "out", split="train", frames=2, segments=3,
+                                 seed=0, render=False, workers=2), progress=False)
+        summary = err.value.summary
+        assert [(f.segment_id, f.seed) for f in summary.failures] == [("00001", seed)]
+        assert sorted(summary.segments) == ["00000", "00002"] and summary.built == 2
+        assert sorted(p.name for p in blocker.parent.iterdir()) == ["00000", "00001", "00002"]
+        manifest = json.loads((tmp_path / "out" / "manifest.json").read_text())
+        assert [s["segment_id"] for s in manifest["splits"]["train"]["segments"]] == ["00000", "00002"]
+        dd = json.loads((tmp_path / "out" / "data_dict_subset_B.json").read_text())
+        assert sorted(dd["train"]) == ["00000", "00002"]
 
 
 def test_pose_and_calibration_keep_full_precision(tmp_path):
@@ -140,6 +148,42 @@ def test_resume_reuses_finished_segments_and_redoes_broken_ones(tmp_path):
                          resume=True), progress=False)
     assert (seg0 / "segment.json").stat().st_mtime_ns == stamp  # reused, not rewritten
     assert _tree_bytes(root) == before  # the broken segment was regenerated, byte for byte
+
+
+def test_manifest_records_every_file_with_its_checksum(tiny_dataset):
+    import hashlib
+
+    manifest = json.loads((tiny_dataset / "manifest.json").read_text())
+    for rec in manifest["splits"]["val"]["segments"]:
+        seg = tiny_dataset / "val" / rec["segment_id"]
+        on_disk = sorted(str(p.relative_to(seg)) for p in seg.rglob("*") if p.is_file())
+        assert sorted(rec["files"]) == on_disk
+        assert all(hashlib.sha256((seg / f).read_bytes()).hexdigest() == h for f, h in rec["files"].items())
+    text = (tiny_dataset / "manifest.json").read_text()
+    assert "time" not in text.replace("timestamp", "")  # nothing run-dependent in the dataset
+
+
+def test_resume_redoes_a_segment_missing_from_the_manifest(tmp_path):
+    """A segment folder renamed into place but not yet recorded (a kill in between) is not done."""
+    root = make_dataset(tmp_path / "r", segments=2, frames=2, seed=5)
+    before = _tree_bytes(root)
+    manifest = json.loads((root / "manifest.json").read_text())
+    manifest["splits"]["val"]["segments"] = manifest["splits"]["val"]["segments"][:1]
+    (root / "manifest.json").write_text(json.dumps(manifest))
+    stamp = (root / "val" / "00001" / "segment.json").stat().st_mtime_ns
+    generate(GenerateJob(scene="tiny", out=root, split="val", frames=2, segments=2, seed=5, render=False,
+                         resume=True), progress=False)
+    assert (root / "val" / "00001" / "segment.json").stat().st_mtime_ns != stamp  # rebuilt
+    assert _tree_bytes(root) == before
+
+
+def test_only_segment_reproduces_one_segment(tmp_path):
+    full = make_dataset(tmp_path / "full", segments=3, frames=2, seed=6)
+    one = tmp_path / "one"
+    summary = generate(GenerateJob(scene="tiny", out=one, split="val", frames=2, segments=3, seed=6, render=False,
+                                   only_segment=2), progress=False)
+    assert list(summary.segments) == ["00002"] and summary.built == 1
+    assert _tree_bytes(one / "val" / "00002") == _tree_bytes(full / "val" / "00002")
 
 
 def test_ray_backend_writes_the_same_bytes(tmp_path):

@@ -86,3 +86,28 @@ def test_rendering_is_deterministic_across_worker_counts(rendered, root):
     files = sorted(p.relative_to(rendered) for p in rendered.rglob("*") if p.is_file())
     assert files == sorted(p.relative_to(other) for p in other.rglob("*") if p.is_file())
     assert [f for f in files if (rendered / f).read_bytes() != (other / f).read_bytes()] == []
+
+
+def test_validate_reports_truncated_and_corrupted_images(rendered, tmp_path):
+    import shutil
+
+    root = tmp_path / "copy"
+    shutil.copytree(rendered, root)
+    jpg = next((root / "train" / "00000" / "image" / "CAM_FRONT").glob("*.jpg"))
+    jpg.write_bytes(jpg.read_bytes()[: jpg.stat().st_size // 2])
+    png = next((root / "train" / "00001" / "semantic" / "CAM_BACK").glob("*.png"))
+    png.write_bytes(b"\x89PNG\r\n\x1a\n" + bytes(64) + png.read_bytes()[-12:])
+    problems = validate(root).problems
+    assert any(p.startswith(f"{jpg}: image is truncated") for p in problems), problems
+    assert any(p.startswith(f"{png}: image is corrupted") for p in problems), problems
+    assert any(p.startswith(f"{jpg}: checksum mismatch") for p in problems)
+
+
+def test_stats_has_pixel_fractions_of_rendered_classes(rendered, tmp_path):
+    from simdata.stats import dataset_stats, plot_stats
+
+    st = dataset_stats(rendered)
+    fractions = st.class_fractions
+    assert {"sky", "road"} <= set(fractions) and abs(sum(fractions.values()) - 1.0) < 1e-9
+    assert st.frames == {"train": 4} and len(st.lanes_per_frame) == 4
+    assert plot_stats(st, tmp_path / "s.png").stat().st_size > 0

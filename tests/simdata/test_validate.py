@@ -129,3 +129,15 @@ def test_catches_points_outside_the_crop(tiny_dataset, tmp_path):
     meta["annotation"]["lane_segment"][0]["left_laneline"][-1][0] = 53.0
     path.write_text(json.dumps(meta))
     assert any(str(path) in p and "outside the crop" in p for p in validate(root).problems)
+
+
+def test_catches_checksum_mismatch_of_a_valid_file(tiny_dataset, tmp_path):
+    """A file edited after generation, still valid JSON, no longer matches the manifest."""
+    root = _copy(tiny_dataset, tmp_path)
+    path = _first_frame(root)
+    path.write_text(json.dumps(json.loads(path.read_text()), indent=2))
+    sumo = next((root / "val" / "00001" / "sumo").iterdir())
+    sumo.unlink()
+    problems = validate(root).problems
+    assert f"{path}: checksum mismatch: the file changed after generation (truncated or corrupted?)" in problems
+    assert f"{sumo}: file is missing (recorded in manifest.json)" in problems
