@@ -39,8 +39,12 @@ def fake_batch(B: int = 2, H: int = 36, W: int = 64, N: int = 3, T: int = 2, C: 
         for n in range(N):
             x0 = -30 + 20 * n + 5 * b
             y0 = -10 + 8 * n
-            lanes[b, n, :, 0] = x0 + 30 * t
-            lanes[b, n, :, 1] = y0 + (n - 1) * 10 * t
+            if n % 2:  # perpendicular to the others (a second straight orientation group)
+                lanes[b, n, :, 0] = x0
+                lanes[b, n, :, 1] = -20 + 40 * t
+            else:
+                lanes[b, n, :, 0] = x0 + 30 * t
+                lanes[b, n, :, 1] = y0 + (n - 1) * 10 * t
     lane_valid = torch.ones(B, N, dtype=torch.bool)
     lane_valid[:, -1] = False
     te_valid = torch.ones(B, T, dtype=torch.bool)
