@@ -76,6 +76,7 @@ DASH_ON, DASH_OFF = 3.0, 6.0
 DOUBLE_YELLOW_WIDTH, DOUBLE_YELLOW_GAP = 0.12, 0.12  # each line; gap between them (centred on the laneline)
 OPPOSITE_MATCH_M = 0.5  # two left borders this close (mean distance), reversed, meet between opposite directions
 CURB_WIDTH = 0.3        # road_boundary curb band just outside a ROAD_BOUNDARY area polyline
+CURB_HEIGHT = 0.04      # low, so that it hides little of the road behind it
 BUILDING_SETBACK, TREE_SETBACK = 12.0, 5.0  # metres from the nearest road / sidewalk point
 SCATTER_MARGIN = 80.0   # buildings / trees are scattered this far around the road bounding box
 STOP_LINE_WIDTH = 0.4
@@ -428,8 +429,16 @@ def _markings(roadmap: RoadMap):
 
 
 def _curbs(roadmap: RoadMap, road_union) -> tuple[np.ndarray, np.ndarray]:
-    """A raised ``CURB_WIDTH`` band (``KERB_HEIGHT``) just outside every ROAD_BOUNDARY polyline."""
+    """A raised (``CURB_HEIGHT``) ``CURB_WIDTH`` band just outside every ROAD_BOUNDARY polyline,
+    minus anything over a lane (boundaries cut across junction corners' turning paths)."""
+    from shapely.geometry import LineString
+
     pieces = []
+    keep_out = road_union.buffer(0.05) if road_union is not None else None
+    caps = [LineString([lane.left_laneline[k, :2], lane.right_laneline[k, :2]]).buffer(0.6)
+            for lane in roadmap.lanes if not lane.is_intersection_or_connector for k in (0, -1)]
+    if caps:  # no curb across the open ends of the mapped road
+        keep_out = unary_union(caps + ([keep_out] if keep_out is not None else []))
     for area in roadmap.areas:
         if area.category != AreaCategory.ROAD_BOUNDARY:
             continue
@@ -437,13 +446,19 @@ def _curbs(roadmap: RoadMap, road_union) -> tuple[np.ndarray, np.ndarray]:
         if len(pts) < 2:
             continue
         probe = _offset(pts, CURB_WIDTH)[len(pts) // 2]
-        side = 1.0
-        if road_union is not None and road_union.contains(Point(*probe[:2])):
-            side = -1.0
-        centre = _offset(pts, side * (0.5 * CURB_WIDTH + 0.05))
-        top = ribbon(centre, CURB_WIDTH, KERB_HEIGHT)
-        face = strip(_offset(pts, side * 0.05), _offset(pts, side * 0.05) + np.array([0, 0, KERB_HEIGHT]))
-        pieces += [top, face]
+        side = -1.0 if keep_out is not None and keep_out.contains(Point(*probe[:2])) else 1.0
+        band = Polygon(np.vstack([_offset(pts, side * 0.02)[:, :2],
+                                  _offset(pts, side * (CURB_WIDTH + 0.02))[::-1, :2]])).buffer(0)
+        if keep_out is not None:
+            band = band.difference(keep_out)
+        if band.is_empty:
+            continue
+        near = cKDTree(pts[:, :2])
+
+        def z_of(xy, near=near, pts=pts):
+            return pts[near.query(xy)[1], 2]
+
+        pieces.append(polygon_mesh(band, lambda xy, z_of=z_of: z_of(xy) + CURB_HEIGHT))
     return _cat(pieces)
 
 

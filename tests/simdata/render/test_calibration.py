@@ -1,0 +1,70 @@
+"""Calibration through the written dataset: GT centerlines, projected with ONLY the K and extrinsic
+of each frame JSON, land on road-surface pixels of every camera's semantic image (several presets).
+
+Counted per pixel (each pixel a projected point falls in, once); >= 95 % must be road, markings,
+crossings, stop lines or a vehicle on them."""
+
+import json
+import re
+
+import cv2
+import numpy as np
+import pytest
+
+from simdata.config import SCENES_DIR
+from simdata.generate import GenerateJob, generate
+
+ROAD_NAMES = ("road", "lane_divider_dashed", "lane_divider_solid", "ped_crossing", "stop_line", "vehicle")
+W, H = 192, 108
+
+
+def _rendered_preset(name: str, path) -> None:
+    """``name``'s preset with ``[rig]`` and ``[render]`` replaced: W x H, 1 spp, rendering on."""
+    text = (SCENES_DIR / f"{name}.toml").read_text()
+    text = re.sub(r"(?ms)^\[(rig|render)\]\n.*?(?=^\[|\Z)", "", text)
+    text += f"\n[rig]\nimage_size = [{W}, {H}]\n\n[render]\nenabled = true\nspp = 1\nmax_depth = 1\n"
+    path.write_text(text)
+
+
+def _project(points, block):
+    R = np.asarray(block["extrinsic"]["rotation"], dtype=float)
+    t = np.asarray(block["extrinsic"]["translation"], dtype=float)
+    K = np.asarray(block["intrinsic"]["K"], dtype=float)
+    p = (np.asarray(points, dtype=float) - t) @ R  # R^T (p - t)
+    z = p[:, 2]
+    uv = (p @ K.T)[:, :2] / np.where(np.abs(z) < 1e-9, 1e-9, z)[:, None]
+    return uv, z
+
+
+@pytest.mark.parametrize("preset", ["crossroad", "roundabout", "highway_merge", "curve"])
+def test_centerlines_land_on_road_in_every_camera(preset, tmp_path):
+    toml = tmp_path / f"{preset}_r.toml"
+    _rendered_preset(preset, toml)
+    out = tmp_path / "ds"
+    generate(GenerateJob(scene=str(toml), out=out, split="train", frames=2, segments=1, seed=7, workers=1),
+             progress=False)
+    classes = json.loads((out / "manifest.json").read_text())["semantic_classes"]
+    good = [classes[n] for n in ROAD_NAMES]
+    metas = sorted(p for p in (out / "train").glob("*/info/*.json") if re.fullmatch(r"\d+\.json", p.name))
+    assert metas
+    total = 0
+    for meta_path in metas:
+        meta = json.loads(meta_path.read_text())
+        seg = meta_path.parent.parent
+        pts = np.concatenate([np.asarray(lane["points"], dtype=float)
+                              for lane in meta["annotation"]["lane_centerline"]])
+        for cam, block in meta["sensor"].items():
+            sem = cv2.imread(str(seg / "semantic" / cam / f"{meta['timestamp']}.png"), cv2.IMREAD_UNCHANGED)
+            assert sem.shape == (H, W)
+            uv, z = _project(pts, block)
+            inside = (z > 0.5) & (uv[:, 0] >= 0) & (uv[:, 0] < W) & (uv[:, 1] >= 0) & (uv[:, 1] < H)
+            if inside.sum() < 20:  # too few points in view to judge
+                continue
+            # one vote per pixel: near the horizon many points share a row, and a pixel-centre ray
+            # may pass beyond the end of the mapped road while the point itself is on it
+            px = np.unique(uv[inside].astype(int), axis=0)
+            cls = sem[px[:, 1], px[:, 0]]
+            frac = np.isin(cls, good).mean()
+            assert frac >= 0.95, (preset, cam, frac, np.bincount(cls, minlength=len(classes)))
+            total += 1
+    assert total >= 3
