@@ -41,5 +41,5 @@ def bev_cell_uv(h: int, w: int, device=None, dtype=torch.float32) -> torch.Tenso
 
 
 def inverse_sigmoid(x: torch.Tensor, eps: float = 1e-5) -> torch.Tensor:
-    x = x.clamp(eps, 1 - eps)
+    x = x.float().clamp(eps, 1 - eps)  # float32: 1 - eps is 1.0 in float16
     return torch.log(x / (1 - x))

@@ -9,7 +9,7 @@ sample are kept, highest evidence first (top-k), the rest are padding (``valid``
 ``D_m (B, Q, N_o)``: Euclidean distance from each query's current centerline points to each occupied
 cell, minimised over the points, in normalised (u, v) by default (``distance_unit="normalized"``) or
 metres (``"meters"``). Attention: queries are the lane queries, additive bias ``-D_m / k`` (k = 0.1),
-padding keys get -1e9; a sample with no occupied cell gets a zero update.
+padding keys get a large finite negative bias; a sample with no occupied cell gets a zero update.
 """
 
 from __future__ import annotations
@@ -75,8 +75,8 @@ class GAL(nn.Module):
         if g.detach_points:
             points = points.detach()
         d_m = distance_mask(points, m_p, self.scale.to(points.dtype))
-        bias = -d_m / g.k
-        bias = bias.masked_fill(~valid[:, None, :], -1e9)
+        bias = (-d_m / g.k).to(q.dtype)
+        bias = bias.masked_fill(~valid[:, None, :], torch.finfo(q.dtype).min / 4)  # finite: no NaN when all are padding
         bias = bias.repeat_interleave(self.cfg.num_heads, dim=0)  # (B * heads, Q, N_o)
         out = self.attn(q + q_pos, kv, kv, attn_mask=bias, need_weights=False)[0]
         out = out * valid.any(1).to(out.dtype)[:, None, None]

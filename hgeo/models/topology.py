@@ -13,6 +13,21 @@ def _mlp(i: int, h: int, o: int) -> nn.Sequential:
     return nn.Sequential(nn.Linear(i, h), nn.ReLU(inplace=True), nn.Linear(h, o))
 
 
+class PairMLP(nn.Module):
+    """``MLP([a_i, b_j])`` for all pairs: (B, Q, D), (B, T, D) -> (B, Q, T) logits. The first linear layer
+    on the concatenation is computed as ``W_a a_i + W_b b_j`` (identical, without the (Q, T, 2D) tensor)."""
+
+    def __init__(self, dim: int) -> None:
+        super().__init__()
+        self.fa = nn.Linear(dim, dim)
+        self.fb = nn.Linear(dim, dim, bias=False)
+        self.out = nn.Linear(dim, 1)
+
+    def forward(self, a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+        h = torch.relu(self.fa(a)[:, :, None, :] + self.fb(b)[:, None, :, :])
+        return self.out(h).squeeze(-1)
+
+
 class LaneTopology(nn.Module):
     """Lane-lane topology of one decoder layer.
 
@@ -28,7 +43,7 @@ class LaneTopology(nn.Module):
         super().__init__()
         self.src = _mlp(dim, dim, dim)
         self.dst = _mlp(dim, dim, dim)
-        self.pair = _mlp(2 * dim, dim, 1)
+        self.pair = PairMLP(dim)
         self._p = nn.Parameter(torch.tensor(0.5413))  # softplus -> 1.0
         self._w = nn.Parameter(torch.tensor(-2.2522))  # softplus -> 0.1
         self._l1 = nn.Parameter(torch.tensor(0.5413))
@@ -44,10 +59,7 @@ class LaneTopology(nn.Module):
 
     def forward(self, q: torch.Tensor, points: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """q (B, Q, D), points (B, Q, K, 3) normalised -> (logits (B, Q, Q), fused adjacency A (B, Q, Q))."""
-        Q = q.shape[1]
-        s, e = self.src(q), self.dst(q)
-        pair = torch.cat([s[:, :, None].expand(-1, -1, Q, -1), e[:, None].expand(-1, Q, -1, -1)], -1)
-        sim = self.pair(pair).squeeze(-1)
+        sim = self.pair(self.src(q), self.dst(q))
         l1, l2 = F.softplus(self._l1), F.softplus(self._l2)
         A = l1 * torch.sigmoid(sim) + l2 * self.geometric(points)
         return inverse_sigmoid(A / (l1 + l2)), A
@@ -66,10 +78,7 @@ class LaneTETopology(nn.Module):
         super().__init__()
         self.lane = _mlp(dim, dim, dim)
         self.te = _mlp(dim, dim, dim)
-        self.pair = _mlp(2 * dim, dim, 1)
+        self.pair = PairMLP(dim)
 
     def forward(self, lane_q: torch.Tensor, te_q: torch.Tensor) -> torch.Tensor:
-        Q, T = lane_q.shape[1], te_q.shape[1]
-        a, b = self.lane(lane_q), self.te(te_q)
-        pair = torch.cat([a[:, :, None].expand(-1, -1, T, -1), b[:, None].expand(-1, Q, -1, -1)], -1)
-        return self.pair(pair).squeeze(-1)
+        return self.pair(self.lane(lane_q), self.te(te_q))
