@@ -43,7 +43,6 @@ class LaneDecoder(nn.Module):
         self.cfg = cfg
         D, Q, K, L = cfg.embed_dim, cfg.num_queries, cfg.num_points, cfg.decoder_layers
         self.query = nn.Parameter(torch.randn(Q, D) * 0.02)
-        self.query_pos = nn.Parameter(torch.randn(Q, D) * 0.02)
         ref = torch.zeros(Q, 3)
         ref[:, :2].uniform_(-1.5, 1.5)  # logits of the initial reference (u, v); w = 0.5 (z = mid of z_range)
         self.ref = nn.Parameter(ref)
@@ -55,10 +54,11 @@ class LaneDecoder(nn.Module):
             self.gad = nn.ModuleList(GADHeads(D, K) for _ in range(L))
             self.center_pos = SinePosEmbed(3, D)
         else:
+            self.query_pos = nn.Parameter(torch.randn(Q, D) * 0.02)
             self.reg = nn.ModuleList(
                 nn.Sequential(nn.Linear(D, D), nn.ReLU(inplace=True), nn.Linear(D, K * 3)) for _ in range(L)
             )
-        self.topology = nn.ModuleList(LaneTopology(D) for _ in range(L))
+        self.topology = nn.ModuleList(LaneTopology(D, propagates=l < L - 1) for l in range(L))
         self.gal = GAL(cfg) if cfg.gal.enabled else None
 
     def _heads(self, l: int, q: torch.Tensor, p_r: torch.Tensor, p_c: torch.Tensor | None) -> dict:

@@ -39,7 +39,7 @@ class LaneTopology(nn.Module):
     ``logit(A / (lambda1 + lambda2))``.
     """
 
-    def __init__(self, dim: int) -> None:
+    def __init__(self, dim: int, propagates: bool = True) -> None:
         super().__init__()
         self.src = _mlp(dim, dim, dim)
         self.dst = _mlp(dim, dim, dim)
@@ -48,7 +48,7 @@ class LaneTopology(nn.Module):
         self._w = nn.Parameter(torch.tensor(-2.2522))  # softplus -> 0.1
         self._l1 = nn.Parameter(torch.tensor(0.5413))
         self._l2 = nn.Parameter(torch.tensor(0.5413))
-        self.gcn = nn.Linear(dim, dim)
+        self.gcn = nn.Linear(dim, dim) if propagates else None  # the last layer feeds no next layer
 
     def geometric(self, points: torch.Tensor) -> torch.Tensor:
         """points (B, Q, K, >=2) normalised -> T_geo (B, Q, Q)."""

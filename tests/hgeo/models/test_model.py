@@ -44,8 +44,9 @@ def test_forward_backward_switches(gal, layer, gad, contrastive):
     if gad:
         assert float(losses["center"]) > 0
     total_loss(losses, cfg.loss_weights).backward()
-    grads = [p.grad for p in model.parameters() if p.grad is not None]
-    assert grads and all(torch.isfinite(g).all() for g in grads)
+    unused = [n for n, p in model.named_parameters() if p.grad is None]
+    assert not unused  # every parameter takes part (DDP without find_unused_parameters)
+    assert all(torch.isfinite(p.grad).all() for p in model.parameters())
     assert model.backbone.stem[0].weight.grad.abs().sum() > 0
     assert model.bev_encoder.bev_query.grad.abs().sum() > 0
     if gal:
