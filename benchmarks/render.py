@@ -1,15 +1,23 @@
-"""Rendering speed: one frame of six cameras, batch sensor vs six separate renders.
+"""Rendering throughput of the full per-frame pipeline against a bare ``mi.render``.
 
-    .venv/bin/python benchmarks/render.py [--width 640 --height 360 --spp 16 --max-depth 3 --frames 5]
+    .venv/bin/python benchmarks/render.py [--scene crossroad --width 640 --height 360 --spp 16
+                                           --threads 2 --runs 5]
 
-Builds the ``crossroad`` preset's first segment (SUMO), drives it, and prints median seconds per
-frame: RGB with one batch sensor, RGB with six separate sensors, the pixel-centre seg+depth ray
-cast, the per-frame scene update (camera poses, vehicles, lamps), and the ratio; plus the variant.
+Builds the preset's first segment (SUMO), drives it, builds the seeded world and loads the scene
+once. Then, over ``--runs`` frames (after one warm-up frame that compiles the kernels), times
+
+* **full**: per-frame update (cameras, vehicles, lamps) + RGB (batch sensor, six cameras) +
+  pixel-centre seg + depth cast + sRGB + writing JPEG / PNG / 16-bit PNG for all six cameras;
+* **bare**: ``mi.render(scene, seed, spp)`` of the same loaded scene (no update, no cast, no I/O);
+
+and prints the medians, frames/s (full), the overhead ratio full / bare, and peak RSS.
+Targets (issue 4): >= 0.5 frames/s and overhead <= 1.25x at 640x360, 16 spp, 6 cameras, 2 threads.
 """
 
 from __future__ import annotations
 
 import argparse
+import resource
 import statistics
 import tempfile
 import time
@@ -24,15 +32,6 @@ from simdata.rig import Rig
 from simdata.roadmap import extract_roadmap
 
 
-def _median(fn, n):
-    times = []
-    for k in range(n):
-        t = time.perf_counter()
-        fn(k)
-        times.append(time.perf_counter() - t)
-    return statistics.median(times)
-
-
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scene", default="crossroad")
@@ -40,11 +39,12 @@ def main() -> None:
     ap.add_argument("--height", type=int, default=360)
     ap.add_argument("--spp", type=int, default=16)
     ap.add_argument("--max-depth", type=int, default=3)
-    ap.add_argument("--frames", type=int, default=5)
-    ap.add_argument("--threads", type=int, default=None)
+    ap.add_argument("--runs", type=int, default=5)
+    ap.add_argument("--threads", type=int, default=2)
     args = ap.parse_args()
 
-    from simdata.render.renderer import Renderer, frame_seed
+    from simdata.render.io import write_camera_images
+    from simdata.render.renderer import CameraImages, Renderer, frame_seed, linear_to_srgb8
     from simdata.render.world import build_world
 
     cfg = config.load_scene(args.scene)
@@ -52,45 +52,53 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         net = build_network(params, Path(tmp))
         roadmap = extract_roadmap(net)
-        frames = drive(net, seed=params.seed, n_frames=args.frames + 1, hz=2.0,
+        frames = drive(net, seed=params.seed, n_frames=args.runs + 1, hz=2.0,
                        n_vehicles=params.traffic.vehicles, workdir=Path(tmp))
         t = time.perf_counter()
-        world = build_world(net, roadmap)
+        world = build_world(net, roadmap, seed=params.seed)
         t_world = time.perf_counter() - t
     rig = Rig.nuscenes(args.width, args.height)
-    kw = {"spp": args.spp, "max_depth": args.max_depth, "threads": args.threads}
     t = time.perf_counter()
-    batch = Renderer(world, rig, layout="batch", **kw)
+    r = Renderer(world, rig, spp=args.spp, max_depth=args.max_depth, threads=args.threads)
     t_load = time.perf_counter() - t
-    separate = Renderer(world, rig, layout="separate", **kw)
-    n = min(args.frames, len(frames) - 1)
-    for r in (batch, separate):  # warm-up: compile the kernels
-        r.update(frames[0])
-        r.render_rgb(frame_seed(frames[0].timestamp))
-        r.cast(frames[0])
+    mi = r.mi
+    n = min(args.runs, len(frames) - 1)
+    out = Path(tempfile.mkdtemp(prefix="hgeo-render-bench-"))
 
-    def rgb(r):
-        def run(k):
-            r.update(frames[1 + k])
-            r.render_rgb(frame_seed(frames[1 + k].timestamp))
-        return run
+    def full(ego):
+        r.update(ego)
+        linear = r.render_rgb(frame_seed(ego.timestamp))
+        sem, depth = r.cast(ego)
+        srgb = linear_to_srgb8(linear)
+        images = {c.name: CameraImages(srgb[i], sem[i], depth[i]) for i, c in enumerate(r.rig.cameras)}
+        write_camera_images(out, ego.timestamp, images)
 
-    t_batch = _median(rgb(batch), n)
-    t_sep = _median(rgb(separate), n)
-    t_cast = _median(lambda k: batch.cast(frames[1 + k]), n)
-    t_update = _median(lambda k: batch.update(frames[1 + k]), n)
-    t_full = _median(lambda k: batch.render(frames[1 + k]), n)
-    print(f"variant            {batch.variant}")
-    print(f"setup              {args.width}x{args.height} x 6 cameras, {args.spp} spp, max_depth {args.max_depth}, "
-          f"{len(world.parts)} meshes, {sum(len(p.faces) for p in world.parts)} triangles, {n} frames")
-    print(f"world build        {t_world:.3f} s (once per segment)")
-    print(f"scene load         {t_load:.3f} s (once per segment)")
-    print(f"rgb batch sensor   {t_batch:.3f} s/frame (median, includes the update)")
-    print(f"rgb six renders    {t_sep:.3f} s/frame (median, includes the update)")
-    print(f"ratio six/batch    {t_sep / t_batch:.2f}")
-    print(f"seg+depth cast     {t_cast:.3f} s/frame")
-    print(f"per-frame update   {t_update * 1000:.1f} ms/frame")
-    print(f"full render()      {t_full:.3f} s/frame (update + rgb + cast + sRGB)")
+    def bare(ego):
+        np.asarray(mi.render(r.scene, seed=frame_seed(ego.timestamp), spp=args.spp))
+
+    full(frames[0])  # warm-up: compile the kernels
+    bare(frames[0])
+    t_full, t_bare = [], []
+    for k in range(n):  # interleaved, so machine load hits both alike
+        ego = frames[1 + k]
+        t = time.perf_counter()
+        full(ego)
+        t_full.append(time.perf_counter() - t)
+        t = time.perf_counter()
+        bare(ego)
+        t_bare.append(time.perf_counter() - t)
+    m_full, m_bare = statistics.median(t_full), statistics.median(t_bare)
+    rss_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    print(f"variant            {r.variant}")
+    print(f"setup              {args.scene}, {args.width}x{args.height} x {len(rig.cameras)} cameras, {args.spp} spp, "
+          f"max_depth {args.max_depth}, {args.threads} threads, {len(world.parts)} meshes, "
+          f"{sum(len(p.faces) for p in world.parts)} triangles, {n} runs")
+    print(f"world build        {t_world:.3f} s   scene load {t_load:.3f} s (once per segment)")
+    print(f"full frame         {m_full:.3f} s median  ({', '.join(f'{x:.2f}' for x in t_full)})")
+    print(f"bare mi.render     {m_bare:.3f} s median  ({', '.join(f'{x:.2f}' for x in t_bare)})")
+    print(f"frames/s (full)    {1.0 / m_full:.2f}   (target >= 0.5)")
+    print(f"overhead full/bare {m_full / m_bare:.2f}x  (target <= 1.25x)")
+    print(f"peak RSS           {rss_mb:.0f} MiB")
 
 
 if __name__ == "__main__":
