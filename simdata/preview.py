@@ -179,3 +179,86 @@ def preview(root: Path, out: Path, token: str | None = None, title: str | None =
     finally:
         plt.close(fig)
     return out
+
+
+# --------------------------------------------------------------------------- contact sheet
+
+#: camera order on the sheet: front row left to right, then back row left to right
+SHEET_ORDER = (("CAM_FRONT_LEFT", "CAM_FRONT", "CAM_FRONT_RIGHT"), ("CAM_BACK_LEFT", "CAM_BACK", "CAM_BACK_RIGHT"))
+
+
+def _bgr(hex_colour: str) -> tuple[int, int, int]:
+    h = hex_colour.lstrip("#")
+    return int(h[4:6], 16), int(h[2:4], 16), int(h[0:2], 16)
+
+
+def _draw_gt_cv(img: np.ndarray, cl: dict, cam_name: str) -> np.ndarray:
+    """BGR image with the frame's centerlines (projected with the written K / extrinsic) and, on
+    CAM_FRONT, the traffic-element boxes."""
+    import cv2
+
+    cam = cl["sensor"][cam_name]
+    out = np.ascontiguousarray(img.copy())
+    h, w = out.shape[:2]
+    for lane in cl["annotation"]["lane_centerline"]:
+        uv, z = _project(np.asarray(lane["points"], dtype=float), cam)
+        ok = (z > 0.5) & (np.abs(uv) < 1e5).all(axis=1)
+        for a in range(len(uv) - 1):
+            if ok[a] and ok[a + 1]:
+                cv2.line(out, tuple(np.rint(uv[a] * 4).astype(int)), tuple(np.rint(uv[a + 1] * 4).astype(int)),
+                         (255, 255, 0), 1, cv2.LINE_AA, shift=2)
+    if cam_name == "CAM_FRONT":
+        for te in cl["annotation"]["traffic_element"]:
+            (x1, y1), (x2, y2) = np.asarray(te["points"], dtype=float)
+            cv2.rectangle(out, (round(x1 * 4), round(y1 * 4)), (round(x2 * 4), round(y2 * 4)),
+                          _bgr(_te_colour(te)), max(1, w // 320), cv2.LINE_AA, shift=2)
+    cv2.putText(out, cam_name, (4, 14 if h > 60 else 9), cv2.FONT_HERSHEY_SIMPLEX, 0.45 if h > 60 else 0.3,
+                (255, 255, 255), 1, cv2.LINE_AA)
+    return out
+
+
+def contact_sheet_image(root: Path, token: str | None = None) -> np.ndarray:
+    """(H, W, 3) uint8 **BGR** sheet of one frame: two rows of the six RGB images with projected
+    centerlines (cyan) and TE boxes, two rows of their colourised semantic images, and the BEV
+    road-structure raster of the frame (``simdata.bev_raster.rasterize`` of its ``-ls.json``) on
+    the right. Missing images are drawn grey."""
+    import cv2
+
+    from simdata.bev_raster import colourise_bev, rasterize
+    from simdata.render.overlay import colourise
+
+    root = Path(root)
+    split, seg, ts = find_frame(root, token)
+    seg_dir = root / split / seg
+    cl_path, ls_path = info_paths(seg_dir, ts)
+    cl, ls = json.loads(cl_path.read_text()), json.loads(ls_path.read_text())
+    K = np.asarray(cl["sensor"]["CAM_FRONT"]["intrinsic"]["K"])
+    w, h = round(2 * K[0, 2]), round(2 * K[1, 2])
+    rgb_rows, sem_rows = [], []
+    for row in SHEET_ORDER:
+        rgbs, sems = [], []
+        for cam in row:
+            img = cv2.imread(str(root / cl["sensor"][cam]["image_path"]))
+            img = np.full((h, w, 3), 90, np.uint8) if img is None else cv2.resize(img, (w, h))
+            rgbs.append(_draw_gt_cv(img, cl, cam))
+            sem = cv2.imread(str(seg_dir / "semantic" / cam / f"{ts}.png"), cv2.IMREAD_UNCHANGED)
+            sems.append(np.full((h, w, 3), 90, np.uint8) if sem is None
+                        else _draw_gt_cv(np.ascontiguousarray(colourise(sem)[..., ::-1]), cl, cam))
+        rgb_rows.append(np.hstack(rgbs))
+        sem_rows.append(np.hstack(sems))
+    grid = np.vstack(rgb_rows + sem_rows)
+    bev = colourise_bev(rasterize(ls["annotation"]))[..., ::-1]
+    bev = cv2.resize(bev, (max(1, round(bev.shape[1] * grid.shape[0] / bev.shape[0])), grid.shape[0]),
+                     interpolation=cv2.INTER_NEAREST)
+    bev = np.ascontiguousarray(bev)
+    cv2.putText(bev, "BEV (front up)", (4, 14), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (255, 255, 255), 1, cv2.LINE_AA)
+    return np.hstack([grid, np.full((grid.shape[0], 4, 3), 255, np.uint8), bev])
+
+
+def contact_sheet(root: Path, out: Path, token: str | None = None) -> Path:
+    """Write :func:`contact_sheet_image` of one frame of ``root`` as the PNG ``out`` (atomically)."""
+    from simdata.render.io import _atomic_write, _encode
+
+    out = Path(out)
+    _atomic_write(out, _encode(".png", contact_sheet_image(root, token)))
+    return out
