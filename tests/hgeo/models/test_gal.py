@@ -70,3 +70,13 @@ def test_gal_no_occupied_cells_is_finite():
     out = gal(q, torch.zeros_like(q), torch.rand(2, 3, 11, 3), torch.zeros(2, cfg.prior_channels, 20, 10))
     out.sum().backward()
     assert torch.isfinite(out).all() and torch.isfinite(q.grad).all()
+
+
+def test_cell_positions_agree_with_ipm_grid():
+    """GAL's M_p of the prior grid are hgeo.ipm.bev_cell_centers in normalised coordinates."""
+    from hgeo.ipm import bev_cell_centers
+    from hgeo.models.coords import bev_cell_uv, to_normalized
+
+    cfg = tiny_config()
+    xy = bev_cell_centers()
+    torch.testing.assert_close(bev_cell_uv(*xy.shape[:2]), to_normalized(xy, cfg))
