@@ -68,9 +68,10 @@ class SpatialCrossAttention(nn.Module):
         sampled = F.grid_sample(value, grid, mode="bilinear", padding_mode="zeros", align_corners=False)
         sampled = sampled.view(B, C, Hh, dh, Nq, Z, P)
         attn = self.weights(query).view(B, Nq, Hh, Z * P).softmax(-1).view(B, Nq, Hh, Z, P)
-        attn = attn.permute(0, 2, 1, 3, 4)[:, None, :, None]  # (B, 1, Hh, 1, Nq, Z, P)
-        vmask = valid.to(query.dtype)[:, :, None, None, :, :, None]  # (B, C, 1, 1, Nq, Z, 1)
-        out = (sampled * attn * vmask).sum((-1, -2))  # (B, C, Hh, dh, Nq)
+        attn = attn.permute(0, 2, 1, 3, 4)[:, None]  # (B, 1, Hh, Nq, Z, P)
+        vmask = valid.to(query.dtype)[:, :, None, :, :, None]  # (B, C, 1, Nq, Z, 1)
+        wgt = (attn * vmask).flatten(-2)  # (B, C, Hh, Nq, Z * P): invalid projections weigh 0
+        out = torch.einsum("bchdnk,bchnk->bchdn", sampled.flatten(-2), wgt)  # (B, C, Hh, dh, Nq)
         hits = valid.any(-1).to(query.dtype)  # (B, C, Nq)
         out = out.sum(1) / hits.sum(1).clamp(min=1.0)[:, None, None, :]
         return self.out_proj(out.reshape(B, D, Nq).transpose(1, 2))

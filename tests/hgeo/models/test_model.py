@@ -108,3 +108,24 @@ def test_parameter_counts():
     counts = parameter_counts(TopoModel(tiny_config()))
     assert counts["total"] == sum(v for k, v in counts.items() if k != "total")
     assert {"backbone", "bev_encoder", "decoder", "te_head", "lt_topology", "projection"} <= set(counts)
+
+
+def test_spatial_cross_attention_masks_and_averages_hit_cameras():
+    """Constant features, identity projections: each query gets mean over hit cameras of (#valid heights / Z)."""
+    from hgeo.models.bev_encoder import SpatialCrossAttention
+
+    D, Z = 4, 2
+    sca = SpatialCrossAttention(D, 2, Z, 1)
+    with torch.no_grad():
+        sca.offsets.bias.zero_()
+        for lin in (sca.value_proj, sca.out_proj):
+            lin.weight.copy_(torch.eye(D))
+            lin.bias.zero_()
+    feats = torch.ones(1, 3, D, 5, 7)
+    uv = torch.full((1, 3, 4, Z, 2), 0.5)
+    valid = torch.tensor([[[[1, 1], [1, 0], [0, 0], [0, 0]],
+                           [[0, 0], [1, 1], [0, 0], [0, 0]],
+                           [[0, 0], [0, 0], [0, 0], [0, 1]]]], dtype=torch.bool)
+    out = sca(torch.randn(1, 4, D), feats, uv, valid)
+    expect = torch.tensor([1.0, (0.5 + 1.0) / 2, 0.0, 0.5])[None, :, None].expand(1, 4, D)
+    torch.testing.assert_close(out, expect)
