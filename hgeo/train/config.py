@@ -26,6 +26,11 @@ class TrainConfig:
         ckpt_interval: steps between `last.pt` checkpoints (the final step always writes one).
         num_workers: DataLoader worker processes.
         eval_split: split scored during training when `eval_interval` > 0.
+        cache_in_memory: keep every loaded training sample in memory (small, deterministic datasets:
+            the overfit test; the dataset must not augment randomly).
+        cpu_mkldnn: use oneDNN (mkldnn) kernels when training on CPU. Off by default: with torch 2.13
+            the oneDNN 1x1-convolution weight-gradient kernel corrupts the heap (segfault/abort in
+            backward) for the backbone's small feature maps (e.g. 128x72 images).
     """
 
     steps: int = 1000
@@ -44,6 +49,8 @@ class TrainConfig:
     ckpt_interval: int = 500
     num_workers: int = 0
     eval_split: str = 'val'
+    cache_in_memory: bool = False
+    cpu_mkldnn: bool = False
 
     def __post_init__(self):
         checks = (

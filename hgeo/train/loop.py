@@ -102,9 +102,27 @@ class EpochSampler(torch.utils.data.Sampler):
         return self.per_rank() - self.start
 
 
+class MemoryCache(torch.utils.data.Dataset):
+    """Keeps each sample after its first load (single-process loading only)."""
+
+    def __init__(self, ds):
+        self.ds, self.items = ds, {}
+
+    def __len__(self):
+        return len(self.ds)
+
+    def __getitem__(self, i):
+        if i not in self.items:
+            self.items[i] = self.ds[i]
+        return self.items[i]
+
+
 def _datasets(cfg, data_root, split):
     from hgeo.data import OpenLaneDataset
-    return OpenLaneDataset(data_root, split, cfg.data)
+    try:
+        return OpenLaneDataset(data_root, split, cfg.data)
+    except (FileNotFoundError, ValueError) as e:
+        raise TrainingError(f'cannot read the {split} split of {data_root}: {e}') from None
 
 
 def _collate():
@@ -168,10 +186,24 @@ def train(cfg, data_root, out_dir, *, resume: bool = False, stop_after: int | No
         device = f'cuda:{dist.local_rank}' if torch.cuda.is_available() else 'cpu'
     dev = torch.device(device)
     cuda = dev.type == 'cuda'
+    mkldnn_before = torch.backends.mkldnn.enabled
+    if dev.type == 'cpu' and not tc.cpu_mkldnn:
+        torch.backends.mkldnn.enabled = False  # see TrainConfig.cpu_mkldnn
+    try:
+        return _train(cfg, tc, dist, out, ckpt_path, flat, state, dev, cuda, data_root, stop_after,
+                      model_factory, dataset, progress)
+    finally:
+        torch.backends.mkldnn.enabled = mkldnn_before
+
+
+def _train(cfg, tc, dist, out, ckpt_path, flat, state, dev, cuda, data_root, stop_after, model_factory, dataset,
+           progress):
 
     ds = dataset if dataset is not None else _datasets(cfg, data_root, 'train')
     if len(ds) == 0:
         raise TrainingError(f'no training frames in {data_root}')
+    if tc.cache_in_memory:
+        ds = MemoryCache(ds)
     sampler = EpochSampler(len(ds), tc.seed, dist.rank, dist.world)
     per_epoch = math.ceil(sampler.per_rank() / tc.batch_size)
     total = tc.epochs * per_epoch if tc.epochs > 0 else tc.steps
