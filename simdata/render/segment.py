@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 
 from simdata.config import RenderConfig
@@ -39,6 +40,8 @@ class SegmentRenderer:
                                  resolution_scale=render_cfg.resolution_scale, threads=threads)
         self.rig = self.renderer.rig
         self.variant = self.renderer.variant
+        self._pool: ThreadPoolExecutor | None = None
+        self._pending: list[Future] = []
 
     def render_frame(self, ego: EgoFrame) -> dict[str, CameraImages]:
         """``{CAM: CameraImages}`` of one frame, in rig order."""
@@ -47,6 +50,30 @@ class SegmentRenderer:
     def write(self, seg_dir, timestamp: int, images: dict[str, CameraImages]) -> list[Path]:
         """Write ``image/``, ``semantic/`` and ``depth/`` files of one frame into ``seg_dir``."""
         return write_camera_images(seg_dir, timestamp, images)
+
+    def write_async(self, seg_dir, timestamp: int, images: dict[str, CameraImages]) -> Future:
+        """Like :meth:`write`, on one background thread (encoding overlaps the next frame's
+        render; the bytes are the same). Call :meth:`flush` before the segment folder is renamed
+        into place; a write error is raised there."""
+        if self._pool is None:
+            self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="hgeo-render-write")
+        fut = self._pool.submit(write_camera_images, seg_dir, timestamp, images)
+        self._pending.append(fut)
+        return fut
+
+    def flush(self) -> list[Path]:
+        """Wait for every :meth:`write_async` so far; returns the files written (re-raises errors)."""
+        pending, self._pending = self._pending, []
+        return [p for fut in pending for p in fut.result()]
+
+    def close(self) -> None:
+        """:meth:`flush`, then stop the writer thread."""
+        try:
+            self.flush()
+        finally:
+            if self._pool is not None:
+                self._pool.shutdown(wait=True)
+                self._pool = None
 
     def te_visibility(self, ego: EgoFrame, cam: str = "CAM_FRONT") -> dict[str, float]:
         """``{TrafficElement.id: visible fraction}`` of every world traffic element whose panel

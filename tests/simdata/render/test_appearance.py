@@ -102,3 +102,22 @@ def test_te_visibility_full_when_clear_and_drops_when_a_truck_is_in_front(tiny_s
     blocker = [mid[0], mid[1], mid[2], 0.5, 6.0, 8.0, 0.0]
     hidden = r.te_visibility(with_actors(ego, [blocker]), tes)
     assert hidden.get(te.id, 0.0) < 0.2, hidden
+
+
+def test_segment_renderer_async_write_matches_sync(tiny_scene, tmp_path):
+    from simdata.config import RenderConfig
+    from simdata.render.segment import SegmentRenderer
+
+    sr = SegmentRenderer(tiny_scene.net_path, tiny_scene.roadmap, Rig.nuscenes(96, 54),
+                         RenderConfig(enabled=True, spp=1, max_depth=1), threads=2, seed=3)
+    ego = tiny_scene.frames[0]
+    images = sr.render_frame(ego)
+    sync = sr.write(tmp_path / "a", ego.timestamp, images)
+    sr.write_async(tmp_path / "b", ego.timestamp, images)
+    written = sr.flush()
+    sr.close()
+    assert len(written) == len(sync) == 18
+    for a, b in zip(sync, written):
+        assert a.relative_to(tmp_path / "a") == b.relative_to(tmp_path / "b")
+        assert a.read_bytes() == b.read_bytes()
+    assert set(sr.te_visibility(ego)) <= {te.id for te in tiny_scene.roadmap.traffic_elements}
