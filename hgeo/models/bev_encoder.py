@@ -88,7 +88,7 @@ class BEVEncoderLayer(nn.Module):
         self.n1, self.n2, self.n3 = nn.LayerNorm(D), nn.LayerNorm(D), nn.LayerNorm(D)
 
     def forward(self, q, pos, feats, uv, valid):
-        B, N, D = q.shape
+        B, _, D = q.shape
         h, w = self.bev_hw
         grid = q.transpose(1, 2).reshape(B, D, h, w)
         q = self.n1(q + self.mix(grid).flatten(2).transpose(1, 2))

@@ -147,7 +147,7 @@ class ModelConfig:
         return asdict(self)
 
     @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> "ModelConfig":
+    def from_dict(cls, d: dict[str, Any]) -> ModelConfig:
         """Build from a (possibly nested) dict; unknown keys raise ``ValueError``."""
         known = {f.name for f in fields(cls)}
         bad = set(d) - known
@@ -166,10 +166,11 @@ class ModelConfig:
 
 def tiny_config(**overrides: Any) -> ModelConfig:
     """A very small config for unit tests (fast on CPU)."""
-    base: dict[str, Any] = dict(
-        embed_dim=32, num_heads=2, ffn_dim=64, backbone_channels=(8, 16, 32, 32), bev_h=10, bev_w=6,
-        bev_layers=1, pillar_heights=(0.0, 1.0), sca_points=1, decoder_layers=2, num_queries=8,
-        num_te_queries=4, te_layers=1, gal=GALConfig(num_occupied=32), gcl=GCLConfig(proj_dim=16),
-    )
+    base: dict[str, Any] = {
+        "embed_dim": 32, "num_heads": 2, "ffn_dim": 64, "backbone_channels": (8, 16, 32, 32), "bev_h": 10,
+        "bev_w": 6, "bev_layers": 1, "pillar_heights": (0.0, 1.0), "sca_points": 1, "decoder_layers": 2,
+        "num_queries": 8, "num_te_queries": 4, "te_layers": 1, "gal": GALConfig(num_occupied=32),
+        "gcl": GCLConfig(proj_dim=16),
+    }
     base.update(overrides)
     return ModelConfig(**base)

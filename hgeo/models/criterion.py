@@ -62,7 +62,6 @@ class Criterion(nn.Module):
         self.cfg = cfg
 
     def _lane_losses(self, logits, points, gt, matches, n_lanes):
-        B, Q = logits.shape
         target = torch.zeros_like(logits)
         pts_sum = logits.sum() * 0.0
         for b, (pi, gi) in enumerate(matches):

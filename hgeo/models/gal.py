@@ -26,7 +26,7 @@ def occupied_cells(prior_bev: torch.Tensor, num_occupied: int, threshold: float)
     """prior_bev (B, C, H, W) -> M_o (B, N_o, C) float, M_p (B, N_o, 2) normalised (u, v), valid (B, N_o) bool.
 
     N_o = min(num_occupied, H * W); cells sorted by evidence (descending)."""
-    B, C, H, W = prior_bev.shape
+    _, C, H, W = prior_bev.shape
     flat = prior_bev.flatten(2)  # (B, C, HW)
     evidence = flat.max(1).values  # (B, HW)
     n = min(num_occupied, H * W)

@@ -55,7 +55,10 @@ def test_info_nce_matches_direct_computation():
         neg = [j for j in range(Q) if groups[j] >= 0 and groups[j] != groups[a] and scores[j] > t_s]
         if not pos:
             continue
-        e = lambda j: math.exp(float(z[a] @ z[j]) / tau)  # noqa: E731
+
+        def e(j, a=a):
+            return math.exp(float(z[a] @ z[j]) / tau)
+
         sp = sum(e(p) for p in pos)
         total += -math.log(sp / (sp + sum(e(j) for j in neg)))
         count += 1

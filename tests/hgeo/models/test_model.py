@@ -1,12 +1,22 @@
-import itertools
 import math
 from types import SimpleNamespace
 
 import pytest
 import torch
 
-from hgeo.models import (Criterion, GALConfig, GCLConfig, HungarianMatcher, LossWeights, ModelConfig, TopoModel,
-                         loss_names, parameter_counts, tiny_config, total_loss)
+from hgeo.models import (
+    Criterion,
+    GALConfig,
+    GCLConfig,
+    HungarianMatcher,
+    LossWeights,
+    ModelConfig,
+    TopoModel,
+    loss_names,
+    parameter_counts,
+    tiny_config,
+    total_loss,
+)
 from hgeo.models.bev_encoder import project_pillars
 
 from .conftest import fake_batch, make_extrinsics, make_intrinsics
