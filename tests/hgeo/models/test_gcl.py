@@ -69,7 +69,7 @@ def test_info_nce_matches_direct_computation():
 def test_info_nce_no_anchor_is_zero():
     z = torch.randn(4, 3, requires_grad=True)
     loss, n = info_nce(z, torch.zeros(4, dtype=torch.long), torch.ones(4), torch.zeros(0, dtype=torch.long), 0.3, 0.1)
-    assert n == 0 and float(loss) == 0.0
+    assert n == 0 and float(loss.detach()) == 0.0
     loss.backward()
 
 

@@ -114,6 +114,12 @@ def test_config_validation_and_dict_roundtrip():
         ModelConfig(gal=GALConfig(distance_unit="feet"))
 
 
+def test_gal_in_meters_runs():
+    cfg = tiny_config(gal=GALConfig(distance_unit="meters", k=5.0, num_occupied=32))
+    out = TopoModel(cfg)(fake_batch())
+    assert torch.isfinite(out["lane_points"]).all()
+
+
 def test_parameter_counts():
     counts = parameter_counts(TopoModel(tiny_config()))
     assert counts["total"] == sum(v for k, v in counts.items() if k != "total")
