@@ -39,10 +39,10 @@ from tqdm import tqdm
 from simdata import collect as collect_mod
 from simdata import config as scene_config
 from simdata import writer
+from simdata.bev_raster import rasterize, write_bev
 from simdata.drive import drive
 from simdata.frame import annotate
 from simdata.network import build_network
-from simdata.rig import Rig
 from simdata.roadmap import extract_roadmap
 
 SPLITS = ("train", "val", "test")
@@ -55,6 +55,8 @@ SEGMENT_RECORD = "segment.json"
 MANIFEST = "manifest.json"
 #: Ray: how often a task lost to a dead worker or node is started again (segments are idempotent)
 RAY_MAX_RETRIES = 3
+#: the segment seed's sub-stream for the rig jitter (independent of the network, drive and look)
+RIG_STREAM = 1
 
 log = logging.getLogger("simdata.generate")
 
@@ -240,24 +242,27 @@ def _build_segment(job: GenerateJob, index: int, previous: dict | None = None) -
         )
         if not ego_frames:
             raise GenerateError(f"segment {seg_id}: the ego drive produced no frames ({net_path.name})")
-        width, height = cfg.rig.image_size
-        rig = Rig.nuscenes(width=width, height=height)
+        # the segment's camera rig: jittered per segment when the preset asks (its own stream of the seed)
+        rig = cfg.rig.make_rig(np.random.default_rng([seed, RIG_STREAM]))
         # ---- renderer: the one place that talks to simdata.render (set-up here, one call per frame below)
         renderer = None
         if job.render and cfg.render.enabled:
             from simdata.render.segment import SegmentRenderer  # mitsuba only when rendering
 
-            renderer = SegmentRenderer(net_path, roadmap, rig, cfg.render, threads=job.render_threads)
+            renderer = SegmentRenderer(net_path, roadmap, rig, cfg.render, threads=job.render_threads, seed=seed)
             rig = renderer.rig  # the rig at the rendered size: boxes and K must match the images
         # ---- end renderer set-up
         frames = 0
         rss = []  # RSS after the first and the last frame: the check that memory does not grow with frames
         for ego in ego_frames:  # nothing per frame is kept: memory does not grow with the frame count
-            ann = annotate(roadmap, ego, rig)
+            visibility = None
+            if renderer is not None:  # ---- renderer: per-frame call (images written on a background thread)
+                renderer.write_async(tmp, ego.timestamp, renderer.render_frame(ego))
+                visibility = renderer.te_visibility(ego)  # occluded traffic elements are dropped
+            ann = annotate(roadmap, ego, rig, visibility=visibility)
             sensor = rig.sensor_block(
                 lambda cam, ts=ego.timestamp: f"{job.split}/{seg_id}/image/{cam}/{ts}.jpg")
-            if renderer is not None:  # ---- renderer: per-frame call
-                renderer.write(tmp, ego.timestamp, renderer.render_frame(ego))
+            write_bev(tmp, ego.timestamp, rasterize(ann.lanesegment))  # the BEV road-structure raster
             cl_path, ls_path = writer.info_paths(tmp, ego.timestamp)
             for path, block in ((cl_path, ann.centerline), (ls_path, ann.lanesegment)):
                 record = writer.frame_record(segment_id=seg_id, timestamp=ego.timestamp, sensor=sensor,
@@ -267,6 +272,9 @@ def _build_segment(job: GenerateJob, index: int, previous: dict | None = None) -
             del ann, sensor
             if frames == 1 or frames == len(ego_frames):
                 rss.append(_current_rss_mib())
+        if renderer is not None:
+            renderer.flush()  # every image on disk before the segment is checksummed and renamed
+            renderer.close()
         writer.atomic_write_json(tmp / SEGMENT_RECORD, {**expected, "frames": frames}, indent=1)
         record = {**expected, "frames": frames, "files": file_checksums(tmp)}
         if final.exists() or final.is_symlink():
@@ -361,9 +369,13 @@ class _Manifest:
         m.setdefault("splits", {})[self.job.split] = {
             **self.head, "segments": [self.records[k] for k in sorted(self.records)]}
         if self.rendered:
+            from simdata.render.overlay import semantic_palette, write_palette
             from simdata.render.world import semantic_classes
 
             m["semantic_classes"] = semantic_classes()
+            m["semantic_palette"] = semantic_palette()
+            if not (self.job.out / "palette.json").exists():
+                write_palette(self.job.out)  # palette.json + palette.png legend, for viewing semantic/
         writer.atomic_write_json(self.path, m, indent=1)
 
 
