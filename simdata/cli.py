@@ -81,9 +81,10 @@ def _cmd_validate(args) -> int:
 
 
 def _cmd_preview(args) -> int:
-    from simdata.preview import preview
+    from simdata.preview import contact_sheet, preview
 
-    out = preview(Path(args.dir), Path(args.out), token=args.frame)
+    draw = contact_sheet if args.sheet else preview
+    out = draw(Path(args.dir), Path(args.out), token=args.frame)
     print(f"wrote {out}")
     return 0
 
@@ -132,6 +133,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("dir")
     p.add_argument("--frame", default=None, help="timestamp or split/segment/timestamp (default: first)")
     p.add_argument("--out", required=True, help="PNG to write")
+    p.add_argument("--sheet", action="store_true",
+                   help="contact sheet of a rendered frame: six RGB images with GT, their semantics, the BEV raster")
     p.set_defaults(func=_cmd_preview)
     return parser
 

@@ -111,3 +111,16 @@ def test_stats_has_pixel_fractions_of_rendered_classes(rendered, tmp_path):
     assert {"sky", "road"} <= set(fractions) and abs(sum(fractions.values()) - 1.0) < 1e-9
     assert st.frames == {"train": 4} and len(st.lanes_per_frame) == 4
     assert plot_stats(st, tmp_path / "s.png").stat().st_size > 0
+
+
+def test_rendered_frame_has_bev_raster_palette_and_contact_sheet(rendered, tmp_path):
+    from simdata.bev_raster import read_bev
+    from simdata.cli import main
+
+    ts = json.loads(next((rendered / "train" / "00000" / "info").glob("*[0-9].json")).read_text())["timestamp"]
+    bev = read_bev(rendered / "train" / "00000" / "bev" / f"{ts}.png")
+    assert bev.shape[0] == 4 and bev.any()
+    assert (rendered / "palette.json").is_file()
+    out = tmp_path / "sheet.png"
+    assert main(["preview", str(rendered), "--sheet", "--out", str(out)]) == 0
+    assert out.read_bytes()[:4] == b"\x89PNG"
