@@ -134,7 +134,7 @@ class Config:
     source: str = field(default='<defaults>', compare=False)
 
     @classmethod
-    def from_dict(cls, table: dict, source: str = '<dict>') -> 'Config':
+    def from_dict(cls, table: dict, source: str = '<dict>') -> Config:
         sections = {'data': _data_cls, 'model': _model_cls, 'train': _train_cls}
         unknown = sorted(set(table) - set(sections))
         if unknown:
@@ -143,7 +143,7 @@ class Config:
         return cls(**parts, source=source)
 
     @classmethod
-    def load(cls, path) -> 'Config':
+    def load(cls, path) -> Config:
         path = Path(path)
         try:
             with open(path, 'rb') as f:
@@ -161,10 +161,10 @@ class Config:
         return out
 
     @classmethod
-    def from_flat(cls, flat: dict, source: str = '<checkpoint>') -> 'Config':
+    def from_flat(cls, flat: dict, source: str = '<checkpoint>') -> Config:
         return cls.from_dict(_unflatten(flat), source)
 
-    def replace_train(self, **changes) -> 'Config':
+    def replace_train(self, **changes) -> Config:
         return dataclasses.replace(self, train=dataclasses.replace(self.train, **changes))
 
 

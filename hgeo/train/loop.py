@@ -244,15 +244,15 @@ def _train(cfg, tc, dist, out, ckpt_path, flat, state, dev, cuda, data_root, sto
             save_checkpoint(ckpt_path, model=model, optimizer=optimizer, scheduler=scheduler, step=at,
                             config_flat=flat, revision=revision)
 
-    log = open(out / 'metrics.jsonl', 'a') if dist.main else None
+    log = open(out / 'metrics.jsonl', 'a') if dist.main else None  # noqa: SIM115 - closed in the finally below
     tb = _tensorboard(out / 'tb') if dist.main else None
     if dist.main:
         (out / 'config.json').write_text(json.dumps({'config': flat, 'git_revision': revision}, indent=2))
         if state is None:
             save(0)  # a good checkpoint exists from the start
 
-    loader_kw = dict(batch_size=tc.batch_size, sampler=sampler, collate_fn=_collate(), num_workers=tc.num_workers,
-                     pin_memory=cuda, drop_last=False)
+    loader_kw = {'batch_size': tc.batch_size, 'sampler': sampler, 'collate_fn': _collate(), 'num_workers': tc.num_workers,
+                     'pin_memory': cuda, 'drop_last': False}
     if tc.num_workers > 0:
         loader_kw['persistent_workers'] = False
 

@@ -33,7 +33,7 @@ def plot_bev(path, pred: dict, gt: dict | None = None, *, score_threshold: float
             p = np.asarray(lane['points'], dtype=float)
             ax.plot(-p[:, 1], p[:, 0], style, color=color, lw=1.5, label=label if not shown else None)
             ax.annotate('', xy=(-p[-1, 1], p[-1, 0]), xytext=(-p[-2, 1], p[-2, 0]),
-                        arrowprops=dict(arrowstyle='->', color=color, lw=1))
+                        arrowprops={'arrowstyle': '->', 'color': color, 'lw': 1})
             shown.append(i)
         if topo is not None:
             topo = np.asarray(topo)

@@ -4,17 +4,17 @@ import json
 
 import pytest
 import torch
+from standin import StandInCriterion, StandInModel, SyntheticDataset, standin_factory
 
 from hgeo.config import Config
 from hgeo.train.checkpoint import load_checkpoint
 from hgeo.train.config import TrainConfig
 from hgeo.train.loop import NonFiniteLoss, TrainingError, train
-from standin import StandInCriterion, StandInModel, SyntheticDataset, standin_factory
 
 
 def _cfg(**train):
     base = Config.from_dict({})
-    kw = dict(steps=7, batch_size=2, lr=1e-2, warmup_steps=2, log_interval=1, ckpt_interval=100, seed=3)
+    kw = {'steps': 7, 'batch_size': 2, 'lr': 1e-2, 'warmup_steps': 2, 'log_interval': 1, 'ckpt_interval': 100, 'seed': 3}
     kw.update(train)
     return base.replace_train(**kw)
 
@@ -67,7 +67,7 @@ class _NanAfter(StandInCriterion):
 
 
 def test_nan_loss_stops_and_keeps_last_good_checkpoint(tmp_path):
-    factory = lambda mc: (StandInModel(mc), _NanAfter(3), None)  # noqa: E731
+    factory = lambda mc: (StandInModel(mc), _NanAfter(3), None)
     cfg = _cfg(steps=10, ckpt_interval=2)
     with pytest.raises(NonFiniteLoss) as e:
         train(cfg, None, tmp_path, model_factory=factory, dataset=SyntheticDataset(4), progress=False)
