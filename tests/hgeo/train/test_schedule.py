@@ -38,4 +38,4 @@ def test_scheduler_drives_optimizer_lr():
     assert seen[:4] == pytest.approx([0.25, 0.5, 0.75, 1.0])
     assert seen[4] == pytest.approx(1.0)
     assert seen[-1] == pytest.approx(0.0, abs=1e-12)
-    assert all(a >= b for a, b in itertools.pairwise(seen))
+    assert all(a >= b for a, b in itertools.pairwise(seen[4:]))
