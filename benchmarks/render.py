@@ -41,7 +41,7 @@ def main() -> None:
     ap.add_argument("--width", type=int, default=640)
     ap.add_argument("--height", type=int, default=360)
     ap.add_argument("--spp", type=int, default=16)
-    ap.add_argument("--max-depth", type=int, default=3)
+    ap.add_argument("--max-depth", type=int, default=2, help="path length (default 2, as the default preset)")
     ap.add_argument("--runs", type=int, default=5)
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--sync-write", action="store_true",

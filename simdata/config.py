@@ -622,13 +622,13 @@ class RenderConfig:
     enabled: bool = False
     spp: int = 16
     resolution_scale: float = 1.0
-    max_depth: int = 3
+    max_depth: int = 2
 
     @classmethod
     def read(cls, t: _Table) -> RenderConfig:
         return cls(t.get_bool("enabled", False), t.get_number("spp", 16, 1, 4096, integer=True),
                    t.get_number("resolution_scale", 1.0, 0.05, 1.0),
-                   t.get_number("max_depth", 3, 1, 64, integer=True))
+                   t.get_number("max_depth", 2, 1, 64, integer=True))
 
 
 # --------------------------------------------------------------------------- the scene
