@@ -47,7 +47,7 @@ def reference_from_ls(ls: dict, cfg: DataConfig, edges_are_dividers: bool = Fals
     px = cfg.cell_size[0] / FINE
     out = {k: np.zeros(shape, np.uint8) for k in RASTER_CHANNELS}
     ann = ls.get("annotation") or {}
-    thick = lambda w: max(1, int(round(w / px)))  # noqa: E731
+    thick = lambda w: max(1, round(w / px))
     seen = set()
     for seg in ann.get("lane_segment", []):
         for side in ("left", "right"):
@@ -69,7 +69,7 @@ def reference_from_ls(ls: dict, cfg: DataConfig, edges_are_dividers: bool = Fals
         cv2.polylines(out["stop_line"], [_to_px(np.asarray(sl["points"], np.float64), cfg, FINE)], False, 1,
                       thick(STOP_LINE_WIDTH), cv2.LINE_8, 4)
     # lanelines along a road boundary are the boundary, not a divider (the vectormap rule)
-    r = max(1, int(round(0.5 / px)))
+    r = max(1, round(0.5 / px))
     near = cv2.dilate(out["road_boundary"], cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1)))
     if not edges_are_dividers:  # legacy renders paint edge lines as plain "lane_marking"
         out["divider"][near > 0] = 0
@@ -124,9 +124,9 @@ def _crop_raster(layer: np.ndarray, cfg: DataConfig) -> np.ndarray:
     """A 0.25 m/px raster centred on the ego (row 0 front, column 0 left) -> (H, W) occupancy of the BEV grid."""
     h, w = layer.shape
     ex, ey = h * RASTER_RES / 2, w * RASTER_RES / 2
-    r0 = int(round((ex - cfg.bev_range[0]) / RASTER_RES))
-    c0 = int(round((ey - cfg.bev_range[1]) / RASTER_RES))
-    nh, nw = int(round(2 * cfg.bev_range[0] / RASTER_RES)), int(round(2 * cfg.bev_range[1] / RASTER_RES))
+    r0 = round((ex - cfg.bev_range[0]) / RASTER_RES)
+    c0 = round((ey - cfg.bev_range[1]) / RASTER_RES)
+    nh, nw = round(2 * cfg.bev_range[0] / RASTER_RES), round(2 * cfg.bev_range[1] / RASTER_RES)
     canvas = np.zeros((nh, nw), bool)
     rs, cs = max(r0, 0), max(c0, 0)
     sub = layer[rs: rs + nh, cs: cs + nw]
@@ -151,8 +151,9 @@ def compare_png(path: Path, prior: np.ndarray, ref: np.ndarray, classes, cfg: Da
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from simdata.writer import atomic_write_bytes
+
     from hgeo.ipm import ipm_range_mask
+    from simdata.writer import atomic_write_bytes
 
     mask = ipm_range_mask(cfg).numpy()
     C = len(classes)

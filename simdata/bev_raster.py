@@ -34,7 +34,7 @@ import cv2
 import numpy as np
 
 from simdata.render.io import _atomic_write, _encode
-from simdata.render.world import CURB_WIDTH, MARKING_WIDTH, STOP_LINE_WIDTH
+from simdata.render.world import CURB_WIDTH, MARKING_WIDTH, STOP_LINE_WIDTH, SemanticClass
 
 CHANNELS = ("divider", "boundary", "ped_crossing", "stop_line")
 LINE_WIDTHS = {"divider": MARKING_WIDTH, "boundary": CURB_WIDTH, "stop_line": STOP_LINE_WIDTH}
@@ -90,6 +90,52 @@ def rasterize(lanesegment_annotation: dict, *, resolution: float = 0.25, x_range
         out[2] = img
     lines(3, [np.asarray(s["points"], dtype=np.float64) for s in ann.get("stop_line", [])],
           LINE_WIDTHS["stop_line"])
+    return out
+
+
+#: the rendered marking meshes that make up each channel of `rasterize_world`
+WORLD_CHANNELS = {
+    SemanticClass.LANE_DIVIDER_DASHED: 0, SemanticClass.LANE_DIVIDER_SOLID: 0,
+    SemanticClass.ROAD_BOUNDARY: 1, SemanticClass.PED_CROSSING: 2, SemanticClass.STOP_LINE: 3,
+}
+
+
+def rasterize_world(world, world_SE3_ego: np.ndarray, *, resolution: float = 0.25, x_range=(-51.2, 51.2),
+                    y_range=(-25.6, 25.6)) -> np.ndarray:
+    """(4, H, W) uint8 raster of the **rendered** marking geometry of one frame, in the ego frame.
+
+    The triangles of the static divider (dashed and solid, with their 3 m / 6 m dash phase),
+    curb, crosswalk-bar and stop-line meshes of ``world`` (a `simdata.render.world.World`) are
+    moved into the ego frame and filled top-down: exactly what the cameras see painted on the
+    ground, so it is the target IPM is compared against. Same grid as `rasterize`.
+
+    Args:
+        world: the segment's render world (``SegmentRenderer.world``).
+        world_SE3_ego: (4, 4) the frame's pose.
+
+    Returns:
+        uint8 (4, H, W), 0 or 255.
+    """
+    H, W = grid_shape(resolution, x_range, y_range)
+    out = np.zeros((len(CHANNELS), H, W), dtype=np.uint8)
+    R, t = world_SE3_ego[:3, :3], world_SE3_ego[:3, 3]
+    scale = 1 << _SHIFT
+    margin = 2.0  # metres: triangles straddling the range edge are kept and clipped by the raster
+    for part in world.parts:
+        ch = WORLD_CHANNELS.get(part.semantic)
+        if ch is None or part.dynamic or len(part.faces) == 0:
+            continue
+        v_ego = (np.asarray(part.vertices, dtype=np.float64) - t) @ R  # R^T (p - t)
+        tri = v_ego[np.asarray(part.faces)]  # (M, 3, 3)
+        inside = ((tri[:, :, 0].max(1) > x_range[0] - margin) & (tri[:, :, 0].min(1) < x_range[1] + margin)
+                  & (tri[:, :, 1].max(1) > y_range[0] - margin) & (tri[:, :, 1].min(1) < y_range[1] + margin))
+        tri = tri[inside]
+        if not len(tri):
+            continue
+        px = np.rint(ego_to_pixel(tri.reshape(-1, 3), resolution, x_range, y_range) * scale).astype(np.int32)
+        img = np.ascontiguousarray(out[ch])
+        cv2.fillPoly(img, list(px.reshape(-1, 3, 1, 2)), 255, cv2.LINE_8, shift=_SHIFT)
+        out[ch] = img
     return out
 
 

@@ -39,7 +39,7 @@ from tqdm import tqdm
 from simdata import collect as collect_mod
 from simdata import config as scene_config
 from simdata import writer
-from simdata.bev_raster import rasterize, write_bev
+from simdata.bev_raster import rasterize, rasterize_world, write_bev
 from simdata.drive import drive
 from simdata.frame import annotate
 from simdata.network import build_network
@@ -262,7 +262,10 @@ def _build_segment(job: GenerateJob, index: int, previous: dict | None = None) -
             ann = annotate(roadmap, ego, rig, visibility=visibility)
             sensor = rig.sensor_block(
                 lambda cam, ts=ego.timestamp: f"{job.split}/{seg_id}/image/{cam}/{ts}.jpg")
-            write_bev(tmp, ego.timestamp, rasterize(ann.lanesegment))  # the BEV road-structure raster
+            # the BEV road-structure raster: the rendered marking geometry when rendering, else the annotation
+            raster = (rasterize_world(renderer.world, ego.world_SE3_ego) if renderer is not None
+                      else rasterize(ann.lanesegment))
+            write_bev(tmp, ego.timestamp, raster)
             cl_path, ls_path = writer.info_paths(tmp, ego.timestamp)
             for path, block in ((cl_path, ann.centerline), (ls_path, ann.lanesegment)):
                 record = writer.frame_record(segment_id=seg_id, timestamp=ego.timestamp, sensor=sensor,

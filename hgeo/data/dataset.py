@@ -15,7 +15,6 @@ A sample is a dict (``hgeo.data.collate`` turns a list of them into a ``Batch``)
 from __future__ import annotations
 
 import hashlib
-import io
 import json
 from functools import lru_cache
 from pathlib import Path

@@ -97,7 +97,7 @@ def _apply(onehot: np.ndarray, d: _Draws, s: float) -> np.ndarray:
         gx, gy = np.meshgrid(np.arange(w, dtype=np.float32), np.arange(h, dtype=np.float32))
         mx, my = gx + amp * d.dx, gy + amp * d.dy
         out = np.stack([cv2.remap(o.astype(np.uint8), mx, my, cv2.INTER_NEAREST) > 0 for o in out])
-    r = int(round(s * MORPH))
+    r = round(s * MORPH)
     if r > 0:
         k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
         out = np.stack([(cv2.dilate if d.morph_sign[c] > 0 else cv2.erode)(o.astype(np.uint8), k) > 0

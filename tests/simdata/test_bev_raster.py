@@ -65,3 +65,24 @@ def test_write_read_roundtrip(tmp_path):
     assert path == tmp_path / "bev" / "123.png"
     np.testing.assert_array_equal(read_bev(path), r)
     assert not list(tmp_path.rglob(".*"))
+
+
+def test_world_raster_is_the_rendered_marking_geometry():
+    """A dashed-divider mesh and a stop-line mesh land in their channels where they lie in the ego frame."""
+    from simdata.bev_raster import rasterize_world
+    from simdata.render.world import MeshPart, SemanticClass, World
+
+    def quad(x0, x1, y0, y1):
+        v = np.array([[x0, y0, 0], [x1, y0, 0], [x1, y1, 0], [x0, y1, 0]], float)
+        return v, np.array([[0, 1, 2], [0, 2, 3]])
+
+    dash_v, dash_f = quad(10.0, 13.0, -0.075, 0.075)  # a 3 m dash on y = 0
+    stop_v, stop_f = quad(20.0, 20.4, -2.0, 2.0)
+    world = World(parts=[MeshPart("d", SemanticClass.LANE_DIVIDER_DASHED, dash_v, dash_f, (1, 1, 1)),
+                         MeshPart("s", SemanticClass.STOP_LINE, stop_v, stop_f, (1, 1, 1)),
+                         MeshPart("r", SemanticClass.ROAD, *quad(-50, 50, -5, 5), (0.1, 0.1, 0.1))])
+    ras = rasterize_world(world, np.eye(4))
+    rows = np.nonzero(ras[0].any(axis=1))[0]
+    # x = 51.2 - (row + 0.5) * 0.25: the dash covers x in [10, 13] -> rows 152..164
+    assert rows.min() >= 152 and rows.max() <= 165 and len(rows) >= 11
+    assert ras[3].any() and not ras[1].any() and not ras[2].any()
