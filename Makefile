@@ -37,7 +37,8 @@ demo: $(STAMP)
 	$(VENV)/bin/simdata generate default --out $(DEMO) --segments 1 --frames 10 --seed 1 --split val
 	$(VENV)/bin/simdata validate $(DEMO)
 	$(VENV)/bin/simdata preview $(DEMO) --out $(DEMO)/preview.png
-	@echo ">> wrote $(DEMO)/ (OpenLane-V2 layout) and $(DEMO)/preview.png"
+	$(VENV)/bin/simdata preview $(DEMO) --sheet --out $(DEMO)/contact_sheet.png
+	@echo ">> wrote $(DEMO)/ (OpenLane-V2 layout), $(DEMO)/preview.png and $(DEMO)/contact_sheet.png"
 
 test: $(STAMP)
 	$(VENV)/bin/python -m pytest -q -n 2 tests
