@@ -48,6 +48,30 @@ def focal_class_cost(logits: torch.Tensor, alpha: float, gamma: float) -> torch.
     return pos - neg
 
 
+def _empty() -> Match:
+    return torch.zeros(0, dtype=torch.long), torch.zeros(0, dtype=torch.long)
+
+
+def _assign_valid(cost: torch.Tensor, valid: torch.Tensor) -> list[Match]:
+    """Per-sample Hungarian assignment over the valid GT columns of a batched cost.
+
+    Args:
+        cost: (B, Q, N) batched cost; valid: (B, N) bool GT mask.
+
+    Returns:
+        B pairs (pred_idx, gt_idx), gt_idx indexing the padded axis.
+    """
+    out = []
+    for b in range(cost.shape[0]):
+        cols = valid[b].nonzero().flatten().cpu()
+        if cols.numel() == 0:
+            out.append(_empty())
+            continue
+        r, c = _lsa(cost[b][:, cols.to(cost.device)])
+        out.append((r, cols[c]))
+    return out
+
+
 def _lsa(cost: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     r, c = linear_sum_assignment(cost.detach().cpu().double().numpy())
     return torch.as_tensor(r, dtype=torch.long), torch.as_tensor(c, dtype=torch.long)
@@ -89,21 +113,12 @@ class HungarianMatcher:
     @torch.no_grad()
     def match_lane_single(self, logits: torch.Tensor, points: torch.Tensor, gt: torch.Tensor) -> Match:
         if gt.shape[0] == 0:
-            return torch.zeros(0, dtype=torch.long), torch.zeros(0, dtype=torch.long)
+            return _empty()
         return _lsa(self._lane_cost(logits, points, gt))
 
     @torch.no_grad()
     def match_lanes(self, logits, points, gt, valid) -> list[Match]:
-        cost = self._lane_cost(logits, points, gt)  # (B, Q, N), one batched computation
-        out = []
-        for b in range(cost.shape[0]):
-            cols = valid[b].nonzero().flatten().cpu()
-            if cols.numel() == 0:
-                out.append((torch.zeros(0, dtype=torch.long), torch.zeros(0, dtype=torch.long)))
-                continue
-            r, c = _lsa(cost[b][:, cols.to(cost.device)])
-            out.append((r, cols[c]))
-        return out
+        return _assign_valid(self._lane_cost(logits, points, gt), valid)  # one batched cost
 
     # --- traffic elements ---
     def _te_cost(self, logits, boxes, gt_boxes, labels) -> torch.Tensor:
@@ -122,23 +137,14 @@ class HungarianMatcher:
     @torch.no_grad()
     def match_te_single(self, logits, boxes, gt_boxes, labels) -> Match:
         if gt_boxes.shape[0] == 0:
-            return torch.zeros(0, dtype=torch.long), torch.zeros(0, dtype=torch.long)
+            return _empty()
         return _lsa(self._te_cost(logits, boxes, gt_boxes, labels))
 
     @torch.no_grad()
     def match_tes(self, logits, boxes, gt_boxes, labels, valid) -> list[Match]:
         if gt_boxes.shape[1] == 0:
-            return [(torch.zeros(0, dtype=torch.long), torch.zeros(0, dtype=torch.long)) for _ in range(logits.shape[0])]
-        cost = self._te_cost(logits, boxes, gt_boxes, labels)
-        out = []
-        for b in range(cost.shape[0]):
-            cols = valid[b].nonzero().flatten().cpu()
-            if cols.numel() == 0:
-                out.append((torch.zeros(0, dtype=torch.long), torch.zeros(0, dtype=torch.long)))
-                continue
-            r, c = _lsa(cost[b][:, cols.to(cost.device)])
-            out.append((r, cols[c]))
-        return out
+            return [_empty() for _ in range(logits.shape[0])]
+        return _assign_valid(self._te_cost(logits, boxes, gt_boxes, labels), valid)
 
     @torch.no_grad()
     def __call__(self, outputs: dict, batch: Any) -> dict[str, list[Match]]:

@@ -15,6 +15,28 @@ def make_dataset(out: Path, *, scene: str = "tiny", segments: int = 2, frames: i
     return out
 
 
+#: the `tiny` crossroad with rendering on; `render` is the `[render]` table body (plus an optional `[rig]`)
+_RENDERED_TINY = """[scene]
+name = "tiny_rendered"
+family = "crossroad"
+[road]
+lanes = 1
+lane_width = 3.5
+speed = 10.0
+junction = "traffic_light"
+crosswalks = true
+length = 100.0
+[traffic]
+vehicles = 4
+"""
+
+
+def rendered_tiny_preset(path: Path, render: str) -> Path:
+    """Write the tiny rendered preset to ``path``; ``render`` holds its ``[render]`` / ``[rig]`` tables."""
+    path.write_text(_RENDERED_TINY + render)
+    return path
+
+
 @pytest.fixture(scope="session")
 def tiny_dataset(tmp_path_factory) -> Path:
     """A val split of the `tiny` preset: 2 segments x 4 frames."""

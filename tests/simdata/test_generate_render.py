@@ -9,29 +9,13 @@ import pytest
 from simdata.generate import GenerateJob, generate
 from simdata.validate import validate
 
-RENDERED_TINY = """
-[scene]
-name = "tiny_rendered"
-family = "crossroad"
-[road]
-lanes = 1
-lane_width = 3.5
-speed = 10.0
-junction = "traffic_light"
-crosswalks = true
-length = 100.0
-[traffic]
-vehicles = 4
-[render]
-enabled = true
-spp = 2
-resolution_scale = 0.1
-"""
+from .conftest import rendered_tiny_preset
+
+RENDER = "[render]\nenabled = true\nspp = 2\nresolution_scale = 0.1\n"
 
 
 def _run(root, name, workers, segments=2, frames=2):
-    preset = root / "tiny_rendered.toml"
-    preset.write_text(RENDERED_TINY)
+    preset = rendered_tiny_preset(root / "tiny_rendered.toml", RENDER)
     out = root / name
     generate(GenerateJob(scene=str(preset), out=out, split="train", frames=frames, segments=segments, seed=2,
                          workers=workers), progress=False)

@@ -9,31 +9,15 @@ import pytest
 from simdata.generate import GenerateJob, generate
 from simdata.preview import contact_sheet
 
-PRESET = """
-[scene]
-family = "crossroad"
-[road]
-lanes = 1
-lane_width = 3.5
-speed = 10.0
-junction = "traffic_light"
-crosswalks = true
-length = 100.0
-[traffic]
-vehicles = 4
-[rig]
-image_size = [96, 54]
-[render]
-enabled = true
-spp = 1
-max_depth = 1
-"""
+from .conftest import rendered_tiny_preset
+
+RENDER = "[rig]\nimage_size = [96, 54]\n[render]\nenabled = true\nspp = 1\nmax_depth = 1\n"
 
 
 @pytest.fixture(scope="module")
 def dataset(tmp_path_factory):
     root = tmp_path_factory.mktemp("sheet")
-    (root / "p.toml").write_text(PRESET)
+    rendered_tiny_preset(root / "p.toml", RENDER)
     generate(GenerateJob(scene=str(root / "p.toml"), out=root / "ds", split="train", frames=1, segments=1, seed=1,
                          workers=1), progress=False)
     return root / "ds"
