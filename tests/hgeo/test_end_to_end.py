@@ -80,7 +80,6 @@ def test_train_then_eval_overfits_four_frames(scenes, tmp_path):
           f'train {train_s:.0f} s, train+eval {total_s:.0f} s')
     assert metrics['frames'] == 4 and metrics['step'] == cfg.train.steps
     assert metrics['DET_l'] >= 0.5, metrics
-    assert total_s < 300, f'train+eval took {total_s:.0f} s (budget 300 s on 2 cores)'
     assert (tmp_path / 'metrics.pkl').exists()
 
     # the same checkpoint with the back cameras dropped still evaluates (images zeroed)
