@@ -131,6 +131,29 @@ def project_bev_to_images(cfg: DataConfig, intrinsics: torch.Tensor, ego_SE3_cam
     return grid.to(intrinsics.dtype if intrinsics.is_floating_point() else torch.float32), visible
 
 
+def camera_coverage(intrinsics: torch.Tensor, ego_SE3_cam: torch.Tensor, image_hw: tuple[int, int],
+                    cfg: DataConfig | None = None) -> torch.Tensor:
+    """True for the BEV cells whose ground-plane centre some camera images.
+
+    Cells under and right beside the ego car are outside every view of a surround rig; IPM cannot
+    put evidence there, so ``hgeo prior`` scores IoU only inside ``ipm_range_mask & camera_coverage``.
+
+    Args:
+        intrinsics: K per camera for images of size ``image_hw``.
+        ego_SE3_cam: camera -> ego per camera.
+        image_hw: (h, w) pixels.
+        cfg: grid and ``z0``; default ``DataConfig()``.
+
+    Shape:
+        - intrinsics: :math:`(B, N, 3, 3)`, ego_SE3_cam: :math:`(B, N, 4, 4)`.
+        - Output: :math:`(B, H, W)` bool.
+    """
+    cfg = cfg or DataConfig()
+    grid, visible = project_bev_to_images(cfg, intrinsics, ego_SE3_cam, image_hw)
+    inside = (grid.abs() <= 1.0).all(-1) & visible
+    return inside.any(1)
+
+
 def ipm(maps: torch.Tensor, intrinsics: torch.Tensor, ego_SE3_cam: torch.Tensor,
         cfg: DataConfig | None = None, fuse: bool = True, supersample: int | None = None) -> torch.Tensor:
     """Warp perspective per-class maps of every camera onto the BEV ground plane and fuse them.
@@ -184,4 +207,4 @@ def ipm(maps: torch.Tensor, intrinsics: torch.Tensor, ego_SE3_cam: torch.Tensor,
     return out[0] if unbatched else out
 
 
-__all__ = ["MIN_DEPTH", "bev_cell_centers", "ground_homography", "ipm", "ipm_range_mask", "project_bev_to_images"]
+__all__ = ["MIN_DEPTH", "bev_cell_centers", "camera_coverage", "ground_homography", "ipm", "ipm_range_mask", "project_bev_to_images"]

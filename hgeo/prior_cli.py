@@ -3,9 +3,10 @@
 For every frame of every split (or ``--split``) the BEV prior (``OpenLaneDataset.compute_prior``)
 is written atomically to ``DIR/{split}/{seg}/prior/{ts}.npz`` (``prior_bev`` float16, ``key`` the
 config hash; ``OpenLaneDataset`` reads it back when the key matches). The cells inside the IPM
-range are compared with the reference BEV raster: ``simdata.bev_raster.read_bev`` of
-``bev/{ts}.png`` when it exists (resampled to the BEV grid: a cell is occupied when any raster
-pixel inside it is), otherwise a raster of the frame's ``-ls.json`` (``reference_bev``).
+range that some camera images (``hgeo.ipm.camera_coverage``: the blind area around the car is
+not scored) are compared with the reference BEV raster: ``simdata.bev_raster.read_bev`` of
+``bev/{ts}.png`` when it exists (resampled to the BEV grid: a cell is occupied when a raster
+pixel whose centre lies in it is), otherwise a raster of the frame's ``-ls.json`` (``reference_bev``).
 A cell is predicted occupied when its evidence is > 0.5. Per-class IoU (summed over frames) goes
 to stdout and ``--out/prior_iou.json``; ``--out/prior_compare.png`` shows one frame.
 """
@@ -18,7 +19,6 @@ import json
 import sys
 from pathlib import Path
 
-import cv2
 import numpy as np
 import torch
 
@@ -26,112 +26,74 @@ from hgeo.data.config import DataConfig, PriorConfig
 
 #: raster channels of simdata's BEV raster (``bev/{ts}.png``), in order
 RASTER_CHANNELS = ("divider", "road_boundary", "ped_crossing", "stop_line")
-FINE = 4  # reference raster sub-cells per BEV cell (0.128 m at the default grid)
-MARKING_WIDTH = 0.15
-STOP_LINE_WIDTH = 0.4
-
-
-def _to_px(pts: np.ndarray, cfg: DataConfig, s: int) -> np.ndarray:
-    dx, dy = cfg.cell_size
-    r = (cfg.bev_range[0] - pts[:, 0]) / (dx / s)
-    c = (cfg.bev_range[1] - pts[:, 1]) / (dy / s)
-    return np.round(np.stack([c, r], -1) * 16).astype(np.int32)  # cv2 shift=4
-
-
-def reference_from_ls(ls: dict, cfg: DataConfig, edges_are_dividers: bool = False) -> dict[str, np.ndarray]:
-    """Rasterise a ``-ls.json`` annotation on a FINE x finer grid: dividers (solid/dashed lanelines,
-    drawn continuous: the dash phase is not in the annotation), road boundaries (area category 2),
-    ped crossings (area category 1, filled) and stop lines. Returns {category: (H*FINE, W*FINE) bool}."""
-    H, W = cfg.bev_size
-    shape = (H * FINE, W * FINE)
-    px = cfg.cell_size[0] / FINE
-    out = {k: np.zeros(shape, np.uint8) for k in RASTER_CHANNELS}
-    ann = ls.get("annotation") or {}
-    thick = lambda w: max(1, round(w / px))
-    seen = set()
-    for seg in ann.get("lane_segment", []):
-        for side in ("left", "right"):
-            if int(seg.get(f"{side}_laneline_type", 0)) == 0:
-                continue
-            pts = np.asarray(seg[f"{side}_laneline"], np.float64)
-            key = tuple(np.round(pts[[0, -1], :2], 2).ravel())
-            if key in seen:
-                continue
-            seen.add(key)
-            cv2.polylines(out["divider"], [_to_px(pts, cfg, FINE)], False, 1, thick(MARKING_WIDTH), cv2.LINE_8, 4)
-    for area in ann.get("area", []):
-        pts = _to_px(np.asarray(area["points"], np.float64), cfg, FINE)
-        if int(area["category"]) == 1:
-            cv2.fillPoly(out["ped_crossing"], [pts], 1, cv2.LINE_8, 4)
-        else:
-            cv2.polylines(out["road_boundary"], [pts], False, 1, thick(MARKING_WIDTH), cv2.LINE_8, 4)
-    for sl in ann.get("stop_line", []):
-        cv2.polylines(out["stop_line"], [_to_px(np.asarray(sl["points"], np.float64), cfg, FINE)], False, 1,
-                      thick(STOP_LINE_WIDTH), cv2.LINE_8, 4)
-    # lanelines along a road boundary are the boundary, not a divider (the vectormap rule)
-    r = max(1, round(0.5 / px))
-    near = cv2.dilate(out["road_boundary"], cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1)))
-    if not edges_are_dividers:  # legacy renders paint edge lines as plain "lane_marking"
-        out["divider"][near > 0] = 0
-    return {k: v.astype(bool) for k, v in out.items()}
+FINE = 4  # reference raster pixels per BEV cell side without a bev/ PNG (0.128 m at the default grid)
 
 
 def _pool_any(fine: np.ndarray, cfg: DataConfig) -> np.ndarray:
-    """(h, w) bool raster covering the BEV range -> (H, W) bool: a cell is set when any pixel in it is."""
+    """(h, w) bool raster covering the BEV range -> (H, W) bool: a cell is set when a raster pixel
+    whose **centre** lies in it is set. Every pixel belongs to exactly one cell, so a line one pixel
+    wide never spills into the neighbouring cell (``h / H`` need not be an integer)."""
     H, W = cfg.bev_size
-    t = torch.from_numpy(fine.astype(np.float32))[None, None]
-    return (torch.nn.functional.adaptive_max_pool2d(t, (H, W))[0, 0] > 0).numpy()
+    h, w = fine.shape
+    rows = np.searchsorted((np.arange(h) + 0.5) * H / h, np.arange(H), side="left")
+    cols = np.searchsorted((np.arange(w) + 0.5) * W / w, np.arange(W), side="left")
+    if h < H or w < W:
+        raise ValueError(f"reference raster {fine.shape} is coarser than the BEV grid {(H, W)}")
+    f = fine.astype(np.uint8)
+    return np.maximum.reduceat(np.maximum.reduceat(f, rows, axis=0), cols, axis=1) > 0
 
 
 def reference_bev(root: Path, token: tuple[str, str, str], cfg: DataConfig) -> np.ndarray:
     """Reference occupancy (C, H, W) bool over ``cfg.prior.classes`` (unknown categories: all False).
 
-    From ``bev/{ts}.png`` via ``simdata.bev_raster.read_bev`` when present, else from ``-ls.json``.
-    The raster is assumed to cover the BEV range (row 0 front, column 0 left); a raster of a
-    different metric extent is cropped/resampled by its resolution when ``read_bev`` reports it.
+    From ``bev/{ts}.png`` (``simdata.bev_raster.read_bev``: the rendered marking footprints) when
+    present, else ``simdata.bev_raster.rasterize`` of the frame's ``-ls.json`` at a quarter of the
+    BEV cell; either is pooled onto the BEV grid by `_pool_any`.
     """
+    from simdata.bev_raster import rasterize, read_bev
+
     split, seg, ts = token
     png = root / split / seg / "bev" / f"{ts}.png"
-    layers: dict[str, np.ndarray] | None = None
     if png.exists():
-        try:
-            from simdata.bev_raster import read_bev  # written by the rendering engineer
-            r = read_bev(png)
-            arr = np.asarray(r[0] if isinstance(r, tuple) else r)
-            if arr.ndim == 3 and arr.shape[-1] == len(RASTER_CHANNELS) and arr.shape[0] != len(RASTER_CHANNELS):
-                arr = np.moveaxis(arr, -1, 0)
-            layers = {k: _crop_raster(arr[i] > 0, cfg) for i, k in enumerate(RASTER_CHANNELS)}
-        except ImportError:
-            layers = None
-    if layers is None:
+        arr = read_bev(png)
+        layers = {k: _crop_raster(arr[i] > 0, cfg) for i, k in enumerate(RASTER_CHANNELS)}
+    else:
         ls = json.loads((root / split / seg / "info" / f"{ts}-ls.json").read_text())
-        legacy = "road_boundary" not in _classes(root)
-        layers = {k: _pool_any(v, cfg) for k, v in reference_from_ls(ls, cfg, legacy).items()}
+        (bx, by), res = cfg.bev_range, cfg.cell_size[0] / FINE
+        arr = rasterize(ls.get("annotation") or {}, resolution=res, x_range=(-bx, bx), y_range=(-by, by))
+        layers = {k: _pool_any(arr[i] > 0, cfg) for i, k in enumerate(RASTER_CHANNELS)}
     H, W = cfg.bev_size
     cats = {"divider_dashed": "divider", "divider_solid": "divider"}
     return np.stack([layers.get(cats.get(c, c), np.zeros((H, W), bool)) for c in cfg.prior.classes])
 
 
-def _classes(root: Path) -> dict:
-    from hgeo.data.dataset import _manifest_classes
-    return _manifest_classes(str(root))
-
-
-RASTER_RES = 0.25  # m/px of simdata's BEV raster
-
-
 def _crop_raster(layer: np.ndarray, cfg: DataConfig) -> np.ndarray:
-    """A 0.25 m/px raster centred on the ego (row 0 front, column 0 left) -> (H, W) occupancy of the BEV grid."""
-    h, w = layer.shape
-    ex, ey = h * RASTER_RES / 2, w * RASTER_RES / 2
-    r0 = round((ex - cfg.bev_range[0]) / RASTER_RES)
-    c0 = round((ey - cfg.bev_range[1]) / RASTER_RES)
-    nh, nw = round(2 * cfg.bev_range[0] / RASTER_RES), round(2 * cfg.bev_range[1] / RASTER_RES)
+    """A simdata BEV raster layer (``simdata.bev_raster`` extent, row 0 front, column 0 left, any
+    resolution) -> (H, W) occupancy of the BEV grid of ``cfg`` (cropped or zero-padded to its range)."""
+    from simdata.bev_raster import X_RANGE, Y_RANGE, raster_resolution
+
+    res = raster_resolution(layer.shape)
+    r0 = round((X_RANGE[1] - cfg.bev_range[0]) / res)
+    c0 = round((Y_RANGE[1] - cfg.bev_range[1]) / res)
+    nh, nw = round(2 * cfg.bev_range[0] / res), round(2 * cfg.bev_range[1] / res)
     canvas = np.zeros((nh, nw), bool)
     rs, cs = max(r0, 0), max(c0, 0)
     sub = layer[rs: rs + nh, cs: cs + nw]
     canvas[rs - r0: rs - r0 + sub.shape[0], cs - c0: cs - c0 + sub.shape[1]] = sub
     return _pool_any(canvas, cfg)
+
+
+def frame_coverage(ds, idx: int, cfg: DataConfig) -> np.ndarray:
+    """(H, W) bool: BEV cells some camera of frame ``idx`` images (``hgeo.ipm.camera_coverage``)."""
+    from hgeo.data.dataset import CAMERAS, ego_SE3_cam_of
+    from hgeo.ipm import camera_coverage
+
+    meta = ds.info(idx)
+    cams = [meta["sensor"][c] for c in CAMERAS]
+    K = torch.tensor(np.stack([c["intrinsic"]["K"] for c in cams]), dtype=torch.float64)
+    T = torch.tensor(np.stack([ego_SE3_cam_of(c) for c in cams]), dtype=torch.float64)
+    hw = (round(2 * float(K[0, 1, 2])), round(2 * float(K[0, 0, 2])))
+    return camera_coverage(K[None], T[None], hw, cfg)[0].numpy()
 
 
 def iou_counts(pred: np.ndarray, ref: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -147,15 +109,16 @@ def _atomic_npz(path: Path, **arrays) -> None:
     atomic_write_bytes(path, buf.getvalue())
 
 
-def compare_png(path: Path, prior: np.ndarray, ref: np.ndarray, classes, cfg: DataConfig, title: str) -> None:
+def compare_png(path: Path, prior: np.ndarray, ref: np.ndarray, mask: np.ndarray, classes, cfg: DataConfig,
+                title: str) -> None:
+    """IPM evidence (top row) and reference raster (bottom row) per class; the cyan contour is
+    the scored region ``mask`` (H, W) bool."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from hgeo.ipm import ipm_range_mask
     from simdata.writer import atomic_write_bytes
 
-    mask = ipm_range_mask(cfg).numpy()
     C = len(classes)
     fig, axes = plt.subplots(2, C, figsize=(2.2 * C, 8.5), squeeze=False)
     ext = [cfg.bev_range[1], -cfg.bev_range[1], -cfg.bev_range[0], cfg.bev_range[0]]
@@ -194,11 +157,12 @@ def compute(root: Path, cfg: DataConfig, splits: list[str] | None = None, out: P
                 _atomic_npz(prior_cache_path(root, *token), prior_bev=prior.astype(np.float16),
                             key=np.array(prior_cache_key(cfg)))
             ref = reference_bev(root, token, cfg)
-            a, b = iou_counts(prior > 0.5, ref, mask)
+            seen = mask & frame_coverage(ds, i, cfg)
+            a, b = iou_counts(prior > 0.5, ref, seen)
             inter += a
             union += b
             if n == png_token:
-                first = (token, prior, ref)
+                first = (token, prior, ref, seen)
             n += 1
     iou = {c: (float(inter[k] / union[k]) if union[k] else None) for k, c in enumerate(cfg.prior.classes)}
     res = {"source": cfg.prior.source, "classes": list(cfg.prior.classes), "iou": iou, "frames": n,
@@ -208,8 +172,8 @@ def compute(root: Path, cfg: DataConfig, splits: list[str] | None = None, out: P
         out.mkdir(parents=True, exist_ok=True)
         atomic_write_json(out / "prior_iou.json", res, indent=1)
         if first is not None:
-            tok, prior, ref = first
-            compare_png(out / "prior_compare.png", prior, ref, cfg.prior.classes, cfg,
+            tok, prior, ref, seen = first
+            compare_png(out / "prior_compare.png", prior, ref, seen, cfg.prior.classes, cfg,
                         f"{'/'.join(tok)}  prior.source={cfg.prior.source}  IoU "
                         + ", ".join(f"{c}={v:.2f}" if v is not None else f"{c}=-" for c, v in iou.items()))
     for c, v in iou.items():

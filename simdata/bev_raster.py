@@ -1,29 +1,42 @@
 """The per-frame BEV road-structure raster: the exact target IPM is compared against.
 
-``rasterize(ls_annotation)`` draws the ``annotation`` block of ``info/{ts}-ls.json`` (ego frame:
-x forward, y left, metres) into a ``(C, H, W)`` uint8 grid, 255 = class present, one channel per
-``CHANNELS`` entry:
+A raster is ``(C, H, W)`` uint8, 255 = class present, one channel per ``CHANNELS`` entry, in the
+ego frame (x forward, y left, metres). **A pixel is set when its centre lies inside the class's
+footprint** (shapely ``contains_xy``): no line-drawing inflation, so a 0.15 m marking is exactly
+as wide in the raster as on the road, up to the pixel pitch.
+
+``rasterize_world(world, world_SE3_ego)`` (written when rendering) takes the footprints of the
+**rendered** meshes: the static divider (dashed with its dash phase, solid, double yellow),
+curb, crosswalk-bar and stop-line triangles, united per channel once per world. Vertical faces
+(the sidewalk kerbs) have no footprint; the curb band beside them carries the boundary.
+``rasterize(ls_annotation)`` (no rendering) draws the ``annotation`` block of
+``info/{ts}-ls.json`` instead:
 
 ====  ==============  =====================================================================
- ch   name            geometry (widths are the meshes' ones, ``simdata.render.world``)
+ ch   name            geometry of `rasterize` (widths are the meshes' ones, ``simdata.render.world``)
 ====  ==============  =====================================================================
  0    divider         every ``lane_segment`` left / right laneline of type solid or dashed,
-                      as a continuous line ``MARKING_WIDTH`` = 0.15 m wide (the annotation
-                      carries no dash phase, so dash gaps are not drawn)
- 1    boundary        ``area`` category 2 (road boundary) polylines, ``CURB_WIDTH`` = 0.3 m
+                      ``MARKING_WIDTH`` = 0.15 m wide, continuous (the annotation carries no
+                      dash phase)
+ 1    boundary        ``area`` category 2 (road boundary) polylines, ``CURB_WIDTH`` = 0.3 m,
+                      centred (the annotation does not say which side the curb is on)
  2    ped_crossing    ``area`` category 1 polygons, filled
  3    stop_line       ``stop_line`` segments, ``STOP_LINE_WIDTH`` = 0.4 m
 ====  ==============  =====================================================================
 
-Lines are at least one pixel wide (``max(1, round(width / resolution))`` px, anti-aliasing off).
-
 Grid convention: ``H = round((x_max - x_min) / resolution)``, ``W = round((y_max - y_min) /
 resolution)``; **row 0 is the front** (x = ``x_max``), **column 0 is the left** (y = ``y_max``);
 pixel ``(r, c)`` has its centre at ``x = x_max - (r + 0.5) res``, ``y = y_max - (c + 0.5) res``.
-Defaults: 0.25 m/px over x in [-51.2, 51.2], y in [-25.6, 25.6] -> (4, 410, 205).
+Defaults: ``RESOLUTION`` = 0.128 m/px over x in [-51.2, 51.2], y in [-25.6, 25.6] -> (4, 800, 400):
+a quarter of hgeo's default 0.512 m BEV cell, so every cell holds 4 x 4 raster pixels whose
+centres are exactly the points ``hgeo.ipm.ipm`` samples (``ipm_supersample = 4``).
+On graded roads the ego-frame grid point ``(x, y, 0)`` is moved to the world and the footprint
+is tested there (a vertical projection in the world; off by ``sin(pitch) * height`` where the
+ground curves away from the ego plane, centimetres).
 
 Files: ``bev/{ts}.png``, an RGBA PNG (8 bit): R = divider, G = boundary, B = ped_crossing,
-A = stop_line (``write_bev`` / ``read_bev`` round-trip exactly).
+A = stop_line (``write_bev`` / ``read_bev`` round-trip exactly; ``raster_resolution`` recovers
+the resolution of a raster read back).
 """
 
 from __future__ import annotations
@@ -32,65 +45,99 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+import shapely
+from shapely.ops import unary_union
 
 from simdata.render.io import _atomic_write, _encode
 from simdata.render.world import CURB_WIDTH, MARKING_WIDTH, STOP_LINE_WIDTH, SemanticClass
 
 CHANNELS = ("divider", "boundary", "ped_crossing", "stop_line")
 LINE_WIDTHS = {"divider": MARKING_WIDTH, "boundary": CURB_WIDTH, "stop_line": STOP_LINE_WIDTH}
-_SHIFT = 4  # cv2 fixed-point bits (sub-pixel vertex positions)
+RESOLUTION = 0.128          # m/px
+X_RANGE = (-51.2, 51.2)     # m, ego x (forward)
+Y_RANGE = (-25.6, 25.6)     # m, ego y (left)
 
 
-def grid_shape(resolution: float = 0.25, x_range=(-51.2, 51.2), y_range=(-25.6, 25.6)) -> tuple[int, int]:
+def grid_shape(resolution: float = RESOLUTION, x_range=X_RANGE, y_range=Y_RANGE) -> tuple[int, int]:
     """(H, W) of the raster."""
     return (round((x_range[1] - x_range[0]) / resolution),
             round((y_range[1] - y_range[0]) / resolution))
 
 
-def ego_to_pixel(points: np.ndarray, resolution: float = 0.25, x_range=(-51.2, 51.2),
-                 y_range=(-25.6, 25.6)) -> np.ndarray:
+def raster_resolution(shape: tuple[int, ...], x_range=X_RANGE, y_range=Y_RANGE) -> float:
+    """The m/px of a raster of ``shape`` ``(..., H, W)`` over the given extent.
+
+    Raises:
+        ValueError: when H and W imply different resolutions (a raster of another extent).
+    """
+    H, W = shape[-2:]
+    rx, ry = (x_range[1] - x_range[0]) / H, (y_range[1] - y_range[0]) / W
+    if abs(rx - ry) > 1e-6 * max(rx, ry):
+        raise ValueError(f"BEV raster of shape {tuple(shape)} does not cover x {x_range} by y {y_range} "
+                         f"at one resolution ({rx:.4f} vs {ry:.4f} m/px)")
+    return rx
+
+
+def ego_to_pixel(points: np.ndarray, resolution: float = RESOLUTION, x_range=X_RANGE,
+                 y_range=Y_RANGE) -> np.ndarray:
     """(N, 2+) ego points -> (N, 2) continuous ``(col, row)``, integer values = pixel centres."""
     p = np.asarray(points, dtype=np.float64)
     return np.column_stack([(y_range[1] - p[:, 1]) / resolution - 0.5,
                             (x_range[1] - p[:, 0]) / resolution - 0.5])
 
 
-def rasterize(lanesegment_annotation: dict, *, resolution: float = 0.25, x_range=(-51.2, 51.2),
-              y_range=(-25.6, 25.6)) -> np.ndarray:
-    """(4, H, W) uint8 raster of one frame's ``-ls.json`` ``annotation`` (see the module docstring)."""
+def pixel_centres(resolution: float = RESOLUTION, x_range=X_RANGE, y_range=Y_RANGE) -> np.ndarray:
+    """(H, W, 2) ego ``(x, y)`` of every pixel centre."""
     H, W = grid_shape(resolution, x_range, y_range)
+    x = x_range[1] - (np.arange(H) + 0.5) * resolution
+    y = y_range[1] - (np.arange(W) + 0.5) * resolution
+    xx, yy = np.meshgrid(x, y, indexing="ij")
+    return np.stack([xx, yy], axis=-1)
+
+
+def _fill(footprints: dict[int, object], xy: np.ndarray) -> np.ndarray:
+    """(C, H, W) uint8: 255 where the point ``xy[h, w]`` lies inside ``footprints[ch]``."""
+    H, W = xy.shape[:2]
     out = np.zeros((len(CHANNELS), H, W), dtype=np.uint8)
-    scale = 1 << _SHIFT
-
-    def fixed(points):
-        return np.rint(ego_to_pixel(points, resolution, x_range, y_range) * scale).astype(np.int32)
-
-    def lines(ch: int, polylines, width: float):
-        px = max(1, round(width / resolution))
-        pts = [fixed(p) for p in polylines if len(p) >= 2]
-        if pts:
-            img = np.ascontiguousarray(out[ch])
-            cv2.polylines(img, pts, False, 255, px, cv2.LINE_8, shift=_SHIFT)
-            out[ch] = img
-
-    ann = lanesegment_annotation
-    dividers = []
-    for seg in ann.get("lane_segment", []):
-        for side in ("left", "right"):
-            if int(seg.get(f"{side}_laneline_type", 0)) in (1, 2):
-                dividers.append(np.asarray(seg[f"{side}_laneline"], dtype=np.float64))
-    lines(0, dividers, LINE_WIDTHS["divider"])
-    areas = ann.get("area", [])
-    lines(1, [np.asarray(a["points"], dtype=np.float64) for a in areas if int(a["category"]) == 2],
-          LINE_WIDTHS["boundary"])
-    polys = [fixed(np.asarray(a["points"], dtype=np.float64)) for a in areas if int(a["category"]) == 1]
-    if polys:
-        img = np.ascontiguousarray(out[2])
-        cv2.fillPoly(img, polys, 255, cv2.LINE_8, shift=_SHIFT)
-        out[2] = img
-    lines(3, [np.asarray(s["points"], dtype=np.float64) for s in ann.get("stop_line", [])],
-          LINE_WIDTHS["stop_line"])
+    flat = xy.reshape(-1, 2)
+    for ch, geom in footprints.items():
+        if geom is None or geom.is_empty:
+            continue
+        x0, y0, x1, y1 = geom.bounds
+        near = (flat[:, 0] >= x0) & (flat[:, 0] <= x1) & (flat[:, 1] >= y0) & (flat[:, 1] <= y1)
+        hit = np.zeros(len(flat), dtype=bool)
+        hit[near] = shapely.contains_xy(geom, flat[near, 0], flat[near, 1])
+        out[ch] = hit.reshape(H, W) * np.uint8(255)
     return out
+
+
+def _lines(polylines, width: float):
+    lines = [shapely.LineString(np.asarray(p, np.float64)[:, :2]) for p in polylines if len(p) >= 2]
+    return unary_union([ln.buffer(width / 2, cap_style="flat") for ln in lines if ln.length > 0]) if lines else None
+
+
+def annotation_footprints(lanesegment_annotation: dict) -> dict[int, object]:
+    """Per-channel shapely footprints (ego frame) of a ``-ls.json`` ``annotation`` (module table)."""
+    ann = lanesegment_annotation
+    dividers = [seg[f"{side}_laneline"] for seg in ann.get("lane_segment", []) for side in ("left", "right")
+                if int(seg.get(f"{side}_laneline_type", 0)) in (1, 2)]
+    areas = ann.get("area", [])
+    crossings = [shapely.Polygon(np.asarray(a["points"], np.float64)[:, :2]).buffer(0)
+                 for a in areas if int(a["category"]) == 1 and len(a["points"]) >= 3]
+    return {0: _lines(dividers, LINE_WIDTHS["divider"]),
+            1: _lines([a["points"] for a in areas if int(a["category"]) == 2], LINE_WIDTHS["boundary"]),
+            2: unary_union(crossings) if crossings else None,
+            3: _lines([s["points"] for s in ann.get("stop_line", [])], LINE_WIDTHS["stop_line"])}
+
+
+def rasterize(lanesegment_annotation: dict, *, resolution: float = RESOLUTION, x_range=X_RANGE,
+              y_range=Y_RANGE) -> np.ndarray:
+    """(4, H, W) uint8 raster of one frame's ``-ls.json`` ``annotation`` (see the module docstring)."""
+    fp = annotation_footprints(lanesegment_annotation)
+    for g in fp.values():
+        if g is not None:
+            shapely.prepare(g)
+    return _fill(fp, pixel_centres(resolution, x_range, y_range))
 
 
 #: the rendered marking meshes that make up each channel of `rasterize_world`
@@ -99,15 +146,35 @@ WORLD_CHANNELS = {
     SemanticClass.ROAD_BOUNDARY: 1, SemanticClass.PED_CROSSING: 2, SemanticClass.STOP_LINE: 3,
 }
 
+_WORLD_FOOTPRINTS: list = [None, None]  # [world, footprints] of the last world asked for
 
-def rasterize_world(world, world_SE3_ego: np.ndarray, *, resolution: float = 0.25, x_range=(-51.2, 51.2),
-                    y_range=(-25.6, 25.6)) -> np.ndarray:
+
+def world_footprints(world) -> dict[int, object]:
+    """Per-channel shapely footprints (world xy) of the static marking meshes of ``world``: the union
+    of their non-degenerate triangles, prepared. Cached for the last world (one per segment)."""
+    if _WORLD_FOOTPRINTS[0] is world:
+        return _WORLD_FOOTPRINTS[1]
+    tris: dict[int, list] = {}
+    for part in world.parts:
+        ch = WORLD_CHANNELS.get(part.semantic)
+        if ch is None or part.dynamic or len(part.faces) == 0:
+            continue
+        tri = np.asarray(part.vertices, dtype=np.float64)[np.asarray(part.faces)][:, :, :2]
+        polys = shapely.polygons(tri)
+        tris.setdefault(ch, []).extend(polys[shapely.area(polys) > 1e-9])
+    fp = {ch: unary_union(p) for ch, p in tris.items() if len(p)}
+    for g in fp.values():
+        shapely.prepare(g)
+    _WORLD_FOOTPRINTS[:] = [world, fp]
+    return fp
+
+
+def rasterize_world(world, world_SE3_ego: np.ndarray, *, resolution: float = RESOLUTION, x_range=X_RANGE,
+                    y_range=Y_RANGE) -> np.ndarray:
     """(4, H, W) uint8 raster of the **rendered** marking geometry of one frame, in the ego frame.
 
-    The triangles of the static divider (dashed and solid, with their 3 m / 6 m dash phase),
-    curb, crosswalk-bar and stop-line meshes of ``world`` (a `simdata.render.world.World`) are
-    moved into the ego frame and filled top-down: exactly what the cameras see painted on the
-    ground, so it is the target IPM is compared against. Same grid as `rasterize`.
+    Exactly what the cameras see painted on the ground (dash phase included): the target IPM is
+    compared against. Same grid and pixel-centre rule as `rasterize` (module docstring).
 
     Args:
         world: the segment's render world (``SegmentRenderer.world``).
@@ -116,27 +183,10 @@ def rasterize_world(world, world_SE3_ego: np.ndarray, *, resolution: float = 0.2
     Returns:
         uint8 (4, H, W), 0 or 255.
     """
-    H, W = grid_shape(resolution, x_range, y_range)
-    out = np.zeros((len(CHANNELS), H, W), dtype=np.uint8)
-    R, t = world_SE3_ego[:3, :3], world_SE3_ego[:3, 3]
-    scale = 1 << _SHIFT
-    margin = 2.0  # metres: triangles straddling the range edge are kept and clipped by the raster
-    for part in world.parts:
-        ch = WORLD_CHANNELS.get(part.semantic)
-        if ch is None or part.dynamic or len(part.faces) == 0:
-            continue
-        v_ego = (np.asarray(part.vertices, dtype=np.float64) - t) @ R  # R^T (p - t)
-        tri = v_ego[np.asarray(part.faces)]  # (M, 3, 3)
-        inside = ((tri[:, :, 0].max(1) > x_range[0] - margin) & (tri[:, :, 0].min(1) < x_range[1] + margin)
-                  & (tri[:, :, 1].max(1) > y_range[0] - margin) & (tri[:, :, 1].min(1) < y_range[1] + margin))
-        tri = tri[inside]
-        if not len(tri):
-            continue
-        px = np.rint(ego_to_pixel(tri.reshape(-1, 3), resolution, x_range, y_range) * scale).astype(np.int32)
-        img = np.ascontiguousarray(out[ch])
-        cv2.fillPoly(img, list(px.reshape(-1, 3, 1, 2)), 255, cv2.LINE_8, shift=_SHIFT)
-        out[ch] = img
-    return out
+    xy = pixel_centres(resolution, x_range, y_range)
+    T = np.asarray(world_SE3_ego, dtype=np.float64)
+    xy_world = xy @ T[:2, :2].T + T[:2, 3]  # ego (x, y, 0) -> world x, y
+    return _fill(world_footprints(world), xy_world)
 
 
 def bev_path(seg_dir, timestamp: int) -> Path:
@@ -172,6 +222,7 @@ def colourise_bev(raster: np.ndarray) -> np.ndarray:
     return out
 
 
-__all__ = ["CHANNELS", "LINE_WIDTHS", "bev_path", "colourise_bev", "ego_to_pixel", "grid_shape", "rasterize",
-           "read_bev", "write_bev"]
+__all__ = ["CHANNELS", "LINE_WIDTHS", "RESOLUTION", "X_RANGE", "Y_RANGE", "annotation_footprints", "bev_path",
+           "colourise_bev", "ego_to_pixel", "grid_shape", "pixel_centres", "raster_resolution", "rasterize",
+           "rasterize_world", "read_bev", "world_footprints", "write_bev"]
 

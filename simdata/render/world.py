@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 from enum import IntEnum
 
 import numpy as np
+import shapely
 import trimesh
 from scipy.spatial import cKDTree
 from shapely.geometry import Point, Polygon
@@ -82,7 +83,9 @@ SCATTER_MARGIN = 80.0   # buildings / trees are scattered this far around the ro
 STOP_LINE_WIDTH = 0.4
 ZEBRA_BAR, ZEBRA_GAP = 0.5, 0.5
 MARKING_LIFT = 0.01  # markings float this far above the road surface
+EDGE_LINE_INSET = 0.1  # m: road-edge line centre inside the lane edge (half MARKING_WIDTH + 2.5 cm)
 KERB_HEIGHT = 0.12
+ROAD_KERB_GAP = 0.5  # m: a sidewalk kerb face this close to the lanes is the road boundary
 GROUND_DROP = 0.04   # terrain lies this far below the nearest road point
 GROUND_MARGIN, GROUND_STEP = 250.0, 10.0
 POLE_SIZE = 0.15
@@ -386,7 +389,9 @@ def marking_lines(roadmap: RoadMap) -> dict[str, list[np.ndarray]]:
 
     * ``dashed_white``: dashed lanelines between same-direction lanes (pieces of ``DASH_ON`` m
       every ``DASH_ON + DASH_OFF`` m, phase from the laneline start), ``MARKING_WIDTH`` wide;
-    * ``solid_white``: other solid lanelines (road edges), ``MARKING_WIDTH`` wide;
+    * ``solid_white``: other solid lanelines, ``MARKING_WIDTH`` wide; a road-edge line (a laneline
+      no other lane shares) is painted ``EDGE_LINE_INSET`` inside its lane, so the whole line lies on
+      the asphalt beside the curb instead of half under it (the annotation keeps the lane edge);
     * ``double_yellow``: borders between opposite directions, two ``DOUBLE_YELLOW_WIDTH`` lines
       ``DOUBLE_YELLOW_GAP`` apart, centred on the border (each returned polyline is one line).
     None inside junctions.
@@ -395,6 +400,11 @@ def marking_lines(roadmap: RoadMap) -> dict[str, list[np.ndarray]]:
     opposite = _opposite_left_borders(lanes)
     out = {"dashed_white": [], "solid_white": [], "double_yellow": []}
     seen = set()
+    shared: dict[tuple, int] = {}
+    for lane in lanes:
+        for line in (lane.left_laneline, lane.right_laneline):
+            key = tuple(np.round(np.sort(line[[0, -1], :2], axis=0).ravel(), 1))
+            shared[key] = shared.get(key, 0) + 1
     for k, lane in enumerate(lanes):
         for side, line, kind in (("left", lane.left_laneline, lane.left_type),
                                  ("right", lane.right_laneline, lane.right_type)):
@@ -414,7 +424,9 @@ def marking_lines(roadmap: RoadMap) -> dict[str, list[np.ndarray]]:
                 continue
             seen.add(key)
             if kind == LanelineType.SOLID:
-                out["solid_white"].append(_dense(line))
+                edge = shared.get(key[:-1], 0) < 2
+                inset = (EDGE_LINE_INSET if side == "right" else -EDGE_LINE_INSET) if edge else 0.0
+                out["solid_white"].append(_offset(_dense(line), inset))
             else:
                 out["dashed_white"] += dashes(line)
     return out
@@ -546,8 +558,41 @@ def _is_sidewalk(lane) -> bool:
     return lane.allows("pedestrian") and not lane.allows("passenger")
 
 
-def _sidewalks(net) -> tuple[tuple[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]:
-    tops, kerbs = [], []
+def _ring(poly) -> np.ndarray:
+    """(N, 2) exterior ring of a polygon, resampled to about 1 m steps."""
+    ring = np.asarray(poly.exterior.coords, dtype=np.float64)[:, :2]
+    return _dense(np.column_stack([ring, np.zeros(len(ring))]), 1.0)[:, :2]
+
+
+def _sidewalks(net, road_union=None, boundaries=None) -> tuple[tuple, tuple, tuple]:
+    """Sidewalk tops (raised ``KERB_HEIGHT``) and their vertical kerb faces: ``(tops, road_kerbs,
+    outer_kerbs)``. A kerb face is road-facing (the road boundary) where it runs within
+    ``ROAD_KERB_GAP`` of the lanes or of a ROAD_BOUNDARY polyline (``boundaries``, which also
+    follow the junction corners); the other faces (sidewalk -> terrain) are not a road boundary.
+    Sidewalks and walking areas never cover a lane: where SUMO's sidewalk overlaps the road (beside
+    a turn-lane taper) the top is clipped to the road's edge and its kerb follows the clip."""
+
+    tops, kerbs, outer = [], [], []
+
+    def kerb_faces(line: np.ndarray, z_of) -> None:
+        """Vertical faces along ``line`` (N, 2), split into road-facing and outer runs."""
+        if len(line) < 2:
+            return
+        mid = 0.5 * (line[1:] + line[:-1])
+        pts = shapely.points(mid)
+        road = np.zeros(len(mid), bool) if road_union is not None or boundaries is not None else np.ones(len(mid), bool)
+        for geom in (road_union, boundaries):
+            if geom is not None:
+                road |= shapely.distance(geom, pts) < ROAD_KERB_GAP
+        start = 0
+        for k in range(1, len(mid) + 1):
+            if k == len(mid) or road[k] != road[start]:
+                run = line[start:k + 1]
+                z = z_of(run)
+                face = strip(np.column_stack([run, z - 0.05]), np.column_stack([run, z + KERB_HEIGHT]))
+                (kerbs if road[start] else outer).append(face)
+                start = k
+
     for edge in net.getEdges(withInternal=True):
         fn = edge.getFunction()
         if fn == "crossing":
@@ -559,19 +604,39 @@ def _sidewalks(net) -> tuple[tuple[np.ndarray, np.ndarray], tuple[np.ndarray, np
             if fn == "walkingarea":
                 if len(shape) >= 3:
                     poly = Polygon(shape[:, :2]).buffer(0)
+                    if road_union is not None:
+                        poly = poly.difference(road_union)
                     z_of = _plane_z(shape)
                     tops.append(polygon_mesh(poly, lambda xy, z_of=z_of: z_of(xy) + KERB_HEIGHT))
+                    for piece in getattr(poly, "geoms", [poly]):
+                        if piece.geom_type == "Polygon" and piece.area >= 0.05:
+                            kerb_faces(_ring(piece), z_of)
                 continue
             if fn != "" or not _is_sidewalk(lane):
                 continue
             pts = _dense(shape, 2.0)
             w = lane.getWidth()
-            tops.append(ribbon(pts, w, KERB_HEIGHT))
             n = np.column_stack([_left_normals(pts) * (0.5 * w), np.zeros(len(pts))])
-            up = np.array([0, 0, KERB_HEIGHT])
-            for side in (pts + n, pts - n):
-                kerbs.append(strip(side - np.array([0, 0, 0.05]), side + up))
-    return _cat(tops), _cat(kerbs)
+            band = Polygon(np.vstack([(pts + n)[:, :2], (pts - n)[::-1, :2]])).buffer(0)
+            near = cKDTree(pts[:, :2])
+
+            def z_of(xy, near=near, pts=pts):
+                return pts[near.query(np.asarray(xy)[:, :2])[1], 2]
+
+            if road_union is None or band.intersection(road_union).area < 0.05:
+                tops.append(ribbon(pts, w, KERB_HEIGHT))
+                for side in (pts + n, pts - n):
+                    kerb_faces(side[:, :2], z_of)
+                continue
+            clipped = band.difference(road_union)
+            for piece in getattr(clipped, "geoms", [clipped]):
+                if piece.geom_type != "Polygon" or piece.area < 0.05:
+                    continue
+                tris = shapely.constrained_delaunay_triangles(piece)
+                xy = np.concatenate([np.asarray(t.exterior.coords)[:3] for t in tris.geoms])
+                tops.append((np.column_stack([xy, z_of(xy) + KERB_HEIGHT]), np.arange(len(xy)).reshape(-1, 3)))
+                kerb_faces(_ring(piece), z_of)
+    return _cat(tops), _cat(kerbs), _cat(outer)
 
 
 def _ground(road_points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -759,9 +824,12 @@ def build_world(net_path, roadmap: RoadMap, *, vehicle_slots: int = 16, seed: in
     add("divider_yellow", SemanticClass.LANE_DIVIDER_SOLID, yellow, look.marking(COLOURS["yellow"]))
     add("stop_line", SemanticClass.STOP_LINE, _stop_lines(roadmap), look.marking(COLOURS["stop_line"]))
     add("crosswalk", SemanticClass.PED_CROSSING, _crosswalks(roadmap), look.marking(COLOURS["crosswalk"]))
-    tops, kerbs = _sidewalks(net)
+    boundaries = [shapely.LineString(a.points[:, :2]) for a in roadmap.areas
+                  if a.category == AreaCategory.ROAD_BOUNDARY and len(a.points) >= 2]
+    tops, kerbs, outer_kerbs = _sidewalks(net, road_union, unary_union(boundaries) if boundaries else None)
     add("sidewalk", SemanticClass.SIDEWALK, tops, COLOURS["sidewalk"])
     add("kerb", SemanticClass.ROAD_BOUNDARY, kerbs, COLOURS["kerb"])
+    add("kerb_outer", SemanticClass.SIDEWALK, outer_kerbs, COLOURS["kerb"])
     add("curb", SemanticClass.ROAD_BOUNDARY, _curbs(roadmap, road_union), COLOURS["kerb"])
 
     ref = road[0] if len(road[0]) else np.zeros((1, 3))
