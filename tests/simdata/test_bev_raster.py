@@ -3,7 +3,15 @@
 import numpy as np
 import pytest
 
-from simdata.bev_raster import CHANNELS, grid_shape, pixel_centres, raster_resolution, rasterize, read_bev, write_bev
+from simdata.bev_raster import (
+    CHANNELS,
+    grid_shape,
+    pixel_centres,
+    raster_resolution,
+    rasterize,
+    read_bev,
+    write_bev,
+)
 
 
 def _line(x0, y0, x1, y1, n=10):

@@ -21,7 +21,7 @@ def _generate(tmp: Path, name: str, extra: str = "") -> Path:
     preset = (ROOT / "simdata/scenes/tiny.toml").read_text()
     preset = preset.replace("enabled = false", "enabled = true").replace("resolution_scale = 0.25", "resolution_scale = 1.0")
     preset = preset.replace("crosswalks = true", "crosswalks = true\n" + extra)
-    preset += "\n[rig]\nimage_size = [320, 180]\n"
+    preset += "\n[rig]\nimage_size = [640, 360]\n"
     (tmp / f"{name}.toml").write_text(preset)
     out = tmp / name
     exe = Path(sys.executable).parent / "simdata"
@@ -59,12 +59,12 @@ def test_gt_prior_matches_bev_raster_on_flat_ground(flat, tmp_path):
     print("flat gt IoU", res["iou"])
     assert (tmp_path / "prior_compare.png").exists()
     assert any((flat / "train").glob("*/prior/*.npz"))
-    # Regression floors, NOT the issue's 0.8 (issue 6 stays open on this point): the reference is
-    # now the rendered marking geometry itself (bev/{ts}.png from simdata.bev_raster.rasterize_world,
-    # dash phase included), measured 0.42 divider / 0.26 boundary here. What remains: 0.15 m lines
-    # on a 0.512 m grid, far markings lost at 320x180, and the curb's vertical face smeared by IPM.
-    assert res["iou"]["divider"] >= 0.35
-    assert res["iou"]["road_boundary"] >= 0.2
+    # Scored on the camera-covered cells of the IPM range against the rendered marking footprints
+    # (bev/{ts}.png). Measured here: divider 0.90, road_boundary 0.65. The boundary is held lower:
+    # flat-ground IPM moves the 0.12 m kerb face outward by 0.12 / (1.55 - 0.12) ~ 8 % of its
+    # distance, about one 0.512 m cell for the far curb (docs/hgeo_design.md, "IPM accuracy").
+    assert res["iou"]["divider"] >= 0.8
+    assert res["iou"]["road_boundary"] >= 0.55
 
 
 def test_cache_round_trip(flat):
