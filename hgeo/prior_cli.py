@@ -8,7 +8,9 @@ not scored) are compared with the reference BEV raster: ``simdata.bev_raster.rea
 ``bev/{ts}.png`` when it exists (resampled to the BEV grid: a cell is occupied when a raster
 pixel whose centre lies in it is), otherwise a raster of the frame's ``-ls.json`` (``reference_bev``).
 A cell is predicted occupied when its evidence is > 0.5. Per-class IoU (summed over frames) goes
-to stdout and ``--out/prior_iou.json``; ``--out/prior_compare.png`` shows one frame.
+to stdout and ``--out/prior_iou.json``; ``--out/prior_compare.png`` shows one frame. With depth
+images a second score, ``iou_observed``, keeps only the cells some camera actually sees (no
+vehicle or pole in front: `frame_observed`), which separates IPM geometry from occlusion.
 """
 
 from __future__ import annotations
@@ -96,6 +98,49 @@ def frame_coverage(ds, idx: int, cfg: DataConfig) -> np.ndarray:
     return camera_coverage(K[None], T[None], hw, cfg)[0].numpy()
 
 
+OCCLUSION_SLACK = 0.9  # a ground point is observed when the rendered depth there is >= 0.9 x its own depth
+
+
+def frame_observed(ds, idx: int, cfg: DataConfig) -> np.ndarray | None:
+    """(H, W) bool: BEV cells whose ground-plane centre some camera of frame ``idx`` actually sees —
+    the rendered depth (``depth/{CAM}/{ts}.png``) at its pixel is at least ``OCCLUSION_SLACK`` times
+    the point's own camera depth, so no vehicle, pole or building stands in front of it. ``None``
+    when the frame has no depth images."""
+    from hgeo.data.dataset import CAMERAS, ego_SE3_cam_of
+    from hgeo.ipm import bev_cell_centers
+    from simdata.render.io import png16_to_depth
+
+    split, seg, ts = ds.tokens[idx]
+    meta = ds.info(idx)
+    c = bev_cell_centers(cfg, dtype=torch.float64).numpy().reshape(-1, 2)
+    pts = np.column_stack([c, np.full(len(c), cfg.z0), np.ones(len(c))])
+    seen = np.zeros(len(c), bool)
+    for cam in CAMERAS:
+        png = cv2_read(ds.root / split / seg / "depth" / cam / f"{ts}.png")
+        if png is None:
+            return None
+        depth = png16_to_depth(png)
+        s = meta["sensor"][cam]
+        K = np.asarray(s["intrinsic"]["K"], np.float64)
+        K = np.diag([depth.shape[1] / (2 * K[0, 2]), depth.shape[0] / (2 * K[1, 2]), 1.0]) @ K
+        p = (np.linalg.inv(ego_SE3_cam_of(s)) @ pts.T)[:3].T
+        z = p[:, 2]
+        uv = (K @ p.T).T
+        ok = z > 0.1
+        u = np.floor(uv[:, 0] / np.where(ok, z, 1)).astype(np.int64)
+        v = np.floor(uv[:, 1] / np.where(ok, z, 1)).astype(np.int64)
+        ok &= (u >= 0) & (u < depth.shape[1]) & (v >= 0) & (v < depth.shape[0])
+        d = np.zeros(len(c), np.float32)
+        d[ok] = depth[v[ok], u[ok]]
+        seen |= ok & ((d >= OCCLUSION_SLACK * z) | (d == 0))
+    return seen.reshape(cfg.bev_size)
+
+
+def cv2_read(path: Path):
+    import cv2
+    return cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+
+
 def iou_counts(pred: np.ndarray, ref: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Per-class (intersection, union) cell counts inside ``mask``; pred (C,H,W) bool, ref (C,H,W) bool."""
     p, r = pred & mask, ref & mask
@@ -148,6 +193,7 @@ def compute(root: Path, cfg: DataConfig, splits: list[str] | None = None, out: P
     mask = ipm_range_mask(cfg).numpy()
     C = len(cfg.prior.classes)
     inter, union = np.zeros(C), np.zeros(C)
+    inter_obs, union_obs, observed_frames = np.zeros(C), np.zeros(C), 0
     n, first = 0, None
     for split in splits:
         ds = OpenLaneDataset(root, split, cfg, with_images=False)
@@ -161,12 +207,20 @@ def compute(root: Path, cfg: DataConfig, splits: list[str] | None = None, out: P
             a, b = iou_counts(prior > 0.5, ref, seen)
             inter += a
             union += b
+            obs = frame_observed(ds, i, cfg)
+            if obs is not None:
+                a, b = iou_counts(prior > 0.5, ref, seen & obs)
+                inter_obs += a
+                union_obs += b
+                observed_frames += 1
             if n == png_token:
                 first = (token, prior, ref, seen)
             n += 1
     iou = {c: (float(inter[k] / union[k]) if union[k] else None) for k, c in enumerate(cfg.prior.classes)}
-    res = {"source": cfg.prior.source, "classes": list(cfg.prior.classes), "iou": iou, "frames": n,
-           "ipm_range": list(cfg.ipm_range)}
+    iou_obs = ({c: (float(inter_obs[k] / union_obs[k]) if union_obs[k] else None)
+                for k, c in enumerate(cfg.prior.classes)} if observed_frames == n and n else None)
+    res = {"source": cfg.prior.source, "classes": list(cfg.prior.classes), "iou": iou, "iou_observed": iou_obs,
+           "frames": n, "ipm_range": list(cfg.ipm_range)}
     if out is not None:
         from simdata.writer import atomic_write_json
         out.mkdir(parents=True, exist_ok=True)
@@ -176,8 +230,9 @@ def compute(root: Path, cfg: DataConfig, splits: list[str] | None = None, out: P
             compare_png(out / "prior_compare.png", prior, ref, seen, cfg.prior.classes, cfg,
                         f"{'/'.join(tok)}  prior.source={cfg.prior.source}  IoU "
                         + ", ".join(f"{c}={v:.2f}" if v is not None else f"{c}=-" for c, v in iou.items()))
+    fmt = lambda v: "-" if v is None else f"{v:.3f}"
     for c, v in iou.items():
-        log(f"  {c:14s} IoU {'-' if v is None else f'{v:.3f}'}")
+        log(f"  {c:14s} IoU {fmt(v)}" + (f"   observed cells {fmt(iou_obs[c])}" if iou_obs else ""))
     return res
 
 

@@ -80,3 +80,32 @@ def test_shape_errors():
         ipm(torch.zeros(1, 6, 2, 9, 16), torch.zeros(1, 5, 3, 3), torch.zeros(1, 6, 4, 4))
     with pytest.raises(ValueError, match=r"\(3, 4\)"):
         ground_homography(K, torch.zeros(3, 4))
+
+
+def test_camera_coverage_is_the_front_view_only():
+    from hgeo.ipm import camera_coverage
+
+    K, T = _front_cam()
+    cov = camera_coverage(K[None, None], T[None, None], (180, 320))
+    assert cov.shape == (1, 200, 100) and cov.dtype == torch.bool
+    c = bev_cell_centers(DataConfig())
+    assert not cov[0][c[..., 0] < 1.7].any()  # behind the camera
+    i, j = (c[..., 0] - 20).abs().argmin(dim=0)[0], (c[0, :, 1]).abs().argmin()
+    assert cov[0, i, j]  # 20 m straight ahead
+    # the ground under the camera is below the bottom image edge: v = cy + f * 1.55 / (x - 1.7) > 180
+    near = (c[..., 0] > 1.7) & (c[..., 0] < 1.7 + 250 * 1.55 / 90 - 0.3) & (c[..., 1].abs() < 0.3)
+    assert near.any() and not cov[0][near].any()
+
+
+def test_reference_pooling_gives_each_raster_pixel_one_cell():
+    from hgeo.prior_cli import _pool_any
+
+    cfg = DataConfig()
+    for h, w in ((410, 205), (800, 400)):  # 0.25 m (non-integer ratio) and 0.128 m rasters
+        for col in range(0, w, 7):
+            fine = np.zeros((h, w), bool)
+            fine[:, col] = True
+            cells = np.nonzero(_pool_any(fine, cfg).any(axis=0))[0]
+            assert cells.tolist() == [int((col + 0.5) * 100 / w)]
+    with pytest.raises(ValueError, match="coarser"):
+        _pool_any(np.zeros((100, 50), bool), cfg)

@@ -65,6 +65,8 @@ def test_gt_prior_matches_bev_raster_on_flat_ground(flat, tmp_path):
     # distance, about one 0.512 m cell for the far curb (docs/hgeo_design.md, "IPM accuracy").
     assert res["iou"]["divider"] >= 0.8
     assert res["iou"]["road_boundary"] >= 0.55
+    # with the rendered depth, cells hidden behind vehicles drop out of the score: never worse
+    assert res["iou_observed"]["divider"] >= res["iou"]["divider"] - 0.02
 
 
 def test_cache_round_trip(flat):
