@@ -98,9 +98,36 @@ def ground_homography(intrinsics: torch.Tensor, ego_SE3_cam: torch.Tensor, z0: f
     return (intrinsics.to(torch.float64) @ M).to(intrinsics.dtype)
 
 
+def project_bev_to_pixels(cfg: DataConfig, intrinsics: torch.Tensor,
+                          ego_SE3_cam: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Pixel coordinates and camera depth of every BEV cell centre (on the ground plane ``z0``).
+
+    Args:
+        cfg: data config (grid, ``z0``).
+        intrinsics: K per camera.
+        ego_SE3_cam: camera -> ego per camera.
+
+    Returns:
+        ``(uv, depth)`` in float64: ``uv`` pixels (meaningless where ``depth <= MIN_DEPTH``),
+        ``depth`` the point's z along the optical axis, metres.
+
+    Shape:
+        - intrinsics: :math:`(B, N, 3, 3)`, ego_SE3_cam: :math:`(B, N, 4, 4)`.
+        - Output: uv :math:`(B, N, H, W, 2)`, depth :math:`(B, N, H, W)`.
+    """
+    _check("intrinsics", intrinsics, (None, None, 3, 3))
+    _check("ego_SE3_cam", ego_SE3_cam, (intrinsics.shape[0], intrinsics.shape[1], 4, 4))
+    Hm = ground_homography(intrinsics.to(torch.float64), ego_SE3_cam.to(torch.float64), cfg.z0)  # (B,N,3,3)
+    c = bev_cell_centers(cfg, device=intrinsics.device, dtype=torch.float64)                      # (H,W,2)
+    xy1 = torch.cat([c, torch.ones_like(c[..., :1])], dim=-1)                                     # (H,W,3)
+    p = torch.einsum("bnij,hwj->bnhwi", Hm, xy1)
+    depth = p[..., 2]
+    return p[..., :2] / depth.clamp(min=MIN_DEPTH).unsqueeze(-1), depth
+
+
 def project_bev_to_images(cfg: DataConfig, intrinsics: torch.Tensor, ego_SE3_cam: torch.Tensor,
                           image_hw: tuple[int, int]) -> tuple[torch.Tensor, torch.Tensor]:
-    """Pixel coordinates of every BEV cell centre (on the ground plane) in every camera.
+    """Every BEV cell centre (on the ground plane) in every camera, as a ``grid_sample`` grid.
 
     Args:
         cfg: data config (grid, ``z0``).
@@ -116,15 +143,8 @@ def project_bev_to_images(cfg: DataConfig, intrinsics: torch.Tensor, ego_SE3_cam
         - intrinsics: :math:`(B, N, 3, 3)`, ego_SE3_cam: :math:`(B, N, 4, 4)`.
         - Output: grid :math:`(B, N, H, W, 2)`, visible :math:`(B, N, H, W)`.
     """
-    _check("intrinsics", intrinsics, (None, None, 3, 3))
-    _check("ego_SE3_cam", ego_SE3_cam, (intrinsics.shape[0], intrinsics.shape[1], 4, 4))
-    Hm = ground_homography(intrinsics.to(torch.float64), ego_SE3_cam.to(torch.float64), cfg.z0)  # (B,N,3,3)
-    c = bev_cell_centers(cfg, device=intrinsics.device, dtype=torch.float64)                      # (H,W,2)
-    xy1 = torch.cat([c, torch.ones_like(c[..., :1])], dim=-1)                                     # (H,W,3)
-    p = torch.einsum("bnij,hwj->bnhwi", Hm, xy1)
-    depth = p[..., 2]
+    uv, depth = project_bev_to_pixels(cfg, intrinsics, ego_SE3_cam)
     visible = depth > MIN_DEPTH
-    uv = p[..., :2] / depth.clamp(min=MIN_DEPTH).unsqueeze(-1)
     h, w = image_hw
     grid = torch.stack([uv[..., 0] / w * 2 - 1, uv[..., 1] / h * 2 - 1], dim=-1)
     grid = torch.where(visible.unsqueeze(-1), grid, torch.full_like(grid, -2.0))  # off-image -> zeros
@@ -207,4 +227,5 @@ def ipm(maps: torch.Tensor, intrinsics: torch.Tensor, ego_SE3_cam: torch.Tensor,
     return out[0] if unbatched else out
 
 
-__all__ = ["MIN_DEPTH", "bev_cell_centers", "camera_coverage", "ground_homography", "ipm", "ipm_range_mask", "project_bev_to_images"]
+__all__ = ["MIN_DEPTH", "bev_cell_centers", "camera_coverage", "ground_homography", "ipm", "ipm_range_mask",
+           "project_bev_to_images", "project_bev_to_pixels"]

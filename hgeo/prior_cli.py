@@ -10,7 +10,7 @@ pixel whose centre lies in it is), otherwise a raster of the frame's ``-ls.json`
 A cell is predicted occupied when its evidence is > 0.5. Per-class IoU (summed over frames) goes
 to stdout and ``--out/prior_iou.json``; ``--out/prior_compare.png`` shows one frame. With depth
 images a second score, ``iou_observed``, keeps only the cells some camera actually sees (no
-vehicle or pole in front: `frame_observed`), which separates IPM geometry from occlusion.
+vehicle or pole in front: `observed_cells`), which separates IPM geometry from occlusion.
 """
 
 from __future__ import annotations
@@ -21,6 +21,7 @@ import json
 import sys
 from pathlib import Path
 
+import cv2
 import numpy as np
 import torch
 
@@ -37,10 +38,10 @@ def _pool_any(fine: np.ndarray, cfg: DataConfig) -> np.ndarray:
     wide never spills into the neighbouring cell (``h / H`` need not be an integer)."""
     H, W = cfg.bev_size
     h, w = fine.shape
-    rows = np.searchsorted((np.arange(h) + 0.5) * H / h, np.arange(H), side="left")
-    cols = np.searchsorted((np.arange(w) + 0.5) * W / w, np.arange(W), side="left")
     if h < H or w < W:
         raise ValueError(f"reference raster {fine.shape} is coarser than the BEV grid {(H, W)}")
+    rows = np.searchsorted((np.arange(h) + 0.5) * H / h, np.arange(H), side="left")
+    cols = np.searchsorted((np.arange(w) + 0.5) * W / w, np.arange(W), side="left")
     f = fine.astype(np.uint8)
     return np.maximum.reduceat(np.maximum.reduceat(f, rows, axis=0), cols, axis=1) > 0
 
@@ -85,60 +86,58 @@ def _crop_raster(layer: np.ndarray, cfg: DataConfig) -> np.ndarray:
     return _pool_any(canvas, cfg)
 
 
-def frame_coverage(ds, idx: int, cfg: DataConfig) -> np.ndarray:
-    """(H, W) bool: BEV cells some camera of frame ``idx`` images (``hgeo.ipm.camera_coverage``)."""
+def frame_calibration(meta: dict) -> tuple[torch.Tensor, torch.Tensor, tuple[int, int]]:
+    """``(K (1, 6, 3, 3), ego_SE3_cam (1, 6, 4, 4), (h, w))`` of a frame JSON, at the image size on disk."""
     from hgeo.data.dataset import CAMERAS, ego_SE3_cam_of
-    from hgeo.ipm import camera_coverage
 
-    meta = ds.info(idx)
     cams = [meta["sensor"][c] for c in CAMERAS]
-    K = torch.tensor(np.stack([c["intrinsic"]["K"] for c in cams]), dtype=torch.float64)
-    T = torch.tensor(np.stack([ego_SE3_cam_of(c) for c in cams]), dtype=torch.float64)
-    hw = (round(2 * float(K[0, 1, 2])), round(2 * float(K[0, 0, 2])))
-    return camera_coverage(K[None], T[None], hw, cfg)[0].numpy()
+    K = torch.tensor(np.stack([c["intrinsic"]["K"] for c in cams]), dtype=torch.float64)[None]
+    T = torch.tensor(np.stack([ego_SE3_cam_of(c) for c in cams]), dtype=torch.float64)[None]
+    return K, T, (round(2 * float(K[0, 0, 1, 2])), round(2 * float(K[0, 0, 0, 2])))
 
 
 OCCLUSION_SLACK = 0.9  # a ground point is observed when the rendered depth there is >= 0.9 x its own depth
 
 
-def frame_observed(ds, idx: int, cfg: DataConfig) -> np.ndarray | None:
-    """(H, W) bool: BEV cells whose ground-plane centre some camera of frame ``idx`` actually sees —
-    the rendered depth (``depth/{CAM}/{ts}.png``) at its pixel is at least ``OCCLUSION_SLACK`` times
-    the point's own camera depth, so no vehicle, pole or building stands in front of it. ``None``
-    when the frame has no depth images."""
-    from hgeo.data.dataset import CAMERAS, ego_SE3_cam_of
-    from hgeo.ipm import bev_cell_centers
+def observed_cells(depths: list[np.ndarray], K: torch.Tensor, T: torch.Tensor, cfg: DataConfig) -> np.ndarray:
+    """(H, W) bool: BEV cells whose ground-plane centre some camera actually sees — the rendered
+    depth at its pixel is at least ``OCCLUSION_SLACK`` times the point's own depth (no vehicle, pole
+    or building in front), or 0 (sky: nothing at all in front).
+
+    Args:
+        depths: per camera, (h, w) z-depth in metres (``simdata.render.io.png16_to_depth``), any size:
+            K is scaled from the calibrated image size to it.
+        K, T: ``frame_calibration`` of the frame (``(1, N, 3, 3)``, ``(1, N, 4, 4)``).
+    """
+    from hgeo.ipm import MIN_DEPTH, project_bev_to_pixels
+
+    uv, z = project_bev_to_pixels(cfg, K, T)
+    seen = np.zeros(cfg.bev_size, bool)
+    for n, depth in enumerate(depths):
+        h, w = depth.shape
+        sx, sy = w / (2 * float(K[0, n, 0, 2])), h / (2 * float(K[0, n, 1, 2]))
+        zn = z[0, n].numpy()
+        u = np.floor(uv[0, n, ..., 0].numpy() * sx).astype(np.int64)
+        v = np.floor(uv[0, n, ..., 1].numpy() * sy).astype(np.int64)
+        ok = (zn > MIN_DEPTH) & (u >= 0) & (u < w) & (v >= 0) & (v < h)
+        d = np.zeros(cfg.bev_size, np.float32)
+        d[ok] = depth[v[ok], u[ok]]
+        seen |= ok & ((d >= OCCLUSION_SLACK * zn) | (d == 0))
+    return seen
+
+
+def read_depths(seg_dir: Path, ts: str) -> list[np.ndarray] | None:
+    """The six ``depth/{CAM}/{ts}.png`` of a frame in metres, camera order; None when one is missing."""
+    from hgeo.data.dataset import CAMERAS
     from simdata.render.io import png16_to_depth
 
-    split, seg, ts = ds.tokens[idx]
-    meta = ds.info(idx)
-    c = bev_cell_centers(cfg, dtype=torch.float64).numpy().reshape(-1, 2)
-    pts = np.column_stack([c, np.full(len(c), cfg.z0), np.ones(len(c))])
-    seen = np.zeros(len(c), bool)
+    out = []
     for cam in CAMERAS:
-        png = cv2_read(ds.root / split / seg / "depth" / cam / f"{ts}.png")
+        png = cv2.imread(str(seg_dir / "depth" / cam / f"{ts}.png"), cv2.IMREAD_UNCHANGED)
         if png is None:
             return None
-        depth = png16_to_depth(png)
-        s = meta["sensor"][cam]
-        K = np.asarray(s["intrinsic"]["K"], np.float64)
-        K = np.diag([depth.shape[1] / (2 * K[0, 2]), depth.shape[0] / (2 * K[1, 2]), 1.0]) @ K
-        p = (np.linalg.inv(ego_SE3_cam_of(s)) @ pts.T)[:3].T
-        z = p[:, 2]
-        uv = (K @ p.T).T
-        ok = z > 0.1
-        u = np.floor(uv[:, 0] / np.where(ok, z, 1)).astype(np.int64)
-        v = np.floor(uv[:, 1] / np.where(ok, z, 1)).astype(np.int64)
-        ok &= (u >= 0) & (u < depth.shape[1]) & (v >= 0) & (v < depth.shape[0])
-        d = np.zeros(len(c), np.float32)
-        d[ok] = depth[v[ok], u[ok]]
-        seen |= ok & ((d >= OCCLUSION_SLACK * z) | (d == 0))
-    return seen.reshape(cfg.bev_size)
-
-
-def cv2_read(path: Path):
-    import cv2
-    return cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+        out.append(png16_to_depth(png))
+    return out
 
 
 def iou_counts(pred: np.ndarray, ref: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -186,7 +185,7 @@ def compute(root: Path, cfg: DataConfig, splits: list[str] | None = None, out: P
             write_cache: bool = True, png_token: int = 0, log=print) -> dict:
     """Cache priors of every frame and return ``{"classes", "iou", "frames", "source"}``."""
     from hgeo.data.dataset import OpenLaneDataset, prior_cache_key, prior_cache_path
-    from hgeo.ipm import ipm_range_mask
+    from hgeo.ipm import camera_coverage, ipm_range_mask
 
     dd = json.loads((root / "data_dict_subset_B.json").read_text())
     splits = splits or sorted(dd)
@@ -198,18 +197,20 @@ def compute(root: Path, cfg: DataConfig, splits: list[str] | None = None, out: P
     for split in splits:
         ds = OpenLaneDataset(root, split, cfg, with_images=False)
         for i, token in enumerate(ds.tokens):
-            prior = ds.compute_prior(i).numpy()
+            meta = ds.info(i)
+            prior = ds.compute_prior(i, meta).numpy()
             if write_cache:
                 _atomic_npz(prior_cache_path(root, *token), prior_bev=prior.astype(np.float16),
                             key=np.array(prior_cache_key(cfg)))
             ref = reference_bev(root, token, cfg)
-            seen = mask & frame_coverage(ds, i, cfg)
+            K, T, hw = frame_calibration(meta)
+            seen = mask & camera_coverage(K, T, hw, cfg)[0].numpy()
             a, b = iou_counts(prior > 0.5, ref, seen)
             inter += a
             union += b
-            obs = frame_observed(ds, i, cfg)
-            if obs is not None:
-                a, b = iou_counts(prior > 0.5, ref, seen & obs)
+            depths = read_depths(root / token[0] / token[1], token[2])
+            if depths is not None:
+                a, b = iou_counts(prior > 0.5, ref, seen & observed_cells(depths, K, T, cfg))
                 inter_obs += a
                 union_obs += b
                 observed_frames += 1

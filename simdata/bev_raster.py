@@ -5,9 +5,9 @@ ego frame (x forward, y left, metres). **A pixel is set when its centre lies ins
 footprint** (shapely ``contains_xy``): no line-drawing inflation, so a 0.15 m marking is exactly
 as wide in the raster as on the road, up to the pixel pitch.
 
-``rasterize_world(world, world_SE3_ego)`` (written when rendering) takes the footprints of the
-**rendered** meshes: the static divider (dashed with its dash phase, solid, double yellow),
-curb, crosswalk-bar and stop-line triangles, united per channel once per world. Vertical faces
+``rasterize_world(world_footprints(world), world_SE3_ego)`` (written when rendering) takes the
+footprints of the **rendered** meshes: the static divider (dashed with its dash phase, solid, double yellow),
+curb, crosswalk-bar and stop-line triangles, united per channel once per segment. Vertical faces
 (the sidewalk kerbs) have no footprint; the curb band beside them carries the boundary.
 ``rasterize(ls_annotation)`` (no rendering) draws the ``annotation`` block of
 ``info/{ts}-ls.json`` instead:
@@ -78,14 +78,6 @@ def raster_resolution(shape: tuple[int, ...], x_range=X_RANGE, y_range=Y_RANGE) 
     return rx
 
 
-def ego_to_pixel(points: np.ndarray, resolution: float = RESOLUTION, x_range=X_RANGE,
-                 y_range=Y_RANGE) -> np.ndarray:
-    """(N, 2+) ego points -> (N, 2) continuous ``(col, row)``, integer values = pixel centres."""
-    p = np.asarray(points, dtype=np.float64)
-    return np.column_stack([(y_range[1] - p[:, 1]) / resolution - 0.5,
-                            (x_range[1] - p[:, 0]) / resolution - 0.5])
-
-
 def pixel_centres(resolution: float = RESOLUTION, x_range=X_RANGE, y_range=Y_RANGE) -> np.ndarray:
     """(H, W, 2) ego ``(x, y)`` of every pixel centre."""
     H, W = grid_shape(resolution, x_range, y_range)
@@ -103,6 +95,7 @@ def _fill(footprints: dict[int, object], xy: np.ndarray) -> np.ndarray:
     for ch, geom in footprints.items():
         if geom is None or geom.is_empty:
             continue
+        shapely.prepare(geom)  # a no-op when already prepared
         x0, y0, x1, y1 = geom.bounds
         near = (flat[:, 0] >= x0) & (flat[:, 0] <= x1) & (flat[:, 1] >= y0) & (flat[:, 1] <= y1)
         hit = np.zeros(len(flat), dtype=bool)
@@ -133,11 +126,7 @@ def annotation_footprints(lanesegment_annotation: dict) -> dict[int, object]:
 def rasterize(lanesegment_annotation: dict, *, resolution: float = RESOLUTION, x_range=X_RANGE,
               y_range=Y_RANGE) -> np.ndarray:
     """(4, H, W) uint8 raster of one frame's ``-ls.json`` ``annotation`` (see the module docstring)."""
-    fp = annotation_footprints(lanesegment_annotation)
-    for g in fp.values():
-        if g is not None:
-            shapely.prepare(g)
-    return _fill(fp, pixel_centres(resolution, x_range, y_range))
+    return _fill(annotation_footprints(lanesegment_annotation), pixel_centres(resolution, x_range, y_range))
 
 
 #: the rendered marking meshes that make up each channel of `rasterize_world`
@@ -146,14 +135,10 @@ WORLD_CHANNELS = {
     SemanticClass.ROAD_BOUNDARY: 1, SemanticClass.PED_CROSSING: 2, SemanticClass.STOP_LINE: 3,
 }
 
-_WORLD_FOOTPRINTS: list = [None, None]  # [world, footprints] of the last world asked for
-
-
 def world_footprints(world) -> dict[int, object]:
-    """Per-channel shapely footprints (world xy) of the static marking meshes of ``world``: the union
-    of their non-degenerate triangles, prepared. Cached for the last world (one per segment)."""
-    if _WORLD_FOOTPRINTS[0] is world:
-        return _WORLD_FOOTPRINTS[1]
+    """Per-channel shapely footprints (world xy) of the static marking meshes of ``world`` (a
+    `simdata.render.world.World`): the union of their non-degenerate triangles. Build them once per
+    segment and pass them to `rasterize_world` for every frame."""
     tris: dict[int, list] = {}
     for part in world.parts:
         ch = WORLD_CHANNELS.get(part.semantic)
@@ -162,22 +147,18 @@ def world_footprints(world) -> dict[int, object]:
         tri = np.asarray(part.vertices, dtype=np.float64)[np.asarray(part.faces)][:, :, :2]
         polys = shapely.polygons(tri)
         tris.setdefault(ch, []).extend(polys[shapely.area(polys) > 1e-9])
-    fp = {ch: unary_union(p) for ch, p in tris.items() if len(p)}
-    for g in fp.values():
-        shapely.prepare(g)
-    _WORLD_FOOTPRINTS[:] = [world, fp]
-    return fp
+    return {ch: unary_union(p) for ch, p in tris.items() if len(p)}
 
 
-def rasterize_world(world, world_SE3_ego: np.ndarray, *, resolution: float = RESOLUTION, x_range=X_RANGE,
-                    y_range=Y_RANGE) -> np.ndarray:
+def rasterize_world(footprints: dict[int, object], world_SE3_ego: np.ndarray, *, resolution: float = RESOLUTION,
+                    x_range=X_RANGE, y_range=Y_RANGE) -> np.ndarray:
     """(4, H, W) uint8 raster of the **rendered** marking geometry of one frame, in the ego frame.
 
     Exactly what the cameras see painted on the ground (dash phase included): the target IPM is
     compared against. Same grid and pixel-centre rule as `rasterize` (module docstring).
 
     Args:
-        world: the segment's render world (``SegmentRenderer.world``).
+        footprints: `world_footprints` of the segment's render world.
         world_SE3_ego: (4, 4) the frame's pose.
 
     Returns:
@@ -186,7 +167,7 @@ def rasterize_world(world, world_SE3_ego: np.ndarray, *, resolution: float = RES
     xy = pixel_centres(resolution, x_range, y_range)
     T = np.asarray(world_SE3_ego, dtype=np.float64)
     xy_world = xy @ T[:2, :2].T + T[:2, 3]  # ego (x, y, 0) -> world x, y
-    return _fill(world_footprints(world), xy_world)
+    return _fill(footprints, xy_world)
 
 
 def bev_path(seg_dir, timestamp: int) -> Path:
@@ -223,6 +204,6 @@ def colourise_bev(raster: np.ndarray) -> np.ndarray:
 
 
 __all__ = ["CHANNELS", "LINE_WIDTHS", "RESOLUTION", "X_RANGE", "Y_RANGE", "annotation_footprints", "bev_path",
-           "colourise_bev", "ego_to_pixel", "grid_shape", "pixel_centres", "raster_resolution", "rasterize",
+           "colourise_bev", "grid_shape", "pixel_centres", "raster_resolution", "rasterize",
            "rasterize_world", "read_bev", "world_footprints", "write_bev"]
 

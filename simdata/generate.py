@@ -39,7 +39,7 @@ from tqdm import tqdm
 from simdata import collect as collect_mod
 from simdata import config as scene_config
 from simdata import writer
-from simdata.bev_raster import rasterize, rasterize_world, write_bev
+from simdata.bev_raster import rasterize, rasterize_world, world_footprints, write_bev
 from simdata.drive import drive
 from simdata.frame import annotate
 from simdata.network import build_network
@@ -251,6 +251,7 @@ def _build_segment(job: GenerateJob, index: int, previous: dict | None = None) -
 
             renderer = SegmentRenderer(net_path, roadmap, rig, cfg.render, threads=job.render_threads, seed=seed)
             rig = renderer.rig  # the rig at the rendered size: boxes and K must match the images
+            footprints = world_footprints(renderer.world)  # the BEV raster's marking footprints, once
         # ---- end renderer set-up
         frames = 0
         rss = []  # RSS after the first and the last frame: the check that memory does not grow with frames
@@ -263,7 +264,7 @@ def _build_segment(job: GenerateJob, index: int, previous: dict | None = None) -
             sensor = rig.sensor_block(
                 lambda cam, ts=ego.timestamp: f"{job.split}/{seg_id}/image/{cam}/{ts}.jpg")
             # the BEV road-structure raster: the rendered marking geometry when rendering, else the annotation
-            raster = (rasterize_world(renderer.world, ego.world_SE3_ego) if renderer is not None
+            raster = (rasterize_world(footprints, ego.world_SE3_ego) if renderer is not None
                       else rasterize(ann.lanesegment))
             write_bev(tmp, ego.timestamp, raster)
             cl_path, ls_path = writer.info_paths(tmp, ego.timestamp)

@@ -17,6 +17,7 @@ All geometry is world frame (SUMO network frame: x east, y north, z up), metres.
 from __future__ import annotations
 
 import math
+from collections import Counter
 from dataclasses import dataclass, field
 from enum import IntEnum
 
@@ -384,6 +385,11 @@ def _offset(points: np.ndarray, d: float) -> np.ndarray:
     return points + np.column_stack([_left_normals(points) * d, np.zeros(len(points))])
 
 
+def _border_key(line: np.ndarray, decimals: int) -> tuple:
+    """The laneline's end points, sorted and rounded: equal for the two lanes that share a border."""
+    return tuple(np.round(np.sort(line[[0, -1], :2], axis=0).ravel(), decimals))
+
+
 def marking_lines(roadmap: RoadMap) -> dict[str, list[np.ndarray]]:
     """World polylines of every painted marking, drawn once per shared border:
 
@@ -400,16 +406,12 @@ def marking_lines(roadmap: RoadMap) -> dict[str, list[np.ndarray]]:
     opposite = _opposite_left_borders(lanes)
     out = {"dashed_white": [], "solid_white": [], "double_yellow": []}
     seen = set()
-    shared: dict[tuple, int] = {}
-    for lane in lanes:
-        for line in (lane.left_laneline, lane.right_laneline):
-            key = tuple(np.round(np.sort(line[[0, -1], :2], axis=0).ravel(), 1))
-            shared[key] = shared.get(key, 0) + 1
+    shared = Counter(_border_key(line, 1) for lane in lanes for line in (lane.left_laneline, lane.right_laneline))
     for k, lane in enumerate(lanes):
         for side, line, kind in (("left", lane.left_laneline, lane.left_type),
                                  ("right", lane.right_laneline, lane.right_type)):
             if side == "left" and k in opposite:
-                key = tuple(np.round(np.sort(line[[0, -1], :2], axis=0).ravel(), 0)) + (-1,)
+                key = _border_key(line, 0) + (-1,)
                 if key in seen:
                     continue
                 seen.add(key)
@@ -419,12 +421,12 @@ def marking_lines(roadmap: RoadMap) -> dict[str, list[np.ndarray]]:
                 continue
             if kind == LanelineType.NONE:
                 continue
-            key = tuple(np.round(np.sort(line[[0, -1], :2], axis=0).ravel(), 1)) + (int(kind),)
+            key = _border_key(line, 1) + (int(kind),)
             if key in seen:  # a border shared by two lanes is drawn once
                 continue
             seen.add(key)
             if kind == LanelineType.SOLID:
-                edge = shared.get(key[:-1], 0) < 2
+                edge = shared[key[:-1]] < 2
                 inset = (EDGE_LINE_INSET if side == "right" else -EDGE_LINE_INSET) if edge else 0.0
                 out["solid_white"].append(_offset(_dense(line), inset))
             else:
@@ -632,9 +634,7 @@ def _sidewalks(net, road_union=None, boundaries=None) -> tuple[tuple, tuple, tup
             for piece in getattr(clipped, "geoms", [clipped]):
                 if piece.geom_type != "Polygon" or piece.area < 0.05:
                     continue
-                tris = shapely.constrained_delaunay_triangles(piece)
-                xy = np.concatenate([np.asarray(t.exterior.coords)[:3] for t in tris.geoms])
-                tops.append((np.column_stack([xy, z_of(xy) + KERB_HEIGHT]), np.arange(len(xy)).reshape(-1, 3)))
+                tops.append(polygon_mesh(piece, lambda xy, z_of=z_of: z_of(xy) + KERB_HEIGHT))
                 kerb_faces(_ring(piece), z_of)
     return _cat(tops), _cat(kerbs), _cat(outer)
 

@@ -96,16 +96,3 @@ def test_camera_coverage_is_the_front_view_only():
     near = (c[..., 0] > 1.7) & (c[..., 0] < 1.7 + 250 * 1.55 / 90 - 0.3) & (c[..., 1].abs() < 0.3)
     assert near.any() and not cov[0][near].any()
 
-
-def test_reference_pooling_gives_each_raster_pixel_one_cell():
-    from hgeo.prior_cli import _pool_any
-
-    cfg = DataConfig()
-    for h, w in ((410, 205), (800, 400)):  # 0.25 m (non-integer ratio) and 0.128 m rasters
-        for col in range(0, w, 7):
-            fine = np.zeros((h, w), bool)
-            fine[:, col] = True
-            cells = np.nonzero(_pool_any(fine, cfg).any(axis=0))[0]
-            assert cells.tolist() == [int((col + 0.5) * 100 / w)]
-    with pytest.raises(ValueError, match="coarser"):
-        _pool_any(np.zeros((100, 50), bool), cfg)

@@ -90,7 +90,7 @@ def test_write_read_roundtrip(tmp_path):
 
 def test_world_raster_is_the_rendered_marking_geometry():
     """A dashed-divider mesh and a stop-line mesh land in their channels where they lie in the ego frame."""
-    from simdata.bev_raster import rasterize_world
+    from simdata.bev_raster import rasterize_world, world_footprints
     from simdata.render.world import MeshPart, SemanticClass, World
 
     def quad(x0, x1, y0, y1):
@@ -102,7 +102,7 @@ def test_world_raster_is_the_rendered_marking_geometry():
     world = World(parts=[MeshPart("d", SemanticClass.LANE_DIVIDER_DASHED, dash_v, dash_f, (1, 1, 1)),
                          MeshPart("s", SemanticClass.STOP_LINE, stop_v, stop_f, (1, 1, 1)),
                          MeshPart("r", SemanticClass.ROAD, *quad(-50, 50, -5, 5), (0.1, 0.1, 0.1))])
-    ras = rasterize_world(world, np.eye(4))
+    ras = rasterize_world(world_footprints(world), np.eye(4))
     rows = np.nonzero(ras[0].any(axis=1))[0]
     # x = 51.2 - (row + 0.5) * 0.128 in [10, 13] -> rows 298..321 exactly; y in +-0.075 -> columns 199, 200 (y = +-0.064)
     assert rows.tolist() == list(range(298, 322))
@@ -111,5 +111,5 @@ def test_world_raster_is_the_rendered_marking_geometry():
     # the pose moves the grid: 5 m further along x the dash is 5 m closer
     T = np.eye(4)
     T[0, 3] = 5.0
-    rows5 = np.nonzero(rasterize_world(world, T)[0].any(axis=1))[0]
+    rows5 = np.nonzero(rasterize_world(world_footprints(world), T)[0].any(axis=1))[0]
     assert abs(rows5.min() - (rows.min() + 5 / 0.128)) <= 1 and abs(len(rows5) - 3 / 0.128) <= 1
