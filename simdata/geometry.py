@@ -6,6 +6,7 @@ frame ``b`` to frame ``a`` (``points_a = a_SE3_b @ points_b``).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -322,6 +323,18 @@ def resample_polyline(points: np.ndarray, n: int) -> np.ndarray:
     out = np.stack([np.interp(targets, s, points[:, k]) for k in range(3)], axis=1)
     out[0], out[-1] = points[0], points[-1]
     return out
+
+
+def densify_polyline(points: np.ndarray, step: float = 1.0) -> np.ndarray:
+    """`resample_polyline` to points at most ``step`` metres apart (3-D arc length), ends kept.
+
+    Shape:
+        - points: :math:`(N, 3)`
+        - output: :math:`(M, 3)`, ``M = max(2, ceil(length / step) + 1)``
+    """
+    points = _check_points("densify_polyline: points", points)
+    length = float(np.linalg.norm(np.diff(points, axis=0), axis=1).sum())
+    return resample_polyline(points, max(2, math.ceil(length / step) + 1))
 
 
 def slice_polyline(points: np.ndarray, s_start: float, s_end: float) -> np.ndarray:

@@ -28,7 +28,7 @@ from scipy.spatial import cKDTree
 from shapely.geometry import Point, Polygon
 from shapely.ops import triangulate, unary_union
 
-from simdata.geometry import resample_polyline
+from simdata.geometry import densify_polyline, resample_polyline
 from simdata.records import (
     AreaCategory,
     EgoFrame,
@@ -262,14 +262,9 @@ def ribbon(points: np.ndarray, width: float, lift: float = 0.0) -> tuple[np.ndar
     return strip(points + off + up, points - off + up)
 
 
-def _dense(points: np.ndarray, step: float = 1.0) -> np.ndarray:
-    length = float(np.linalg.norm(np.diff(points, axis=0), axis=1).sum())
-    return resample_polyline(points, max(2, math.ceil(length / step) + 1))
-
-
 def dashes(points: np.ndarray, on: float = DASH_ON, off: float = DASH_OFF) -> list[np.ndarray]:
     """Pieces of a polyline: ``on`` metres drawn, ``off`` metres skipped, from its start."""
-    pts = _dense(points, 0.25)
+    pts = densify_polyline(points, 0.25)
     s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
     keep = (s % (on + off)) < on
     out, start = [], None
@@ -358,7 +353,7 @@ def _opposite_left_borders(lanes) -> set[int]:
     between opposite directions."""
     pts, dirs, owner = [], [], []
     for k, lane in enumerate(lanes):
-        p = _dense(lane.left_laneline, 1.0)
+        p = densify_polyline(lane.left_laneline, 1.0)
         d = np.gradient(p[:, :2], axis=0)
         d /= np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-12)
         pts.append(p[:, :2])
@@ -416,7 +411,7 @@ def marking_lines(roadmap: RoadMap) -> dict[str, list[np.ndarray]]:
                     continue
                 seen.add(key)
                 d = 0.5 * (DOUBLE_YELLOW_GAP + DOUBLE_YELLOW_WIDTH)
-                dense = _dense(line)
+                dense = densify_polyline(line)
                 out["double_yellow"] += [_offset(dense, d), _offset(dense, -d)]
                 continue
             if kind == LanelineType.NONE:
@@ -428,7 +423,7 @@ def marking_lines(roadmap: RoadMap) -> dict[str, list[np.ndarray]]:
             if kind == LanelineType.SOLID:
                 edge = shared[key[:-1]] < 2
                 inset = (EDGE_LINE_INSET if side == "right" else -EDGE_LINE_INSET) if edge else 0.0
-                out["solid_white"].append(_offset(_dense(line), inset))
+                out["solid_white"].append(_offset(densify_polyline(line), inset))
             else:
                 out["dashed_white"] += dashes(line)
     return out
@@ -456,7 +451,7 @@ def _curbs(roadmap: RoadMap, road_union) -> tuple[np.ndarray, np.ndarray]:
     for area in roadmap.areas:
         if area.category != AreaCategory.ROAD_BOUNDARY:
             continue
-        pts = _dense(area.points, 1.0)
+        pts = densify_polyline(area.points, 1.0)
         if len(pts) < 2:
             continue
         probe = _offset(pts, CURB_WIDTH)[len(pts) // 2]
@@ -563,7 +558,7 @@ def _is_sidewalk(lane) -> bool:
 def _ring(poly) -> np.ndarray:
     """(N, 2) exterior ring of a polygon, resampled to about 1 m steps."""
     ring = np.asarray(poly.exterior.coords, dtype=np.float64)[:, :2]
-    return _dense(np.column_stack([ring, np.zeros(len(ring))]), 1.0)[:, :2]
+    return densify_polyline(np.column_stack([ring, np.zeros(len(ring))]), 1.0)[:, :2]
 
 
 def _sidewalks(net, road_union=None, boundaries=None) -> tuple[tuple, tuple, tuple]:
@@ -616,7 +611,7 @@ def _sidewalks(net, road_union=None, boundaries=None) -> tuple[tuple, tuple, tup
                 continue
             if fn != "" or not _is_sidewalk(lane):
                 continue
-            pts = _dense(shape, 2.0)
+            pts = densify_polyline(shape, 2.0)
             w = lane.getWidth()
             n = np.column_stack([_left_normals(pts) * (0.5 * w), np.zeros(len(pts))])
             band = Polygon(np.vstack([(pts + n)[:, :2], (pts - n)[::-1, :2]])).buffer(0)
