@@ -6,7 +6,8 @@ a small morphological buffer so seams between adjacent lanes vanish. Its rings a
 boundaries, except holes lying inside a junction shape (gaps between turning lanes, not
 curbs) and sliver holes. Rings are oriented (exterior counter-clockwise, holes clockwise,
 so the drivable side is always on the left), simplified, and cut into pieces of at most
-``BOUNDARY_PIECE_LENGTH`` metres. z comes from the nearest lane centerline point.
+``BOUNDARY_PIECE_LENGTH`` metres. z comes from the nearest point of the lane centerlines
+(sampled every ``Z_SAMPLE_STEP`` m, so a constant grade stays a constant grade).
 
 Short pieces: a ring is cut into ``ceil(length / BOUNDARY_PIECE_LENGTH)`` pieces of equal
 arc length, so a cut ring never leaves a sliver (every piece of a cut ring is longer than
@@ -22,6 +23,7 @@ from scipy.spatial import cKDTree
 from shapely.geometry import LineString, Polygon
 from shapely.geometry.polygon import orient
 
+from simdata.geometry import densify_polyline
 from simdata.records import Area, AreaCategory, Lane
 
 BOUNDARY_PIECE_LENGTH = 50.0  # metres
@@ -29,6 +31,7 @@ MIN_BOUNDARY_LENGTH = 1.0  # metres; shorter boundary rings are dropped
 _CLOSING = 0.05  # metres, buffer out/in to fuse lane seams
 _MIN_HOLE_AREA = 1.0  # m^2, smaller holes are seams
 _SIMPLIFY = 0.02  # metres
+Z_SAMPLE_STEP = 0.5  # metres between the centerline points that boundary heights are taken from
 
 
 def crossing_areas(net) -> list[Area]:
@@ -125,7 +128,10 @@ def boundary_areas(net, lanes: list[Lane]) -> list[Area]:
     """Road boundaries (open polylines) of the drivable surface, ids ``boundary_<k>``."""
     if not lanes:
         return []
-    centerline_points = np.vstack([lane.centerline for lane in lanes])
+    # z from the nearest centerline point, the centerlines sampled every Z_SAMPLE_STEP metres:
+    # a straight SUMO lane has only its two end points, and their nearest-vertex z would turn a
+    # constant grade into steps along the boundary
+    centerline_points = np.vstack([densify_polyline(lane.centerline, Z_SAMPLE_STEP) for lane in lanes])
     z_tree = cKDTree(centerline_points[:, :2])
     areas = []
     for piece in boundary_pieces(boundary_rings(drivable_surface(lanes), junction_polygons(net))):

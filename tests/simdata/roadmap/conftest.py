@@ -35,6 +35,13 @@ STRAIGHT_EDGES = """<edges>
   <edge id="AB" from="A" to="B" numLanes="2"/> <edge id="BC" from="B" to="C" numLanes="2"/>
 </edges>"""
 
+# a constant 4 % climb: SUMO gives each straight lane just its two end points
+GRADED_NODES = """<nodes>
+  <node id="A" x="0" y="0" z="0"/> <node id="B" x="200" y="0" z="8"/>
+</nodes>"""
+GRADED_EDGES = """<edges>
+  <edge id="AB" from="A" to="B" numLanes="2"/> <edge id="BA" from="B" to="A" numLanes="2"/>
+</edges>"""
 T_NODES = """<nodes>
   <node id="C" x="0" y="0" type="priority"/> <node id="W" x="-100" y="0"/> <node id="E" x="100" y="0"/>
   <node id="S" x="0" y="-100"/>
@@ -71,7 +78,8 @@ def preset_network(name: str, workdir: Path, seed: int = 3, index: int = 0) -> P
 
 @pytest.fixture(scope="session")
 def nets(tmp_path_factory) -> dict[str, Path]:
-    """Hand-made networks (``grid``, ``crossroad``, ``straight``, ``t_priority``) and presets (``preset_<name>``)."""
+    """Hand-made networks (``grid``, ``crossroad``, ``straight``, ``straight_graded``, ``t_priority``) and
+    presets (``preset_<name>``)."""
     root = tmp_path_factory.mktemp("roadmap_nets")
     (root / "grid").mkdir()
     _run("netgenerate", "--grid", "--grid.number", "3", "--grid.length", "100", "--default.lanenumber", "2",
@@ -81,6 +89,7 @@ def nets(tmp_path_factory) -> dict[str, Path]:
         "grid": root / "grid" / "net.net.xml",
         "crossroad": _netconvert(root / "crossroad", CROSSROAD_NODES, CROSSROAD_EDGES, CROSSROAD_CONNECTIONS),
         "straight": _netconvert(root / "straight", STRAIGHT_NODES, STRAIGHT_EDGES),
+        "straight_graded": _netconvert(root / "straight_graded", GRADED_NODES, GRADED_EDGES),
         "t_priority": _netconvert(root / "t_priority", T_NODES, T_EDGES),
     }
     for name in PRESETS:

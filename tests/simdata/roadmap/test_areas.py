@@ -42,6 +42,15 @@ def test_straight_road_boundary_is_the_road_outline(maps):
         assert np.sum(np.linalg.norm(np.diff(p, axis=0), axis=1)) <= 50.0 + 1e-6
 
 
+def test_boundaries_follow_a_constant_grade(maps):
+    """Boundary heights come from the road surface, not from the nearest lane end point."""
+    areas = [a for a in maps["straight_graded"].areas if a.category == AreaCategory.ROAD_BOUNDARY]
+    assert areas
+    for area in areas:
+        pts = np.asarray(area.points)
+        np.testing.assert_allclose(pts[:, 2], 0.04 * pts[:, 0], atol=0.02)
+
+
 def test_grid_boundaries_stay_off_the_lanes(maps):
     """Closed grid (no dead ends, whose end caps do cross a centerline): curbs run beside lanes."""
     rm = maps["grid"]
