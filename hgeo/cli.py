@@ -108,8 +108,9 @@ def train(args) -> int:
         result = run(cfg, args.data, args.out, resume=args.resume, progress=not args.no_progress)
     except (ConfigError, TrainingError) as e:
         return _fail('train', e)
-    print(f'hgeo train: step {result["step"]}, loss {result["loss"]:.4f}, '
-          f'{result["seconds"]:.1f} s -> {result["checkpoint"]}')
+    if int(os.environ.get('RANK', '0')) == 0:  # one line per run under torchrun, not one per rank
+        print(f'hgeo train: step {result["step"]}, loss {result["loss"]:.4f}, '
+              f'{result["seconds"]:.1f} s -> {result["checkpoint"]}')
     return 0
 
 

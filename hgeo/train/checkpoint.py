@@ -44,8 +44,10 @@ def unwrap(model: torch.nn.Module) -> torch.nn.Module:
 
 
 def save_checkpoint(path, *, model, optimizer, scheduler, step: int, config_flat: dict, extra: dict | None = None,
-                    revision: str | None = None) -> None:
-    """Atomically write a checkpoint (a reader never sees half a file)."""
+                    revision: str | None = None, rng_ranks: list | None = None) -> None:
+    """Atomically write a checkpoint (a reader never sees half a file).
+
+    ``rng`` is this process's RNG state; under DDP ``rng_ranks`` holds every rank's (index = rank)."""
     path = Path(path)
     state = {
         'model': unwrap(model).state_dict(),
@@ -57,6 +59,8 @@ def save_checkpoint(path, *, model, optimizer, scheduler, step: int, config_flat
         'git_revision': revision or git_revision(),
         'extra': extra or {},
     }
+    if rng_ranks is not None:
+        state['rng_ranks'] = rng_ranks
     tmp = path.with_suffix(path.suffix + '.tmp')
     torch.save(state, tmp)
     os.replace(tmp, path)

@@ -225,12 +225,15 @@ def _train(cfg, tc, dist, out, ckpt_path, flat, state, dev, cuda, data_root, sto
         optimizer.load_state_dict(state['optimizer'])
         scheduler.load_state_dict(state['scheduler'])
         step = int(state['step'])
-        set_rng_state(state['rng'])
+        ranks = state.get('rng_ranks')  # one RNG state per rank when the run was saved under DDP
+        set_rng_state(ranks[dist.rank] if ranks and len(ranks) == dist.world else state['rng'])
     revision = git_revision()
 
     train_model = model
     if dist.world > 1:
         from torch.nn.parallel import DistributedDataParallel
+        # find_unused_parameters: some heads get no gradient in some steps (e.g. a batch whose frames have
+        # no matched traffic element), so the set of used parameters changes from step to step
         train_model = DistributedDataParallel(model, device_ids=[dist.local_rank] if cuda else None,
                                               find_unused_parameters=True)
     if tc.compile and cuda:
@@ -240,16 +243,19 @@ def _train(cfg, tc, dist, out, ckpt_path, flat, state, dev, cuda, data_root, sto
     scaler = torch.amp.GradScaler('cuda', enabled=use_amp and amp_dtype == torch.float16)
 
     def save(at: int) -> None:
+        """Write last.pt (rank 0). Under DDP every rank calls it at the same step: each rank's RNG
+        state is gathered into the checkpoint, so that --resume continues every rank exactly."""
+        extra_rng = _gather_rng(dist)
         if dist.main:
             save_checkpoint(ckpt_path, model=model, optimizer=optimizer, scheduler=scheduler, step=at,
-                            config_flat=flat, revision=revision)
+                            config_flat=flat, revision=revision, rng_ranks=extra_rng)
 
     log = open(out / 'metrics.jsonl', 'a') if dist.main else None  # noqa: SIM115 - closed in the finally below
     tb = _tensorboard(out / 'tb') if dist.main else None
     if dist.main:
         (out / 'config.json').write_text(json.dumps({'config': flat, 'git_revision': revision}, indent=2))
-        if state is None:
-            save(0)  # a good checkpoint exists from the start
+    if state is None:
+        save(0)  # a good checkpoint exists from the start
 
     loader_kw = {'batch_size': tc.batch_size, 'sampler': sampler, 'collate_fn': _collate(), 'num_workers': tc.num_workers,
                      'pin_memory': cuda, 'drop_last': False}
@@ -281,7 +287,7 @@ def _train(cfg, tc, dist, out, ckpt_path, flat, state, dev, cuda, data_root, sto
                     outputs = train_model(batch)
                 losses = criterion(outputs, batch)
                 loss = weighted_total(losses, weights)
-                if not torch.isfinite(loss).all():
+                if not _finite_everywhere(loss, dist):  # collective: every rank stops together
                     parts = ', '.join(f'{k}={_scalar(v):.4g}' for k, v in losses.items())
                     good = load_checkpoint(ckpt_path)['step'] if ckpt_path.exists() else None
                     raise NonFiniteLoss(f'loss is {_scalar(loss)} at step {step + 1} ({parts}); stopped, '
@@ -301,10 +307,13 @@ def _train(cfg, tc, dist, out, ckpt_path, flat, state, dev, cuda, data_root, sto
                 scheduler.step()
                 step += 1
                 last_loss = float(loss.detach())
+                logging = step % tc.log_interval == 0 or step == end
+                if logging and dist.world > 1:  # the logged losses are the mean over the ranks
+                    losses, last_loss = _mean_over_ranks(losses, loss)
                 if cuda:
                     torch.cuda.synchronize(dev)
                 dt = time.perf_counter() - t0
-                if step % tc.log_interval == 0 or step == end:
+                if logging:
                     rec = {'step': step, 'epoch': epoch, 'lr': lr, 'loss': last_loss,
                            'grad_norm': float(grad_norm), 'seconds': dt,
                            **{k: _scalar(v) for k, v in losses.items()}}
@@ -319,10 +328,11 @@ def _train(cfg, tc, dist, out, ckpt_path, flat, state, dev, cuda, data_root, sto
                         bar.set_postfix(loss=f'{last_loss:.3f}', lr=f'{lr:.2e}')
                 if bar:
                     bar.update(1)
-                if step % tc.ckpt_interval == 0 or step == end:
+                evaluating = bool(tc.eval_interval) and step % tc.eval_interval == 0
+                if step % tc.ckpt_interval == 0 or step == end or evaluating:
                     save(step)
-                if tc.eval_interval and step % tc.eval_interval == 0 and dist.main:
-                    _eval_during_training(cfg, data_root, ckpt_path, step, log, tb, save)
+                if evaluating and dist.main:  # the other ranks wait at the next collective
+                    _eval_during_training(cfg, data_root, ckpt_path, step, log, tb)
                     model.train()
     finally:
         if bar:
@@ -338,9 +348,42 @@ def _train(cfg, tc, dist, out, ckpt_path, flat, state, dev, cuda, data_root, sto
             'seconds': time.perf_counter() - t_start}
 
 
-def _eval_during_training(cfg, data_root, ckpt_path, step, log, tb, save):
+def _finite_everywhere(loss: torch.Tensor, dist: Dist) -> bool:
+    """True when the loss is finite on every rank (one all-reduce under DDP), so that a NaN on one
+    rank stops all of them instead of leaving the others blocked in the gradient all-reduce."""
+    ok = torch.isfinite(loss.detach()).all()
+    if dist.world > 1:
+        import torch.distributed as tdist
+        flag = ok.to(torch.float32).reshape(1)
+        tdist.all_reduce(flag, op=tdist.ReduceOp.MIN)
+        return bool(flag.item() > 0)
+    return bool(ok)
+
+
+def _mean_over_ranks(losses: dict, loss: torch.Tensor) -> tuple[dict, float]:
+    """(losses, total) averaged over the DDP ranks, for the log (one all-reduce)."""
+    import torch.distributed as tdist
+    keys = list(losses)
+    vec = torch.stack([loss.detach().float().reshape(())] + [torch.as_tensor(losses[k]).detach().float().reshape(()).to(loss.device)
+                                                         for k in keys])
+    tdist.all_reduce(vec)
+    vec = vec / tdist.get_world_size()
+    return dict(zip(keys, vec[1:])), float(vec[0])
+
+
+def _gather_rng(dist: Dist) -> list | None:
+    """Every rank's RNG state on rank 0 (None outside DDP)."""
+    if dist.world <= 1:
+        return None
+    import torch.distributed as tdist
+    from hgeo.train.checkpoint import rng_state
+    states = [None] * dist.world
+    tdist.all_gather_object(states, rng_state())
+    return states
+
+
+def _eval_during_training(cfg, data_root, ckpt_path, step, log, tb):
     from hgeo.train.evaluate import EvaluationError, evaluate
-    save(step)
     try:
         metrics = evaluate(ckpt_path, data_root, split=cfg.train.eval_split, progress=False)
     except EvaluationError as e:

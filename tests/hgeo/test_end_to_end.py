@@ -4,6 +4,9 @@ overfits them with configs/tiny.toml (GAL and GCL on), `hgeo eval` scores them: 
 from __future__ import annotations
 
 import json
+import os
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -100,3 +103,20 @@ def test_cli_errors_are_one_line_exit_2(scenes, tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 4 and all(line.startswith('hgeo ') for line in err)
     assert 'train.stepz' in err[1] and str(bad) in err[1]
+
+
+def test_torchrun_two_ranks_train_the_real_model(scenes, tmp_path):
+    """`torchrun --nproc_per_node 2 -m hgeo.cli train` (gloo on CPU): one result line and one checkpoint
+    holding both ranks' RNG states."""
+    from hgeo.train.checkpoint import load_checkpoint
+
+    run = tmp_path / 'ddp'
+    cmd = [sys.executable, '-m', 'torch.distributed.run', '--standalone', '--nproc_per_node', '2', '-m', 'hgeo.cli',
+           'train', '--config', str(TINY), '--data', str(scenes), '--out', str(run), '--steps', '4', '--no-progress']
+    proc = subprocess.run(cmd, env={**os.environ, 'OMP_NUM_THREADS': '1'}, capture_output=True, text=True,
+                          timeout=300, cwd=ROOT)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    lines = [line for line in proc.stdout.splitlines() if line.startswith('hgeo train:')]
+    assert len(lines) == 1 and lines[0].startswith('hgeo train: step 4,')
+    ckpt = load_checkpoint(run / 'last.pt')
+    assert ckpt['step'] == 4 and len(ckpt['rng_ranks']) == 2
