@@ -376,6 +376,7 @@ def _gather_rng(dist: Dist) -> list | None:
     if dist.world <= 1:
         return None
     import torch.distributed as tdist
+
     from hgeo.train.checkpoint import rng_state
     states = [None] * dist.world
     tdist.all_gather_object(states, rng_state())

@@ -114,7 +114,7 @@ def test_torchrun_two_ranks_train_the_real_model(scenes, tmp_path):
     cmd = [sys.executable, '-m', 'torch.distributed.run', '--standalone', '--nproc_per_node', '2', '-m', 'hgeo.cli',
            'train', '--config', str(TINY), '--data', str(scenes), '--out', str(run), '--steps', '4', '--no-progress']
     proc = subprocess.run(cmd, env={**os.environ, 'OMP_NUM_THREADS': '1'}, capture_output=True, text=True,
-                          timeout=300, cwd=ROOT)
+                          timeout=300, cwd=ROOT, check=False)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     lines = [line for line in proc.stdout.splitlines() if line.startswith('hgeo train:')]
     assert len(lines) == 1 and lines[0].startswith('hgeo train: step 4,')

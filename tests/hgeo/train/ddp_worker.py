@@ -18,11 +18,11 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).parent))
 
-import torch  # noqa: E402
-from standin import SyntheticDataset, standin_factory  # noqa: E402
+import torch
+from standin import SyntheticDataset, standin_factory
 
-from hgeo.config import Config  # noqa: E402
-from hgeo.train.loop import NonFiniteLoss, train  # noqa: E402
+from hgeo.config import Config
+from hgeo.train.loop import NonFiniteLoss, train
 
 
 class Recording(SyntheticDataset):

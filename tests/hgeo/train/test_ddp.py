@@ -20,7 +20,7 @@ def _torchrun(out: Path, steps: int, stop: int = 0, resume: bool = False, nan_ra
     env = {**os.environ, 'OMP_NUM_THREADS': '1'}
     cmd = [sys.executable, '-m', 'torch.distributed.run', '--standalone', '--nproc_per_node', '2', str(WORKER),
            str(out), str(steps), str(stop), '1' if resume else '0', str(nan_rank)]
-    proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=180)
+    proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=180, check=False)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     return [json.loads((out / f'rank{r}.json').read_text()) for r in range(2)]
 
