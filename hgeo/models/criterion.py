@@ -52,6 +52,17 @@ def loss_names(cfg: ModelConfig) -> tuple[str, ...]:
     return BASE_KEYS + aux
 
 
+def _float32(x):
+    """``x`` with every floating tensor (nested in dicts / lists) cast to float32."""
+    if torch.is_tensor(x):
+        return x.float() if x.is_floating_point() and x.dtype != torch.float32 else x
+    if isinstance(x, dict):
+        return {k: _float32(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return type(x)(_float32(v) for v in x)
+    return x
+
+
 class Criterion(nn.Module):
     """``Criterion(matcher, cfg)(outputs, batch) -> dict[str, Tensor]`` of unweighted scalar losses
     (keys: ``loss_names(cfg)``)."""
@@ -75,6 +86,9 @@ class Criterion(nn.Module):
 
     def forward(self, outputs: dict, batch: Any) -> dict[str, torch.Tensor]:
         cfg = self.cfg
+        # matching and losses run in float32 whatever precision the forward ran in (AMP): cdist has no
+        # bfloat16 kernel, and focal / GIoU terms lose too much in half precision
+        outputs = _float32(outputs)
         lanes, lane_valid = _field(batch, "lanes"), _field(batch, "lane_valid")
         te_boxes, te_labels, te_valid = _field(batch, "te_boxes"), _field(batch, "te_labels"), _field(batch, "te_valid")
         dev = outputs["lane_logits"].device

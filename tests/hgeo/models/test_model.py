@@ -145,3 +145,33 @@ def test_spatial_cross_attention_masks_and_averages_hit_cameras():
     out = sca(torch.randn(1, 4, D), feats, uv, valid)
     expect = torch.tensor([1.0, (0.5 + 1.0) / 2, 0.0, 0.5])[None, :, None].expand(1, 4, D)
     torch.testing.assert_close(out, expect)
+
+
+def test_forward_traces_as_one_graph_for_torch_compile():
+    """`train.compile` wraps the model in torch.compile on CUDA: the forward must trace without
+    graph breaks (checked with dynamo's explain on CPU; no kernels are compiled here)."""
+    import torch._dynamo as dynamo
+
+    model = TopoModel(tiny_config()).eval()
+    batch = fake_batch()
+    dynamo.reset()
+    explanation = dynamo.explain(model)(inputs_only(batch))
+    assert explanation.graph_break_count == 0, [str(r.reason) for r in explanation.break_reasons]
+    assert explanation.graph_count == 1
+
+
+def test_losses_under_bfloat16_autocast_are_float32_and_finite():
+    """`train.amp` runs the forward under autocast: the criterion matches and computes its losses in
+    float32 whatever dtype the outputs come in (CPU bfloat16 autocast here)."""
+    cfg = tiny_config()
+    model = TopoModel(cfg)
+    criterion = Criterion(HungarianMatcher(cfg), cfg)
+    batch = fake_batch()
+    with torch.autocast("cpu", dtype=torch.bfloat16):
+        outputs = model(inputs_only(batch))
+    assert outputs["lane_logits"].dtype == torch.bfloat16  # autocast is really on
+    losses = criterion(outputs, batch)
+    assert all(v.dtype == torch.float32 and torch.isfinite(v) for v in losses.values())
+    total_loss(losses, cfg.loss_weights).backward()
+    grads = [p.grad for p in model.parameters() if p.grad is not None]
+    assert grads and all(torch.isfinite(g).all() for g in grads)
