@@ -12,6 +12,13 @@ evidence seen by one camera only is kept at full strength). Cells beyond the IPM
 (``|x| > ipm_range[0]`` or ``|y| > ipm_range[1]``) are zeroed: far away the flat-ground
 assumption and the pixel footprint make the projection unreliable.
 
+**Raised classes** (``foot_channels``; by default ``road_boundary``: a kerb face stands 0.12 m
+tall) are not on the ground plane: flat-ground IPM pushes a face of height ``h`` seen at ground
+range ``R`` outward by ``R h / (H - h)`` (``H`` the camera height; 0.9 m for a 0.12 m kerb 11 m to
+the side of a camera 1.55 m up). Their evidence is therefore kept only within ``cfg.ipm_foot_radius``
+of the class's **foot**: the ground footprints of its foot pixels, the class pixels whose lower
+neighbour is not the class (where the face meets the road). See ``foot_mask``.
+
 BEV grid: ``bev_cell_centers`` is the one definition (``docs/hgeo_design.md``): row 0 is the
 front (largest x), column 0 is the left (largest y).
 """
@@ -25,6 +32,7 @@ import torch.nn.functional as F
 
 from hgeo.data.config import DataConfig
 
+FOOT_SAMPLES = 6  # points per foot pixel, from its bottom edge to its top edge (foot_mask)
 MIN_DEPTH = 0.1  # m: ground points closer to the image plane than this (or behind it) are not sampled
 
 
@@ -174,8 +182,78 @@ def camera_coverage(intrinsics: torch.Tensor, ego_SE3_cam: torch.Tensor, image_h
     return inside.any(1)
 
 
+def foot_channels(cfg: DataConfig, num_channels: int | None = None) -> tuple[int, ...]:
+    """Channels of the prior (indices into ``cfg.prior.classes``) projected from their foot.
+
+    ``num_channels``: the maps' C; when it is not ``len(cfg.prior.classes)`` the channels carry no
+    names and none is treated as raised.
+    """
+    classes = cfg.prior.classes
+    if num_channels is not None and num_channels != len(classes):
+        return ()
+    return tuple(k for k, c in enumerate(classes) if c in cfg.ipm_foot_classes)
+
+
+def foot_mask(maps: torch.Tensor, intrinsics: torch.Tensor, ego_SE3_cam: torch.Tensor, cfg: DataConfig,
+              bev_size: tuple[int, int]) -> torch.Tensor:
+    """BEV points within ``cfg.ipm_foot_radius`` of the foot of a raised class, per camera and channel.
+
+    A foot pixel is a pixel with evidence > 0.5 whose lower neighbour has evidence <= 0.5: the
+    bottom of the class's run in its image column, where a vertical face meets the ground (the
+    lowest visible part of a face is on the ground; the rest projects too far out). The ground
+    footprint of each foot pixel (``FOOT_SAMPLES`` points from its bottom edge to its top edge, on
+    the plane ``z0``) is binned into the BEV grid of ``bev_size`` cells (the supersampled grid in
+    ``ipm``), and the bins are dilated by a disc of radius ``ipm_foot_radius``.
+
+    Args:
+        maps: per-camera evidence of the raised channels in [0, 1].
+        intrinsics: K of images the size of ``maps``.
+        ego_SE3_cam: camera -> ego.
+        cfg: grid range, ``z0``, ``ipm_foot_radius``.
+        bev_size: (H, W) of the grid the mask is on (covering ``cfg.bev_range``).
+
+    Returns:
+        Bool mask, True within the foot width of some foot point seen by that camera.
+
+    Shape:
+        - maps: :math:`(B, N, C, h, w)`; intrinsics: :math:`(B, N, 3, 3)`; ego_SE3_cam: :math:`(B, N, 4, 4)`.
+        - Output: :math:`(B, N, C, H, W)`.
+    """
+    B, N, C = maps.shape[:3]
+    Hf, Wf = bev_size
+    dx, dy = 2 * cfg.bev_range[0] / Hf, 2 * cfg.bev_range[1] / Wf
+    on = maps > 0.5
+    below = torch.zeros_like(on)
+    below[..., :-1, :] = on[..., 1:, :]
+    b, n, k, i, j = torch.nonzero(on & ~below, as_tuple=True)                        # the foot pixels
+    Hinv = torch.linalg.inv(ground_homography(intrinsics.to(torch.float64), ego_SE3_cam.to(torch.float64), cfg.z0))
+    # FOOT_SAMPLES points from the pixel's bottom edge up to its top edge: the face meets the ground
+    # somewhere in the pixel, so the whole ground footprint of the pixel is kept (it is centimetres
+    # at 640 x 360 near the car, metres for a far pixel of a 128 x 72 image)
+    t = torch.linspace(1.0, 0.0, FOOT_SAMPLES, dtype=torch.float64, device=maps.device)
+    u = (j.to(torch.float64) + 0.5)[:, None].expand(-1, FOOT_SAMPLES)
+    v = i.to(torch.float64)[:, None] + t[None]
+    g = torch.einsum("fij,fsj->fsi", Hinv[b, n], torch.stack([u, v, torch.ones_like(u)], dim=-1))
+    front = g[..., 2] > 1e-9                       # the ray meets the ground in front of the camera
+    x = g[..., 0] / g[..., 2].clamp(min=1e-9)
+    y = g[..., 1] / g[..., 2].clamp(min=1e-9)
+    r = torch.floor((cfg.bev_range[0] - x) / dx).long()
+    c = torch.floor((cfg.bev_range[1] - y) / dy).long()
+    ok = front & (r >= 0) & (r < Hf) & (c >= 0) & (c < Wf)                           # (F, S)
+    plane = ((b * N + n) * C + k)[:, None].expand_as(r)
+    bins = torch.zeros(B * N * C, Hf * Wf, dtype=torch.float32, device=maps.device)
+    bins[plane[ok], (r * Wf + c)[ok]] = 1.0
+    rad_r, rad_c = int(cfg.ipm_foot_radius / dx), int(cfg.ipm_foot_radius / dy)
+    oy = torch.arange(-rad_r, rad_r + 1, device=maps.device, dtype=torch.float32)[:, None] * dx
+    ox = torch.arange(-rad_c, rad_c + 1, device=maps.device, dtype=torch.float32)[None, :] * dy
+    disc = ((oy ** 2 + ox ** 2) <= cfg.ipm_foot_radius ** 2 + 1e-9).float()[None, None]
+    near = F.conv2d(bins.view(B * N * C, 1, Hf, Wf), disc, padding=(rad_r, rad_c)) > 0
+    return near.view(B, N, C, Hf, Wf)
+
+
 def ipm(maps: torch.Tensor, intrinsics: torch.Tensor, ego_SE3_cam: torch.Tensor,
-        cfg: DataConfig | None = None, fuse: bool = True, supersample: int | None = None) -> torch.Tensor:
+        cfg: DataConfig | None = None, fuse: bool = True, supersample: int | None = None,
+        foot: tuple[int, ...] = ()) -> torch.Tensor:
     """Warp perspective per-class maps of every camera onto the BEV ground plane and fuse them.
 
     Args:
@@ -188,6 +266,9 @@ def ipm(maps: torch.Tensor, intrinsics: torch.Tensor, ego_SE3_cam: torch.Tensor,
         supersample: sample ``s x s`` points per cell and keep their maximum (default
             ``cfg.ipm_supersample``), so a 0.15 m marking inside a 0.512 m cell is not missed
             between cell centres: a cell's evidence is "some part of the cell shows the class".
+        foot: channels of raised classes (``foot_channels(cfg, C)``): their evidence is kept only
+            within ``cfg.ipm_foot_radius`` of the class's foot (``foot_mask``). Default none: every
+            channel is paint on the ground plane. The foot mask is a hard (non-differentiable) gate.
 
     Returns:
         BEV evidence.
@@ -218,6 +299,13 @@ def ipm(maps: torch.Tensor, intrinsics: torch.Tensor, ego_SE3_cam: torch.Tensor,
     warped = F.grid_sample(maps.reshape(B * N, C, h, w), grid.reshape(B * N, Hb * ss, Wb * ss, 2).float(),
                            mode="bilinear", padding_mode="zeros", align_corners=False)
     warped = warped * visible.reshape(B * N, 1, Hb * ss, Wb * ss).to(warped.dtype)
+    if foot:
+        idx = list(foot)
+        if min(idx) < 0 or max(idx) >= C:
+            raise ValueError(f"foot channels {foot} out of range for C = {C}")
+        near = foot_mask(maps[:, :, idx], intrinsics, ego_SE3_cam, cfg, (Hb * ss, Wb * ss))
+        warped = warped.clone()
+        warped[:, idx] = warped[:, idx] * near.reshape(B * N, len(idx), Hb * ss, Wb * ss).to(warped.dtype)
     if ss > 1:
         warped = F.max_pool2d(warped, ss)
     warped = warped.reshape(B, N, C, Hb, Wb)
@@ -227,5 +315,6 @@ def ipm(maps: torch.Tensor, intrinsics: torch.Tensor, ego_SE3_cam: torch.Tensor,
     return out[0] if unbatched else out
 
 
-__all__ = ["MIN_DEPTH", "bev_cell_centers", "camera_coverage", "ground_homography", "ipm", "ipm_range_mask",
+__all__ = ["MIN_DEPTH", "bev_cell_centers", "camera_coverage", "foot_channels", "foot_mask", "ground_homography",
+           "ipm", "ipm_range_mask",
            "project_bev_to_images", "project_bev_to_pixels"]

@@ -68,6 +68,12 @@ class DataConfig:
         ipm_range: (x_half, y_half) metres: IPM evidence is zeroed for |x| > x_half or |y| > y_half.
         z0: height of the flat ground plane in the ego frame, metres.
         ipm_supersample: IPM samples ``s x s`` points per BEV cell and keeps the maximum (``hgeo.ipm.ipm``).
+        ipm_foot_classes: prior categories that stand up from the ground (kerbs): IPM keeps their
+            evidence only near their foot (``hgeo.ipm.foot_mask``); ``[]`` projects every class as paint.
+        ipm_foot_radius: metres around the ground footprint of a raised class's foot pixels within
+            which its evidence is kept (``hgeo.ipm.foot_mask``). 0.13 m, one 0.128 m bin of the
+            supersampled grid: of 0.05 / 0.13 / 0.2 / 0.25 / 0.3 / 0.4 m it scored best over the
+            flat and graded presets (``benchmarks/ipm_prior.py``; docs/hgeo_design.md).
         max_lanes / max_te: instances kept per frame (extra ones are dropped with a warning-free cut).
         normalize: ImageNet mean/std normalisation of the images.
         prior: the road-structure prior (``PriorConfig``).
@@ -79,6 +85,8 @@ class DataConfig:
     ipm_range: tuple[float, float] = (30.0, 15.0)
     z0: float = 0.0
     ipm_supersample: int = 4
+    ipm_foot_classes: tuple[str, ...] = ("road_boundary",)
+    ipm_foot_radius: float = 0.13
     max_lanes: int = 200
     max_te: int = 50
     normalize: bool = True
@@ -90,6 +98,12 @@ class DataConfig:
             if len(v) != 2 or any(x <= 0 for x in v):
                 raise ValueError(f"data.{name} must be two positive numbers, got {v!r}")
             object.__setattr__(self, name, v)
+        object.__setattr__(self, "ipm_foot_classes", tuple(self.ipm_foot_classes))
+        bad = [c for c in self.ipm_foot_classes if c not in CATEGORY_SOURCES]
+        if bad:
+            raise ValueError(f"data.ipm_foot_classes must name prior categories {tuple(CATEGORY_SOURCES)}, got {bad[0]!r}")
+        if not self.ipm_foot_radius > 0:
+            raise ValueError(f"data.ipm_foot_radius must be > 0 metres, got {self.ipm_foot_radius!r}")
         if isinstance(self.prior, dict):
             object.__setattr__(self, "prior", PriorConfig.from_dict(self.prior))
 

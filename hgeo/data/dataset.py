@@ -45,7 +45,8 @@ def prior_cache_key(cfg: DataConfig) -> str:
     """A short hash of everything the cached ``prior_bev`` depends on."""
     p = cfg.prior
     blob = json.dumps([p.source, list(p.classes), p.target_miou, p.seed, list(cfg.bev_size),
-                       list(cfg.bev_range), list(cfg.ipm_range), cfg.z0, cfg.ipm_supersample, 1], sort_keys=True)
+                       list(cfg.bev_range), list(cfg.ipm_range), cfg.z0, cfg.ipm_supersample, list(cfg.ipm_foot_classes),
+                       cfg.ipm_foot_radius, 2], sort_keys=True)
     return hashlib.sha1(blob.encode()).hexdigest()[:16]
 
 
@@ -122,13 +123,14 @@ class OpenLaneDataset(Dataset):
 
     def compute_prior(self, idx: int, meta: dict | None = None) -> torch.Tensor:
         """``prior_bev (C, Hb, Wb)`` computed from the semantic images (no cache)."""
-        from hgeo.ipm import ipm
+        from hgeo.ipm import foot_channels, ipm
 
         C = len(self.cfg.prior.classes)
         if self.cfg.prior.source == "none":
             return torch.zeros(C, *self.cfg.bev_size)
         maps, K, T = self.perspective(idx, meta)
-        return ipm(torch.from_numpy(maps), torch.from_numpy(K).float(), torch.from_numpy(T).float(), self.cfg)
+        return ipm(torch.from_numpy(maps), torch.from_numpy(K).float(), torch.from_numpy(T).float(), self.cfg,
+                   foot=foot_channels(self.cfg, maps.shape[1]))
 
     def prior(self, idx: int, meta: dict | None = None) -> torch.Tensor:
         """``prior_bev``, from the cache when it exists and its key matches, else computed."""

@@ -96,3 +96,77 @@ def test_camera_coverage_is_the_front_view_only():
     near = (c[..., 0] > 1.7) & (c[..., 0] < 1.7 + 250 * 1.55 / 90 - 0.3) & (c[..., 1].abs() < 0.3)
     assert near.any() and not cov[0][near].any()
 
+
+
+# ---------------------------------------------------------------------------- raised classes (foot_mask)
+
+KERB_Y, KERB_H = 7.7, 0.12  # a kerb face along x at y = 7.7 m, 0.12 m tall; BEV cell [7.68, 8.192] holds [7.7, 8.1]
+
+
+def _left_cam():
+    K = torch.tensor([[250.0, 0, 160], [0, 250.0, 90], [0, 0, 1]])
+    T = torch.eye(4)
+    # OpenCV cam looking along +y (left): z_cam = +y_ego, x_cam = -x_ego, y_cam = -z_ego
+    T[:3, :3] = torch.tensor([[-1.0, 0, 0], [0, 0, 1], [0, -1, 0]])
+    T[:3, 3] = torch.tensor([0.0, 0.0, 1.55])
+    return K, T
+
+
+def _kerb_face_maps(K, T, h=180, w=320):
+    """Channel 0: pixels whose centre ray hits the face {y = KERB_Y, 0 <= z <= KERB_H} (hand ray cast);
+    channel 1: pixels whose ray meets the ground (z = 0) in the 1 m strip y in [3, 4] (paint)."""
+    v, u = torch.meshgrid(torch.arange(h) + 0.5, torch.arange(w) + 0.5, indexing="ij")
+    rays = torch.einsum("ij,hwj->hwi", T[:3, :3] @ torch.linalg.inv(K), torch.stack([u, v, torch.ones_like(u)], -1))
+    o = T[:3, 3]
+    s = (KERB_Y - o[1]) / rays[..., 1]
+    z = o[2] + s * rays[..., 2]
+    face = (s > 0) & (z >= 0) & (z <= KERB_H)
+    g = -o[2] / rays[..., 2]
+    y = o[1] + g * rays[..., 1]
+    paint = (g > 0) & (y >= 3) & (y <= 4)
+    return torch.stack([face, paint]).float()[None]  # (N=1, C=2, h, w)
+
+
+def test_raised_class_is_kept_at_its_foot_only():
+    from hgeo.ipm import foot_channels
+
+    K, T = _left_cam()
+    cfg = DataConfig(ipm_range=(30.0, 15.0))
+    maps = _kerb_face_maps(K, T)
+    assert maps[0, 0].sum() > 100  # the face is seen
+    c = bev_cell_centers(cfg)
+    flat = ipm(maps, K[None], T[None], cfg)
+    footed = ipm(maps, K[None], T[None], cfg, foot=(0,))
+    on_flat, on_foot = flat[0] > 0.5, footed[0] > 0.5
+    # flat-ground IPM smears the face outward to y = KERB_Y * H / (H - h) = 8.35 m: a second cell row
+    assert (c[..., 1][on_flat] > 8.192).any()
+    # at its foot the face covers [7.7, 8.1] = one cell row, all along the view
+    assert on_foot.any() and torch.all((c[..., 1][on_foot] > 7.68) & (c[..., 1][on_foot] < 8.192))
+    xs = c[..., 0][on_foot]
+    assert xs.min() < -3 and xs.max() > 3
+    # the paint channel is untouched
+    assert torch.equal(flat[1], footed[1])
+    # the default config names road_boundary; C must match the prior's classes to name channels
+    assert foot_channels(DataConfig()) == (1,) and foot_channels(DataConfig(), 2) == ()
+
+
+def test_foot_mask_shape_and_empty_input():
+    from hgeo.ipm import foot_mask
+
+    K, T = _left_cam()
+    cfg = DataConfig()
+    maps = _kerb_face_maps(K, T)[None]  # (B=1, N=1, C=2, h, w)
+    m = foot_mask(maps, K[None, None], T[None, None], cfg, (400, 200))
+    assert m.shape == (1, 1, 2, 400, 200) and m.dtype == torch.bool and m[0, 0, 0].any()
+    empty = foot_mask(torch.zeros_like(maps), K[None, None], T[None, None], cfg, (400, 200))
+    assert not empty.any()
+
+
+def test_foot_channel_errors():
+    K, T = _left_cam()
+    with pytest.raises(ValueError, match="foot channels"):
+        ipm(_kerb_face_maps(K, T), K[None], T[None], DataConfig(), foot=(2,))
+    with pytest.raises(ValueError, match="data.ipm_foot_classes"):
+        DataConfig(ipm_foot_classes=("kerb",))
+    with pytest.raises(ValueError, match="data.ipm_foot_radius"):
+        DataConfig(ipm_foot_radius=0.0)
