@@ -53,18 +53,19 @@ def test_interrupt_leaves_only_complete_segments(tmp_path):
 
     out = tmp_path / "o"
     proc = subprocess.Popen([sys.executable, "-m", "simdata.cli", "generate", "crossroad", "--out", str(out),
-                             "--segments", "40", "--frames", "6", "--no-render", "--quiet"],
+                             "--segments", "400", "--frames", "6", "--no-render", "--quiet"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
-    deadline = time.time() + 60
-    while not any((out / "train").glob("0*")) and time.time() < deadline:
+    deadline = time.time() + 120
+    while not any((out / "train").glob("0*")) and time.time() < deadline and proc.poll() is None:
         time.sleep(0.2)
+    assert proc.poll() is None, "the run ended before it could be interrupted"
     os.killpg(proc.pid, signal.SIGINT)
     _, err = proc.communicate(timeout=60)
-    assert proc.returncode == 130, err
+    assert proc.returncode == 130, (proc.returncode, err)
     assert "interrupted" in err and "Traceback" not in err
     assert not [p for p in out.rglob(".*")], "temporary files left behind"
     segments = sorted((out / "train").iterdir())
-    assert 1 <= len(segments) < 40
+    assert 1 <= len(segments) < 400
     for seg in segments:
         assert len(list((seg / "info").glob("*[0-9].json"))) == 6
         assert len(list((seg / "info").glob("*-ls.json"))) == 6
