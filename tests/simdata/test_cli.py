@@ -52,7 +52,11 @@ def test_interrupt_leaves_only_complete_segments(tmp_path):
     import time
 
     out = tmp_path / "o"
-    proc = subprocess.Popen([sys.executable, "-m", "simdata.cli", "generate", "crossroad", "--out", str(out),
+    # a test run started in the background (`make test &`) ignores SIGINT, and an ignored signal is
+    # inherited: the child restores the handler an interactive terminal would give it
+    cli = ("import runpy, signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler); "
+           "sys.argv[0] = 'simdata'; runpy.run_module('simdata.cli', run_name='__main__')")
+    proc = subprocess.Popen([sys.executable, "-c", cli, "generate", "crossroad", "--out", str(out),
                              "--segments", "400", "--frames", "6", "--no-render", "--quiet"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
     deadline = time.time() + 120
