@@ -304,7 +304,6 @@ def ipm(maps: torch.Tensor, intrinsics: torch.Tensor, ego_SE3_cam: torch.Tensor,
         if min(idx) < 0 or max(idx) >= C:
             raise ValueError(f"foot channels {foot} out of range for C = {C}")
         near = foot_mask(maps[:, :, idx], intrinsics, ego_SE3_cam, cfg, (Hb * ss, Wb * ss))
-        warped = warped.clone()
         warped[:, idx] = warped[:, idx] * near.reshape(B * N, len(idx), Hb * ss, Wb * ss).to(warped.dtype)
     if ss > 1:
         warped = F.max_pool2d(warped, ss)

@@ -20,7 +20,14 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from hgeo.train.checkpoint import git_revision, load_checkpoint, save_checkpoint, set_rng_state, unwrap
+from hgeo.train.checkpoint import (
+    git_revision,
+    load_checkpoint,
+    rng_state,
+    save_checkpoint,
+    set_rng_state,
+    unwrap,
+)
 from hgeo.train.schedule import warmup_cosine
 
 
@@ -364,8 +371,8 @@ def _mean_over_ranks(losses: dict, loss: torch.Tensor) -> tuple[dict, float]:
     """(losses, total) averaged over the DDP ranks, for the log (one all-reduce)."""
     import torch.distributed as tdist
     keys = list(losses)
-    vec = torch.stack([loss.detach().float().reshape(())] + [torch.as_tensor(losses[k]).detach().float().reshape(()).to(loss.device)
-                                                         for k in keys])
+    parts = [torch.as_tensor(losses[k]).detach().float().reshape(()).to(loss.device) for k in keys]
+    vec = torch.stack([loss.detach().float().reshape(()), *parts])
     tdist.all_reduce(vec)
     vec = vec / tdist.get_world_size()
     return dict(zip(keys, vec[1:])), float(vec[0])
@@ -376,8 +383,6 @@ def _gather_rng(dist: Dist) -> list | None:
     if dist.world <= 1:
         return None
     import torch.distributed as tdist
-
-    from hgeo.train.checkpoint import rng_state
     states = [None] * dist.world
     tdist.all_gather_object(states, rng_state())
     return states
