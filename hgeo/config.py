@@ -1,63 +1,57 @@
-"""Run configuration: `Config(data, model, train)` read from one TOML file.
+"""TOML configuration: one builder from TOML tables to frozen dataclasses, and the run's `Config`.
 
-Every table maps onto a frozen dataclass (`DataConfig`, `ModelConfig`, `TrainConfig`); nested
-dataclass fields are nested tables (e.g. `[model.gal]`). Unknown keys and values of the wrong type
-(checked against the dataclass annotations: `bev_h = "50"` where an integer is expected) are
-rejected with the file, the dotted key and the expected type in one line. `Config.flat()` is the flat `{"model.gal.enabled": ...}` dict
-stored in checkpoints; `Config.from_flat` rebuilds it.
+`build(cls, table, where, source)` maps a TOML table onto dataclass `cls`: nested dataclass fields
+are nested tables (`[model.gal]`), unknown keys and values of the wrong type (checked against the
+resolved annotations: `bev_h = "50"` where an integer is expected) are a `ConfigError` naming the
+file, the dotted key and the expected type, in one line. `Tables` gives a dataclass of such tables
+(`Config`, `hgeo.segmenter.config.SegmenterConfig`) its `load`, `from_dict`, and the flat
+`{"model.gal.enabled": ...}` dict stored in checkpoints (`flat`, `from_flat`).
+
+`Config(data, model, train)` is a training run: `DataConfig`, `ModelConfig`, `TrainConfig`, imported
+when first needed (the model's module pulls in torch).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import importlib
 import tomllib
 import types
 import typing
 from dataclasses import dataclass, field
 from pathlib import Path
 
+if typing.TYPE_CHECKING:
+    from hgeo.data.config import DataConfig
+    from hgeo.models.config import ModelConfig
+    from hgeo.train.config import TrainConfig
+
 
 class ConfigError(ValueError):
     """A bad config file; the message names the file and the key."""
 
 
-def _data_cls():
-    from hgeo.data.config import DataConfig
-    return DataConfig
+#: the annotations of `Config`, imported under TYPE_CHECKING only: name -> module
+_DEFERRED = {'DataConfig': 'hgeo.data.config', 'ModelConfig': 'hgeo.models.config', 'TrainConfig': 'hgeo.train.config'}
 
 
-def _model_cls():
-    from hgeo.models.config import ModelConfig
-    return ModelConfig
-
-
-def _train_cls():
-    from hgeo.train.config import TrainConfig
-    return TrainConfig
+def _deferred(name: str):
+    return getattr(importlib.import_module(_DEFERRED[name]), name)
 
 
 def _field_types(cls) -> dict:
+    """Field name -> resolved annotation of dataclass `cls` (the `_DEFERRED` names imported on demand)."""
     try:
-        hints = typing.get_type_hints(cls)
-    except Exception:  # noqa: BLE001 - unresolvable annotations: fall back to the defaults' types
-        hints = {}
-    return {f.name: hints.get(f.name, f.type) for f in dataclasses.fields(cls)}
+        return typing.get_type_hints(cls)
+    except NameError:
+        return typing.get_type_hints(cls, localns={name: _deferred(name) for name in _DEFERRED})
 
 
-def _nested_cls(cls, f):
-    """The dataclass type of field `f` of `cls`, or None."""
-    t = _field_types(cls)[f.name]
-    if isinstance(t, type) and dataclasses.is_dataclass(t):
-        return t
-    for arg in typing.get_args(t):
-        if isinstance(arg, type) and dataclasses.is_dataclass(arg):
-            return arg
-    if f.default_factory is not dataclasses.MISSING:
-        d = f.default_factory()
-        if dataclasses.is_dataclass(d):
-            return type(d)
-    if f.default is not dataclasses.MISSING and dataclasses.is_dataclass(f.default):
-        return type(f.default)
+def _nested_cls(t):
+    """The dataclass of annotation `t` (`X` or `X | None`), or None."""
+    for c in (t, *typing.get_args(t)):
+        if isinstance(c, type) and dataclasses.is_dataclass(c):
+            return c
     return None
 
 
@@ -94,7 +88,7 @@ def _typed(value, t, where: str, source: str):
     def bad():
         return ConfigError(f'{source}: {where}: expected {_describe(t)}, got {value!r}')
 
-    if t is typing.Any or isinstance(t, str):
+    if t is typing.Any:
         return tuple(value) if isinstance(value, list) else value
     if t is bool:
         if not isinstance(value, bool):
@@ -158,29 +152,35 @@ def read_toml(path) -> dict:
 
 
 def build(cls, table: dict, where: str, source: str):
-    """Build dataclass `cls` from a TOML table, recursing into nested dataclasses."""
+    """Dataclass `cls` from the TOML table `[where]` of `source`, recursing into nested dataclasses.
+
+    Keys left out keep their defaults; the dataclass's own checks (`__post_init__`) run last.
+
+    Raises:
+        ConfigError: one line naming `source`, the dotted key and the expected type (or the
+            dataclass's own complaint).
+    """
     if not isinstance(table, dict):
         raise ConfigError(f'{source}: [{where}] must be a table, got {type(table).__name__}')
-    fields = {f.name: f for f in dataclasses.fields(cls)}
-    unknown = sorted(set(table) - set(fields))
+    fields = {f.name for f in dataclasses.fields(cls)}
+    unknown = sorted(set(table) - fields)
     if unknown:
         raise ConfigError(f'{source}: unknown key {where}.{unknown[0]} (known: {", ".join(sorted(fields))})')
     kwargs = {}
-    types = _field_types(cls)
+    annotations = _field_types(cls)
     for name, value in table.items():
-        f = fields[name]
         key = f'{where}.{name}'
-        sub = _nested_cls(cls, f)
+        sub = _nested_cls(annotations[name])
         if sub is not None and isinstance(value, dict):
             kwargs[name] = build(sub, value, key, source)
         elif sub is not None:
             raise ConfigError(f'{source}: {key}: expected a table [{key}], got {value!r}')
         else:
-            kwargs[name] = _typed(value, types[name], key, source)
+            kwargs[name] = _typed(value, annotations[name], key, source)
     try:
         return cls(**kwargs)
     except (TypeError, ValueError) as e:
-        raise ConfigError(f'{source}: [{where}] {e}') from e
+        raise ConfigError(f'{source}: [{where}] {" ".join(str(e).split())}') from None
 
 
 def _flatten(obj, prefix: str, out: dict) -> dict:
@@ -209,43 +209,67 @@ def _unflatten(flat: dict) -> dict:
     return nested
 
 
-@dataclass(frozen=True)
-class Config:
-    data: typing.Any = None
-    model: typing.Any = None
-    train: typing.Any = None
-    source: str = field(default='<defaults>', compare=False)
+class Tables:
+    """A frozen dataclass whose fields are TOML tables (dataclasses), plus ``source: str``, the file
+    it was read from. Every table goes through `build`."""
 
     @classmethod
-    def from_dict(cls, table: dict, source: str = '<dict>') -> Config:
-        sections = {'data': _data_cls, 'model': _model_cls, 'train': _train_cls}
-        unknown = sorted(set(table) - set(sections))
+    def tables(cls) -> tuple[str, ...]:
+        return tuple(f.name for f in dataclasses.fields(cls) if f.name != 'source')
+
+    @classmethod
+    def from_dict(cls, table: dict, source: str = '<dict>'):
+        """From a whole TOML document (missing tables keep their defaults)."""
+        names = cls.tables()
+        unknown = sorted(set(table) - set(names))
         if unknown:
-            raise ConfigError(f'{source}: unknown key {unknown[0]} (known tables: data, model, train)')
-        parts = {name: build(get(), table.get(name, {}), name, source) for name, get in sections.items()}
-        try:  # the BEV grid is defined once, in [data]: the model's copy is derived (and checked)
-            parts['model'] = parts['model'].resolved(parts['data'])
-        except ValueError as e:
-            raise ConfigError(f'{source}: {e}') from None
-        return cls(**parts, source=source)
+            raise ConfigError(f'{source}: unknown key {unknown[0]} (known tables: {", ".join(names)})')
+        annotations = _field_types(cls)
+        parts = {name: build(annotations[name], table.get(name, {}), name, source) for name in names}
+        try:
+            return cls(**parts, source=source)
+        except ValueError as e:  # a check across tables (Config: the BEV grid)
+            raise ConfigError(f'{source}: {" ".join(str(e).split())}') from None
 
     @classmethod
-    def load(cls, path) -> Config:
+    def load(cls, path):
         return cls.from_dict(read_toml(path), str(path))
 
     def flat(self) -> dict:
+        """``{"model.gal.enabled": True, ...}``: plain values only (checkpoints load with weights_only)."""
         out: dict = {}
-        for name in ('data', 'model', 'train'):
+        for name in self.tables():
             _flatten(getattr(self, name), name, out)
         return out
 
     @classmethod
-    def from_flat(cls, flat: dict, source: str = '<checkpoint>') -> Config:
+    def from_flat(cls, flat: dict, source: str = '<checkpoint>'):
         return cls.from_dict(_unflatten(flat), source)
 
-    def replace_train(self, **changes) -> Config:
+    def replace_train(self, **changes):
         return dataclasses.replace(self, train=dataclasses.replace(self.train, **changes))
 
 
-def load_config(path) -> Config:
-    return Config.load(path)
+def _default(name: str):
+    return lambda: _deferred(name)()
+
+
+@dataclass(frozen=True)
+class Config(Tables):
+    """A training run: ``[data]``, ``[model]`` and ``[train]`` of one TOML file.
+
+    Attributes:
+        data: what the dataset produces, and the BEV grid (``DataConfig``).
+        model: the network (``ModelConfig``); its copy of the BEV grid is derived from ``data``
+            (``ModelConfig.resolved``: a disagreeing value is an error).
+        train: optimisation and bookkeeping (``TrainConfig``).
+        source: where it was read from (not compared).
+    """
+
+    data: DataConfig = field(default_factory=_default('DataConfig'))
+    model: ModelConfig = field(default_factory=_default('ModelConfig'))
+    train: TrainConfig = field(default_factory=_default('TrainConfig'))
+    source: str = field(default='<defaults>', compare=False)
+
+    def __post_init__(self):
+        object.__setattr__(self, 'model', self.model.resolved(self.data))

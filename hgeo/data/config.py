@@ -1,13 +1,12 @@
 """Frozen configuration of the data pipeline: image size, road-structure prior, IPM grid.
 
-``DataConfig`` is one table of ``hgeo.config.Config`` (``[data]`` with a ``[data.prior]`` sub-table).
-``DataConfig.from_dict`` rejects unknown keys, naming the key.
+``DataConfig`` is one table of ``hgeo.config.Config`` (``[data]`` with a ``[data.prior]`` sub-table),
+read by ``hgeo.config.build``.
 """
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field, fields
-from typing import Any
+from dataclasses import dataclass, field
 
 #: road-structure categories of the prior -> semantic class names (``manifest.json`` ``semantic_classes``)
 #: that make them up. The first names present in a dataset's manifest are used; older datasets
@@ -97,6 +96,13 @@ class DataConfig:
         max_lanes / max_te: instances kept per frame (extra ones are dropped with a warning-free cut).
         normalize: ImageNet mean/std normalisation of the images.
         prior: the road-structure prior (``PriorConfig``).
+        cameras: the camera views, in the model's order, the front camera first (traffic-element
+            boxes are in its pixels): subset_B's six ``CAM_*`` or subset_A's seven ``ring_*``.
+            ``[]`` (the default) takes them from the dataset's first frame JSON
+            (``hgeo.dataformat.frame_cameras``); ``hgeo train`` stores the list it used in the run's
+            config, and ``model.num_cams`` follows its length.
+        subset: the ``data_dict_{subset}`` index to read; ``""`` (the default): the one subset whose
+            index files the dataset folder holds (the release puts subset_A and subset_B side by side).
     """
 
     image_size: tuple[int, int] = (320, 180)
@@ -111,8 +117,17 @@ class DataConfig:
     max_te: int = 50
     normalize: bool = True
     prior: PriorConfig = field(default_factory=PriorConfig)
+    cameras: tuple[str, ...] = ()
+    subset: str = ""
 
     def __post_init__(self):
+        object.__setattr__(self, "cameras", tuple(self.cameras))
+        bad = [c for c in self.cameras if not c or "/" in c or "\\" in c or c in (".", "..")]
+        if bad or len(set(self.cameras)) != len(self.cameras):
+            raise ValueError(f"data.cameras must be distinct camera names of the frame JSON's sensor table, "
+                             f"got {list(self.cameras)!r}")
+        if "/" in self.subset or "\\" in self.subset or self.subset in (".", ".."):
+            raise ValueError(f"data.subset must be a subset name such as 'subset_A', got {self.subset!r}")
         for name in ("image_size", "bev_size", "bev_range", "ipm_range"):
             v = tuple(getattr(self, name))
             if len(v) != 2 or any(x <= 0 for x in v):
@@ -124,37 +139,11 @@ class DataConfig:
             raise ValueError(f"data.ipm_foot_classes must name prior categories {tuple(CATEGORY_SOURCES)}, got {bad[0]!r}")
         if not self.ipm_foot_radius > 0:
             raise ValueError(f"data.ipm_foot_radius must be > 0 metres, got {self.ipm_foot_radius!r}")
-        if isinstance(self.prior, dict):
-            object.__setattr__(self, "prior", PriorConfig.from_dict(self.prior))
 
     @property
     def cell_size(self) -> tuple[float, float]:
         """(dx, dy) metres per BEV cell."""
         return 2 * self.bev_range[0] / self.bev_size[0], 2 * self.bev_range[1] / self.bev_size[1]
 
-    @classmethod
-    def from_dict(cls, d: dict[str, Any], where: str = "data") -> DataConfig:
-        return _from_dict(cls, d, where)
-
-    def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
-
-
-def _from_dict(cls, d: dict[str, Any], where: str):
-    known = {f.name: f for f in fields(cls)}
-    unknown = sorted(set(d) - set(known))
-    if unknown:
-        raise ValueError(f"unknown key {where}.{unknown[0]} (known: {', '.join(known)})")
-    kw = {}
-    for k, v in d.items():
-        if k == "prior" and cls is DataConfig:
-            v = _from_dict(PriorConfig, v, f"{where}.prior") if isinstance(v, dict) else v
-        elif isinstance(v, list):
-            v = tuple(v)
-        kw[k] = v
-    return cls(**kw)
-
-
-PriorConfig.from_dict = classmethod(lambda cls, d, where="data.prior": _from_dict(cls, d, where))
 
 __all__ = ["CATEGORY_SOURCES", "LEARNED_CLASSES", "DataConfig", "PriorConfig"]

@@ -10,7 +10,7 @@ that departs from it, is listed in docs/hgeo_design.md ("Fidelity").
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field, fields, replace
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 
@@ -137,9 +137,6 @@ def _grid_of(data: Any) -> tuple[tuple[float, float], tuple[float, float], int]:
     return (-X, X), (-Y, Y), len(data.prior.classes)
 
 
-_NESTED = {"gal": GALConfig, "gcl": GCLConfig, "matcher": MatcherCosts, "loss_weights": LossWeights}
-
-
 @dataclass(frozen=True)
 class ModelConfig:
     """TopoModel hyper-parameters. Coordinates: ego metres.
@@ -193,10 +190,6 @@ class ModelConfig:
         for name in ("backbone_channels", "pillar_heights", "bev_x_range", "bev_y_range", "z_range"):
             if getattr(self, name) is not None:
                 object.__setattr__(self, name, tuple(getattr(self, name)))
-        for name, cls in _NESTED.items():
-            value = getattr(self, name)
-            if isinstance(value, dict):
-                object.__setattr__(self, name, cls(**value))
         x, y, c = _grid_of(None)  # DataConfig()'s grid for the fields left unset (not a dataclass field)
         object.__setattr__(self, "_grid", (self.bev_x_range or x, self.bev_y_range or y,
                                            self.prior_channels if self.prior_channels is not None else c))
@@ -243,26 +236,6 @@ class ModelConfig:
                 raise ValueError(f"model.{name} = {mine!r} disagrees with {key} (which gives {theirs!r}): the BEV grid is "
                                  f"defined once, in [data]; remove model.{name}")
         return replace(self, bev_x_range=x, bev_y_range=y, prior_channels=c)
-
-    def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
-
-    @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> ModelConfig:
-        """Build from a (possibly nested) dict; unknown keys raise ``ValueError``."""
-        known = {f.name for f in fields(cls)}
-        bad = set(d) - known
-        if bad:
-            raise ValueError(f"unknown model config keys: {sorted(bad)}")
-        kw = dict(d)
-        for name, sub in _NESTED.items():
-            if name in kw and isinstance(kw[name], dict):
-                sub_known = {f.name for f in fields(sub)}
-                sub_bad = set(kw[name]) - sub_known
-                if sub_bad:
-                    raise ValueError(f"unknown model.{name} keys: {sorted(sub_bad)}")
-                kw[name] = sub(**kw[name])
-        return cls(**kw)
 
 
 def tiny_config(**overrides: Any) -> ModelConfig:

@@ -2,16 +2,15 @@
 
 Read from a TOML file with the tables ``[model]``, ``[train]`` and ``[augment]``
 (``configs/segmenter.toml``); unknown keys and values of the wrong type are one-line
-``hgeo.config.ConfigError`` naming the file and the dotted key. ``flat()`` is what a checkpoint
-stores and ``from_flat`` rebuilds it.
+``hgeo.config.ConfigError`` naming the file and the dotted key (``hgeo.config.build``). ``flat()`` is
+what a checkpoint stores and ``from_flat`` rebuilds it (``hgeo.config.Tables``).
 """
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass, field
 
-from hgeo.config import ConfigError, build, read_toml
+from hgeo.config import Tables
 
 #: output classes of the segmenter, in channel order. The four prior categories come first so that
 #: ``SEG_CLASSES.index(c)`` is the channel of prior category ``c``.
@@ -131,7 +130,7 @@ class AugmentConfig:
 
 
 @dataclass(frozen=True)
-class SegmenterConfig:
+class SegmenterConfig(Tables):
     """The segmenter's whole configuration.
 
     Attributes:
@@ -145,37 +144,6 @@ class SegmenterConfig:
     train: SegTrainConfig = field(default_factory=SegTrainConfig)
     augment: AugmentConfig = field(default_factory=AugmentConfig)
     source: str = field(default="<defaults>", compare=False)
-
-    @classmethod
-    def from_dict(cls, table: dict, source: str = "<dict>") -> SegmenterConfig:
-        parts = {"model": SegModelConfig, "train": SegTrainConfig, "augment": AugmentConfig}
-        unknown = sorted(set(table) - set(parts))
-        if unknown:
-            raise ConfigError(f"{source}: unknown key {unknown[0]} (known tables: {', '.join(parts)})")
-        return cls(**{k: build(c, table.get(k, {}), k, source) for k, c in parts.items()}, source=source)
-
-    @classmethod
-    def load(cls, path) -> SegmenterConfig:
-        return cls.from_dict(read_toml(path), str(path))
-
-    def flat(self) -> dict:
-        """``{"model.channels": [...], ...}``: plain values only (checkpoints load with weights_only)."""
-        out = {}
-        for name in ("model", "train", "augment"):
-            for k, v in dataclasses.asdict(getattr(self, name)).items():
-                out[f"{name}.{k}"] = list(v) if isinstance(v, tuple) else v
-        return out
-
-    @classmethod
-    def from_flat(cls, flat: dict, source: str = "<checkpoint>") -> SegmenterConfig:
-        table: dict = {}
-        for key, v in flat.items():
-            top, _, name = key.partition(".")
-            table.setdefault(top, {})[name] = v
-        return cls.from_dict(table, source)
-
-    def replace_train(self, **changes) -> SegmenterConfig:
-        return dataclasses.replace(self, train=dataclasses.replace(self.train, **changes))
 
 
 __all__ = ["SEG_CLASSES", "SEG_SOURCES", "AugmentConfig", "SegModelConfig", "SegTrainConfig", "SegmenterConfig"]

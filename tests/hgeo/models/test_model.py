@@ -1,3 +1,4 @@
+import dataclasses
 import math
 from types import SimpleNamespace
 
@@ -103,13 +104,16 @@ def test_projection_front_camera_centre():
     assert valid[0, 3, 1, 0] and not valid[0, 3, 0, 0]  # CAM_BACK sees the point behind
 
 
-def test_config_validation_and_dict_roundtrip():
-    cfg = ModelConfig()
-    assert ModelConfig.from_dict(cfg.to_dict()) == cfg
-    with pytest.raises(ValueError, match="unknown"):
-        ModelConfig.from_dict({"bogus": 1})
-    with pytest.raises(ValueError, match="unknown model.gal"):
-        ModelConfig.from_dict({"gal": {"bogus": 1}})
+def test_config_validation_and_table_roundtrip():
+    from hgeo.config import build
+
+    cfg = build(ModelConfig, {"num_queries": 9, "gal": {"layers": [1, 2]}, "pillar_heights": [0, 1]}, "model", "m.toml")
+    assert cfg == ModelConfig(num_queries=9, gal=GALConfig(layers=(1, 2)), pillar_heights=(0.0, 1.0))
+    assert build(ModelConfig, dataclasses.asdict(cfg), "model", "m.toml") == cfg
+    with pytest.raises(ValueError, match="m.toml: unknown key model.bogus"):
+        build(ModelConfig, {"bogus": 1}, "model", "m.toml")
+    with pytest.raises(ValueError, match="m.toml: unknown key model.gal.bogus"):
+        build(ModelConfig, {"gal": {"bogus": 1}}, "model", "m.toml")
     with pytest.raises(ValueError, match="gal.layers"):
         ModelConfig(gal=GALConfig(layers=(1, 4)))
     with pytest.raises(ValueError, match="gal.attention"):
