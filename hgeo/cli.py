@@ -360,7 +360,13 @@ def add_segmenter(sub) -> None:
     add(sub)
 
 
-SUBCOMMANDS = (add_score, add_train, add_eval, add_summary, add_prior, add_oracle, add_segmenter)
+def add_experiment(sub) -> None:
+    from hgeo.experiment.cli import add_experiment as add
+
+    add(sub)
+
+
+SUBCOMMANDS = (add_score, add_train, add_eval, add_summary, add_prior, add_oracle, add_segmenter, add_experiment)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,0 +1,160 @@
+"""`hgeo experiment prepare|run|report|check`.
+
+    hgeo experiment prepare --protocol cpu [--out DATA] [--workers W]
+    hgeo experiment run     --protocol cpu --table core [--data DATA] [--runs RUNS] [--seeds N] [--rows a,b] [--workers W]
+    hgeo experiment report  --protocol cpu --table core [--runs RUNS] [--results DIR]
+    hgeo experiment check   --protocol cpu --table core --against docs/results/core.json [--runs RUNS] [--rows a,b]
+
+`--protocol` is a name under configs/experiments/ or a TOML path. DATA defaults to
+`experiments/<protocol>/data`, RUNS to `experiments/<protocol>/runs`, RESULTS to
+`experiments/<protocol>/results`. `run` exits 1 when a run failed (after the others finished),
+`check` exits 1 when a value moved outside its stored interval; user errors are one line, exit 2.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+
+def _fail(command: str, message) -> int:
+    from hgeo.cli import _fail as fail
+    return fail(f'experiment {command}', message)
+
+
+def _default(args, name: str) -> Path:
+    return Path('experiments') / args.protocol_obj.name / name
+
+
+def _rows(text: str | None) -> list[str] | None:
+    return [r.strip() for r in text.split(',') if r.strip()] if text else None
+
+
+def add_experiment(sub) -> None:
+    from hgeo.cli import OneLineParser, _positive
+
+    p = sub.add_parser('experiment', help='the paper\'s tables on held-out synthetic data, over seeds')
+    cmds = p.add_subparsers(dest='experiment_command', required=True, parser_class=OneLineParser)
+
+    def common(q, table: bool = True):
+        q.add_argument('--protocol', required=True, help='protocol name (configs/experiments/NAME.toml) or file')
+        if table:
+            q.add_argument('--table', required=True, help='a table of the protocol ([experiment.tables.NAME])')
+
+    q = cmds.add_parser('prepare', help='generate the train / held-out val / OOD val splits through simdata')
+    common(q, table=False)
+    q.add_argument('--out', help='data folder (default experiments/<protocol>/data)')
+    q.add_argument('--workers', type=_positive, help='simdata generate --workers (default: the protocol\'s)')
+    q.set_defaults(func=prepare_cmd)
+
+    q = cmds.add_parser('run', help='train and score every (row, seed) of a table; finished runs are reused')
+    common(q)
+    q.add_argument('--data', help='prepared data (default experiments/<protocol>/data)')
+    q.add_argument('--runs', help='run folders (default experiments/<protocol>/runs)')
+    q.add_argument('--seeds', type=_positive, help='seeds per row (default: the protocol\'s [experiment] seeds)')
+    q.add_argument('--rows', help='comma-separated rows (default: all)')
+    q.add_argument('--workers', type=_positive, default=1, help='runs in parallel (threads split among them)')
+    q.set_defaults(func=run_cmd)
+
+    q = cmds.add_parser('report', help='write RESULTS/<table>.json, .md and .png from the finished runs')
+    common(q)
+    q.add_argument('--runs', help='run folders (default experiments/<protocol>/runs)')
+    q.add_argument('--results', help='output folder (default experiments/<protocol>/results)')
+    q.add_argument('--seeds', type=_positive, help='seeds per row (default: the protocol\'s)')
+    q.set_defaults(func=report_cmd)
+
+    q = cmds.add_parser('check', help='fail when a row\'s mean moved outside the interval of a stored report')
+    common(q)
+    q.add_argument('--against', required=True, help='a stored <table>.json')
+    q.add_argument('--runs', help='run folders (default experiments/<protocol>/runs)')
+    q.add_argument('--rows', help='comma-separated rows (default: every row of the stored report)')
+    q.add_argument('--seeds', type=_positive, help='seeds per row (default: the protocol\'s)')
+    q.set_defaults(func=check_cmd)
+
+
+def _load(args, command: str):
+    from hgeo.experiment.protocol import load_protocol
+    args.protocol_obj = load_protocol(args.protocol)
+    return args.protocol_obj
+
+
+def prepare_cmd(args) -> int:
+    from hgeo.experiment.prepare import prepare
+    from hgeo.experiment.protocol import ProtocolError
+
+    try:
+        protocol = _load(args, 'prepare')
+        out = Path(args.out) if args.out else _default(args, 'data')
+        prepare(protocol, out, args.workers, echo=print, progress=True)
+    except (ProtocolError, ValueError) as e:
+        return _fail('prepare', e)
+    except Exception as e:  # noqa: BLE001 - a failed segment (simdata's GenerateError) and the like, in one line
+        return _fail('prepare', f'{type(e).__name__}: {e}')
+    print(f'hgeo experiment prepare: {protocol.name} -> {out}')
+    return 0
+
+
+def run_cmd(args) -> int:
+    from hgeo.experiment.protocol import ProtocolError
+    from hgeo.experiment.run import run_table
+
+    try:
+        protocol = _load(args, 'run')
+        data = Path(args.data) if args.data else _default(args, 'data')
+        runs = Path(args.runs) if args.runs else _default(args, 'runs')
+        results = run_table(protocol, args.table, data, runs, seeds=args.seeds, rows=_rows(args.rows),
+                            workers=args.workers, echo=print)
+    except (ProtocolError, ValueError, OSError) as e:
+        return _fail('run', e)
+    except KeyboardInterrupt:
+        return _fail('run', 'interrupted: run it again to resume')
+    failed = [r for r in results if r.status == 'failed']
+    counts = {s: sum(r.status == s for r in results) for s in ('done', 'reused', 'failed')}
+    print(f'hgeo experiment run: {args.table}: {counts["done"]} done, {counts["reused"]} reused, '
+          f'{counts["failed"]} failed -> {runs}')
+    for r in failed:
+        print(f'  failed: {r.row} seed {r.seed}: {r.error} (log: {r.path / "log.txt"})')
+    return 1 if failed else 0
+
+
+def report_cmd(args) -> int:
+    from hgeo.experiment.protocol import ProtocolError
+    from hgeo.experiment.report import build, write
+
+    try:
+        protocol = _load(args, 'report')
+        runs = Path(args.runs) if args.runs else _default(args, 'runs')
+        report = build(protocol, args.table, runs, args.seeds)
+        if not any(r['seeds'] for r in report['rows'].values()):
+            return _fail('report', f'{runs}: no finished run of table {args.table}: run hgeo experiment run first')
+        paths = write(report, Path(args.results) if args.results else _default(args, 'results'))
+    except (ProtocolError, ValueError, OSError) as e:
+        return _fail('report', e)
+    from hgeo.experiment.report import markdown
+    print(markdown(report))
+    print('hgeo experiment report: ' + ', '.join(map(str, paths)))
+    return 0
+
+
+def check_cmd(args) -> int:
+    from hgeo.experiment.check import compare, load_stored
+    from hgeo.experiment.protocol import ProtocolError
+    from hgeo.experiment.report import build
+
+    try:
+        protocol = _load(args, 'check')
+        stored = load_stored(args.against)
+        runs = Path(args.runs) if args.runs else _default(args, 'runs')
+        current = build(protocol, args.table, runs, args.seeds)
+        moved, checked = compare(current, stored, _rows(args.rows))
+    except (ProtocolError, ValueError, OSError) as e:
+        return _fail('check', e)
+    if stored.get('protocol_hash') != protocol.hash:
+        print(f'note: {args.against} was made from another version of the protocol '
+              f'({str(stored.get("protocol_hash"))[:12]}, now {protocol.hash[:12]})')
+    for m in moved:
+        print(f'moved: {m.line()}')
+    verdict = 'FAILED' if moved else 'ok'
+    print(f'hgeo experiment check: {verdict}: {len(moved)} of {checked} values outside the stored intervals '
+          f'of {args.against}')
+    return 1 if moved else 0
+

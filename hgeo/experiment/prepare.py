@@ -1,0 +1,122 @@
+"""`hgeo experiment prepare`: a protocol's benchmark data, generated through simdata.
+
+    DATA/train/ ... DATA/val/ ... DATA/test/     train, held-out val, out-of-distribution val (`ood`,
+                                                 written as simdata's `test` split)
+    DATA/experiment.json                         the protocol, its data hash, each split's inputs and
+                                                 GT group statistics
+
+Each split is `simdata generate` of its scene with its own seed (`[experiment.splits.*]`), so
+segment seeds, and with them the networks, differ between splits; `prepare` checks that no SUMO
+network (`sumo/segment.net.xml`) of one split appears in another. Preparing again resumes: segments
+whose files match their checksums are kept, so the bytes are the same.
+
+The group statistics are those of GCL's grouping (`hgeo.models.gcl.group_lanes`, with the
+protocol's `[model.gcl]`) applied to each frame's GT centerlines as the model sees them (11 points,
+the first `data.max_lanes`): curved, G_l1, G_l2, and the frames where the contrastive term has
+negatives (two non-empty groups).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+
+from hgeo.experiment.protocol import SIMDATA_SPLIT, SPLITS, Protocol, ProtocolError, data_hash, row_config
+from simdata.files import atomic_write_json
+
+LANE_STRIDE = 20  # 201-point JSON centerlines -> 11 points, as hgeo.data.dataset
+
+
+def generate_split(protocol: Protocol, name: str, data: Path, workers: int = 1, progress: bool = False) -> None:
+    """`simdata generate` of one protocol split into `data` (resuming what is there)."""
+    from simdata.generate import generate
+    from simdata.job import GenerateJob
+
+    s = protocol.splits[name]
+    job = GenerateJob(scene=s.scene_path, out=data, split=SIMDATA_SPLIT[name], frames=s.frames, segments=s.segments,
+                      seed=s.seed, workers=workers, resume=True)
+    generate(job, progress=progress)
+
+
+def network_hashes(data: Path, split: str) -> dict:
+    """`{sha256 of segment.net.xml: segment id}` of a simdata split."""
+    out = {}
+    for net in sorted((data / split).glob('*/sumo/segment.net.xml')):
+        out[hashlib.sha256(net.read_bytes()).hexdigest()] = net.parents[1].name
+    return out
+
+
+def check_disjoint(data: Path) -> None:
+    """Raise `ProtocolError` when a SUMO network appears in two splits."""
+    seen: dict = {}
+    for name in SPLITS:
+        split = SIMDATA_SPLIT[name]
+        for h, seg in network_hashes(data, split).items():
+            if h in seen:
+                raise ProtocolError(f'{data}: segment {split}/{seg} has the network of {seen[h]}: '
+                                    'the splits share a network (give the splits other seeds or wider scene ranges)')
+            seen[h] = f'{split}/{seg}'
+
+
+def group_statistics(data: Path, split: str, gcl_cfg, max_lanes: int) -> dict:
+    """GT lane groups of a simdata split: frames, lanes, curved, G_l1, G_l2, frames with negatives."""
+    import numpy as np
+    import torch
+
+    from hgeo.models.gcl import CURVED, STRAIGHT_1, group_lanes
+
+    counts = {'frames': 0, 'lanes': 0, 'curved': 0, 'G_l1': 0, 'G_l2': 0, 'frames_with_negatives': 0}
+    for info in sorted((data / split).glob('*/info/*.json')):
+        if info.name.endswith('-ls.json'):
+            continue
+        ann = json.loads(info.read_text())['annotation']
+        lanes = [np.asarray(lane['points'], np.float64)[::LANE_STRIDE] for lane in ann.get('lane_centerline', [])]
+        lanes = lanes[:max_lanes]
+        counts['frames'] += 1
+        if not lanes:
+            continue
+        t = torch.from_numpy(np.stack(lanes))
+        g = group_lanes(t, torch.ones(len(lanes), dtype=torch.bool), gcl_cfg)
+        n = [int((g == k).sum()) for k in (CURVED, STRAIGHT_1, STRAIGHT_1 + 1)]
+        counts['lanes'] += len(lanes)
+        counts['curved'] += n[0]
+        counts['G_l1'] += n[1]
+        counts['G_l2'] += n[2]
+        counts['frames_with_negatives'] += int(sum(x > 0 for x in n) >= 2)
+    return counts
+
+
+def describe(name: str, stats: dict) -> str:
+    f = max(1, stats['frames'])
+    return (f'{name}: {stats["frames"]} frames, {stats["lanes"]} lanes: {stats["curved"]} curved, '
+            f'{stats["G_l1"]} G_l1, {stats["G_l2"]} G_l2; {stats["frames_with_negatives"]} frames '
+            f'({100 * stats["frames_with_negatives"] / f:.0f} %) with two groups or more')
+
+
+def prepare(protocol: Protocol, data, workers: int | None = None, echo=print, progress: bool = False) -> dict:
+    """Generate (or resume) the three splits, check them, write and return `DATA/experiment.json`."""
+    data = Path(data)
+    marker = data / 'experiment.json'
+    if marker.exists():
+        old = json.loads(marker.read_text())
+        if old.get('data_hash') != data_hash(protocol):
+            raise ProtocolError(f'--out: {data} holds the data of other splits (protocol {old.get("protocol")!r}); '
+                                'prepare into another folder')
+    cfg = row_config(protocol.run, {}, str(protocol.path), 'the run config')
+    record = {'protocol': protocol.name, 'protocol_file': protocol.path.name, 'data_hash': data_hash(protocol),
+              'splits': {}}
+    for name in SPLITS:
+        s = protocol.splits[name]
+        echo(f'{name}: simdata generate {s.scene} --segments {s.segments} --frames {s.frames} --seed {s.seed} '
+             f'--split {SIMDATA_SPLIT[name]}')
+        generate_split(protocol, name, data, workers or protocol.workers, progress)
+    check_disjoint(data)
+    for name in SPLITS:
+        s = protocol.splits[name]
+        stats = group_statistics(data, SIMDATA_SPLIT[name], cfg.model.gcl, cfg.data.max_lanes)
+        record['splits'][name] = {'simdata_split': SIMDATA_SPLIT[name], 'scene': s.scene, 'segments': s.segments,
+                                  'frames': s.frames, 'seed': s.seed, 'groups': stats}
+        echo(describe(name, stats))
+    atomic_write_json(marker, record, indent=2)
+    return record

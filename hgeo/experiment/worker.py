@@ -1,0 +1,122 @@
+"""One (row, seed) run of an experiment table, in its own process: train, then score.
+
+    python -m hgeo.experiment.worker RUN_DIR --data DATA [--threads T]
+
+`RUN_DIR/run.json` (written by `hgeo.experiment.run`) holds the flat config, the seed, whether the
+row is untrained and the evaluations to make. The worker trains into `RUN_DIR/train/` (the
+`hgeo train` run folder: `last.pt`, `metrics.jsonl`, `config.json`; a partly trained run resumes
+exactly), scores each evaluation into `RUN_DIR/eval/<split>-<condition>.json` (kept: a killed run
+does not score again what it has scored), and writes `RUN_DIR/metrics.json` last, atomically: a run
+is finished when that file exists. Exit status 0 on success, 1 with one line on stderr otherwise.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import sys
+import time
+from pathlib import Path
+
+from simdata.files import atomic_write, atomic_write_json
+
+METRICS = ('DET_l', 'TOP_ll', 'DET_t', 'TOP_lt', 'OLS')
+
+
+def _train(cfg, data: str, train_dir: Path, untrained: bool) -> int:
+    """Train (or resume) into `train_dir`; the step of its `last.pt`."""
+    from hgeo.train.checkpoint import load_checkpoint
+    from hgeo.train.loop import train
+
+    ckpt = train_dir / 'last.pt'
+    target = 0 if untrained else cfg.train.steps
+    step = int(load_checkpoint(ckpt)['step']) if ckpt.exists() else None
+    if step is None or step < target:
+        train(cfg, data, train_dir, resume=step is not None, stop_after=target, progress=False)
+    return int(load_checkpoint(ckpt)['step'])
+
+
+def _seconds_per_step(train_dir: Path) -> float:
+    """Median of the logged per-step wall times of `metrics.jsonl` (nan for an untrained run)."""
+    path = train_dir / 'metrics.jsonl'
+    if not path.exists():
+        return float('nan')
+    times = [r['seconds'] for r in map(json.loads, path.read_text().splitlines())
+             if 'seconds' in r and 'loss' in r]
+    return statistics.median(times) if times else float('nan')
+
+
+def _params(ckpt: Path) -> int:
+    from hgeo.train.checkpoint import load_checkpoint
+    return int(sum(v.numel() for v in load_checkpoint(ckpt)['model'].values() if hasattr(v, 'numel')))
+
+
+def run_one(run_dir: Path, data: str) -> dict:
+    """Train and score the run described by `run_dir/run.json`; returns (and writes) its metrics."""
+    from hgeo.config import Config
+    from hgeo.train.evaluate import evaluate
+
+    spec = json.loads((run_dir / 'run.json').read_text())
+    cfg = Config.from_flat(spec['config'], str(run_dir / 'run.json'))
+    train_dir = run_dir / 'train'
+    t0 = time.perf_counter()
+    step = _train(cfg, data, train_dir, spec['untrained'])
+    train_seconds = time.perf_counter() - t0
+    ckpt = train_dir / 'last.pt'
+    scores: dict = {}
+    eval_ms = []
+    for ev in spec['evaluations']:
+        out = run_dir / 'eval' / f'{ev["split"]}-{ev["condition"]}.json'
+        if out.exists():
+            m = json.loads(out.read_text())
+        else:
+            t = time.perf_counter()
+            m = evaluate(ckpt, data, split=ev['simdata_split'], drop_cams=tuple(ev['drop']), out=out,
+                         progress=False)
+            m['ms_per_frame'] = 1000 * (time.perf_counter() - t) / max(1, m['frames'])
+            atomic_write_json(out, m, indent=2, allow_nan=True)
+        scores.setdefault(ev['split'], {})[ev['condition']] = {k: m[k] for k in METRICS} | {'frames': m['frames']}
+        if ev['condition'] == 'all':
+            eval_ms.append(m['ms_per_frame'])
+    metrics = {
+        'row': spec['row'], 'seed': spec['seed'], 'config_hash': spec['config_hash'], 'step': step,
+        'params': _params(ckpt), 'train_s_per_step': _seconds_per_step(train_dir),
+        'eval_ms_per_frame': statistics.mean(eval_ms) if eval_ms else float('nan'),
+        'train_seconds': train_seconds, 'scores': scores,
+    }
+    atomic_write_json(run_dir / 'metrics.json', metrics, indent=2, allow_nan=True)
+    return metrics
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog='python -m hgeo.experiment.worker')
+    parser.add_argument('run_dir')
+    parser.add_argument('--data', required=True)
+    parser.add_argument('--threads', type=int, default=0, help='torch threads (0: torch default)')
+    args = parser.parse_args(argv)
+    if args.threads > 0:
+        import torch
+        torch.set_num_threads(args.threads)
+        torch.set_num_interop_threads(1)
+    run_dir = Path(args.run_dir)
+    error = run_dir / 'error.txt'
+    error.unlink(missing_ok=True)
+    try:
+        m = run_one(run_dir, args.data)
+    except Exception as e:  # noqa: BLE001 - any failure of one run is reported by the runner, the others go on
+        line = f'{type(e).__name__}: {" ".join(str(e).split())}'
+        atomic_write(error, (line + '\n').encode())
+        print(f'run {run_dir} failed: {line}', file=sys.stderr)
+        import traceback
+        traceback.print_exc()  # into the run's log.txt; the runner reports error.txt's one line
+        return 1
+    print(f'run {args.run_dir}: step {m["step"]}, ' + ', '.join(
+        f'{k} {m["scores"].get("val", {}).get("all", {}).get(k, float("nan")):.4f}' for k in METRICS))
+    return 0
+
+
+if __name__ == '__main__':
+    os.environ.setdefault('PYTHONHASHSEED', '0')
+    raise SystemExit(main())
