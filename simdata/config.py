@@ -30,7 +30,7 @@ FAMILIES = (
 )
 JUNCTION_TYPES = ("traffic_light", "priority", "right_before_left")
 FORK_KINDS = ("off_ramp", "split")
-CAMERA_RIGS = ("nuscenes",)
+CAMERA_RIGS = ("nuscenes", "av2")  # simdata.rig.RIG_SUBSETS: subset_B, subset_A
 #: metres before the first junction / feature of the ego's route where a drive starts (default range)
 EGO_START_M = (10.0, 40.0)
 
@@ -578,7 +578,9 @@ class RigConfig:
     """``[rig]``. Attributes:
         image_size: (width, height) of each camera image, pixels (the shipped presets use
             640 x 360; ``hd.toml`` 1600 x 900). The code default stays the nuScenes 1600 x 900.
-        cameras: camera rig name.
+        cameras: camera rig name: ``"nuscenes"`` (subset_B's six cameras) or ``"av2"`` (subset_A's
+            seven Argoverse 2 ring cameras, scaled by ``image_size[0] / 1600``; ``Rig.named``).
+            ``simdata generate --subset subset_A|subset_B`` picks the subset's rig over this.
         pose_jitter_deg: per-camera pose-angle std, degrees (``Rig.jittered``; 0 = none).
         pose_jitter_m: per-camera lever-arm std, metres.
         intrinsics_jitter: per-segment relative focal-length std.
@@ -601,11 +603,12 @@ class RigConfig:
                    float(t.get_number("pose_jitter_m", 0.0, 0.0, 0.5)),
                    float(t.get_number("intrinsics_jitter", 0.0, 0.0, 0.2)))
 
-    def make_rig(self, rng: np.random.Generator | None = None, scale: float = 1.0):
-        """The rig at ``image_size * scale`` (see ``Rig.scaled``), jittered with ``rng`` when given."""
+    def make_rig(self, rng: np.random.Generator | None = None, scale: float = 1.0, cameras: str | None = None):
+        """The rig ``cameras`` (default: ``self.cameras``) at ``image_size * scale`` (see ``Rig.named``,
+        ``Rig.scaled``), jittered with ``rng`` when given."""
         from simdata.rig import Rig
 
-        rig = Rig.nuscenes(*self.image_size).scaled(scale)
+        rig = Rig.named(cameras or self.cameras, self.image_size).scaled(scale)
         if rng is not None:
             rig = rig.jittered(rng, rotation_deg=self.pose_jitter_deg, translation_m=self.pose_jitter_m,
                                focal_frac=self.intrinsics_jitter)
@@ -657,6 +660,122 @@ class AnnotationConfig:
         return cls(t.get_str("lane_instances", "merged", LANE_INSTANCE_RULES))
 
 
+LOOKS_DIR = SCENES_DIR / "looks"  # named looks: scenes/looks/<name>.toml, an [appearance] table each
+VEHICLE_PALETTES = ("realistic", "vivid")  # simdata.appearance.PALETTES
+VEHICLE_CLASSES = ("car", "suv", "van", "truck", "bus")  # simdata.render.vehicles.VEHICLE_SIZES
+
+
+def look_names() -> tuple[str, ...]:
+    """``plain`` and the named looks in ``scenes/looks/``."""
+    return ("plain",) + tuple(sorted(p.stem for p in LOOKS_DIR.glob("*.toml")))
+
+
+@dataclass(frozen=True)
+class AppearanceConfig:
+    """``[appearance]``: how a segment looks; sampled per segment by ``simdata.appearance.sample_look``.
+
+    ``look = "plain"`` (the default) is the original seeded look (flat asphalt, box vehicles, a
+    clean pinhole camera); every other key is then unused. Any other name loads
+    ``scenes/looks/<name>.toml`` (an ``[appearance]`` table) as the defaults of the keys below, which
+    the preset may override. Ranges are ``[min, max]`` (or a fixed number), sampled per segment
+    (the camera effects per camera and segment) from the segment seed.
+
+    Attributes:
+        look: ``plain`` or a look name.
+        time_of_day: hours (local solar time); the sun's elevation and azimuth follow (dusk below ~18.5 h).
+        sun_heading: degrees: the compass direction of world +x (turns the sun azimuth).
+        overcast: probability of an overcast sky (dim diffuse light, no sun, no hard shadows).
+        wet: probability of a wet road (glossy, darker asphalt).
+        haze: extinction coefficient (1/m) of a depth-based haze added in post.
+        asphalt_tone: asphalt reflectance (grey).
+        asphalt_texture: strength (0..1) of the procedural asphalt (noise, patches, cracks, tyre wear).
+        paint_wear: 0 (fresh) .. 1 (gone): how much of the paint is worn / faded.
+        dash_missing: fraction of dashes almost entirely worn away (still dashed dividers in the GT).
+        vehicle_palette: car paints, ``realistic`` (mostly whites, greys, blacks) or ``vivid``.
+        vehicle_classes: the body-shape mix (car, suv, van, truck, bus).
+        parked_cars: probability that a kerb-side slot holds a parked car (not on motorways).
+        exposure: EV stops per camera.
+        white_balance: per-camera red / blue gain jitter (relative).
+        vignetting: corner darkening (0..1) per camera.
+        noise: sensor noise sigma in 8-bit levels per camera.
+        jpeg_quality: JPEG quality per camera.
+    """
+
+    look: str = "plain"
+    time_of_day: Range = Range(9.0, 16.0)
+    sun_heading: Range = Range(0.0, 360.0)
+    overcast: float = 0.0
+    wet: float = 0.0
+    haze: Range = Range(0.0, 0.0)
+    asphalt_tone: Range = Range(0.05, 0.11)
+    asphalt_texture: Range = Range(0.0, 0.0)
+    paint_wear: Range = Range(0.0, 0.0)
+    dash_missing: Range = Range(0.0, 0.0)
+    vehicle_palette: Choice = Choice(("realistic",), (1.0,))
+    vehicle_classes: Choice = Choice(("car",), (1.0,))
+    parked_cars: Range = Range(0.0, 0.0)
+    exposure: Range = Range(0.0, 0.0)
+    white_balance: Range = Range(0.0, 0.0)
+    vignetting: Range = Range(0.0, 0.0)
+    noise: Range = Range(0.0, 0.0)
+    jpeg_quality: Range = Range(90, 90, integer=True)
+
+    @property
+    def plain(self) -> bool:
+        """True for the original look."""
+        return self.look == "plain"
+
+    @classmethod
+    def read(cls, t: _Table) -> AppearanceConfig:
+        look = t.get_str("look", "plain", look_names())
+        if look == "plain":
+            extra = [k for k in t.data if k != "look"]
+            if extra:
+                raise ConfigError(f"{t.source}: {t.key(extra[0])}: only used with a named look "
+                                  f"(appearance.look = one of {', '.join(look_names()[1:])}), got look = \"plain\"")
+            return cls()
+        path = LOOKS_DIR / f"{look}.toml"
+        source = _display(path)
+        try:
+            data = tomllib.loads(path.read_text(encoding="utf-8"))
+        except tomllib.TOMLDecodeError as exc:
+            raise ConfigError(f"{source}: TOML syntax error: {exc}") from None
+        base = _Table(data, "", source).sub("appearance")
+        if "look" in base.data:
+            raise ConfigError(f"{source}: appearance.look: not allowed in a look file")
+        base.seen.add("look")
+        defaults = cls._read_values(base, {})
+        base.done()
+        return cls(look, **cls._read_values(t, defaults))
+
+    @staticmethod
+    def _read_values(t: _Table, d: dict) -> dict:
+        """The keys other than ``look`` (``d``: the raw defaults of a look file)."""
+        def rng(name, default, lo, hi, integer=False):
+            return t.get_range(name, d.get(name, default), lo, hi, integer)
+
+        return {
+            "time_of_day": rng("time_of_day", [9.0, 16.0], 5.0, 20.0),
+            "sun_heading": rng("sun_heading", [0.0, 360.0], 0.0, 360.0),
+            "overcast": t.get_probability("overcast", d.get("overcast", 0.0)),
+            "wet": t.get_probability("wet", d.get("wet", 0.0)),
+            "haze": rng("haze", 0.0, 0.0, 0.05),
+            "asphalt_tone": rng("asphalt_tone", [0.05, 0.11], 0.02, 0.3),
+            "asphalt_texture": rng("asphalt_texture", 0.0, 0.0, 1.0),
+            "paint_wear": rng("paint_wear", 0.0, 0.0, 1.0),
+            "dash_missing": rng("dash_missing", 0.0, 0.0, 1.0),
+            "vehicle_palette": t.get_choice("vehicle_palette", d.get("vehicle_palette", "realistic"),
+                                            VEHICLE_PALETTES),
+            "vehicle_classes": t.get_choice("vehicle_classes", d.get("vehicle_classes", "car"), VEHICLE_CLASSES),
+            "parked_cars": rng("parked_cars", 0.0, 0.0, 1.0),
+            "exposure": rng("exposure", 0.0, -3.0, 3.0),
+            "white_balance": rng("white_balance", 0.0, -0.5, 0.5),
+            "vignetting": rng("vignetting", 0.0, 0.0, 1.0),
+            "noise": rng("noise", 0.0, 0.0, 30.0),
+            "jpeg_quality": rng("jpeg_quality", 90, 10, 100, integer=True),
+        }
+
+
 # --------------------------------------------------------------------------- the scene
 
 
@@ -703,6 +822,7 @@ class SceneConfig:
         render: ``[render]``.
         source: the file it came from.
         annotation: ``[annotation]``.
+        appearance: ``[appearance]``.
     """
 
     name: str
@@ -716,6 +836,7 @@ class SceneConfig:
     render: RenderConfig
     source: str = ""
     annotation: AnnotationConfig = field(default_factory=AnnotationConfig)
+    appearance: AppearanceConfig = field(default_factory=AppearanceConfig)
 
 
 def _resolve(path_or_name: str | Path) -> Path:
@@ -763,7 +884,8 @@ def _read_scene(root: _Table) -> SceneConfig:
     else:
         families = Choice((family,), (1.0,))
     sections = {"road": RoadConfig, "traffic": TrafficConfig, "frames": FramesConfig,
-                "rig": RigConfig, "render": RenderConfig, "annotation": AnnotationConfig, **_LAYOUT_READERS}
+                "rig": RigConfig, "render": RenderConfig, "annotation": AnnotationConfig,
+                "appearance": AppearanceConfig, **_LAYOUT_READERS}
     parsed = {}
     for key, cls in sections.items():
         table = root.sub(key)
@@ -773,7 +895,7 @@ def _read_scene(root: _Table) -> SceneConfig:
     layouts = LayoutConfigs(**{k: parsed[k] for k in _LAYOUT_READERS})
     return SceneConfig(name, family, families, parsed["road"], layouts, parsed["traffic"],
                        parsed["frames"], parsed["rig"], parsed["render"], root.source,
-                       annotation=parsed["annotation"])
+                       annotation=parsed["annotation"], appearance=parsed["appearance"])
 
 
 # --------------------------------------------------------------------------- sampling

@@ -11,6 +11,7 @@ Layout (``DATA`` is ``--out``)::
     DATA/{split}/{segment}/prior/{ts}.npz          IPM prior cache (written by `hgeo prior`)
     DATA/{split}/{segment}/sumo/                   the SUMO network and routes of the segment
     DATA/{split}/{segment}/segment.json            the segment's inputs (seed, sampled parameters)
+    DATA/{split}/{segment}/sdmap.json              SD map: road / cross_walk / side_walk polylines (`simdata.sdmap`)
     DATA/data_dict_{subset}.json                   {split: {segment: ["<ts>.json", ...]}}
     DATA/data_dict_{subset}_{split}.pkl            official collection, centerline
     DATA/data_dict_{subset}_{split}_lanesegnet.pkl collection of the -ls.json files
@@ -30,6 +31,8 @@ DEFAULT_SUBSET = "subset_B"
 MANIFEST = "manifest.json"
 #: per-segment record (inputs and frame count), written last before the segment is renamed into place
 SEGMENT_RECORD = "segment.json"
+#: the SD map of a segment, where the OpenLane-V2 release keeps it
+SDMAP = "sdmap.json"
 #: the rendered camera products: (folder, file extension)
 CAMERA_PRODUCTS = {"rgb": ("image", ".jpg"), "semantic": ("semantic", ".png"), "depth": ("depth", ".png")}
 
@@ -83,6 +86,11 @@ def prior_path(seg_dir: Path | str, timestamp: int | str) -> Path:
 def sumo_dir(seg_dir: Path | str) -> Path:
     """The segment's SUMO network and routes."""
     return Path(seg_dir) / "sumo"
+
+
+def sdmap_path(seg_dir: Path | str) -> Path:
+    """The release's SD map ``sdmap.json`` of a segment (global frame, see `simdata.sdmap`)."""
+    return Path(seg_dir) / SDMAP
 
 
 def segment_record_path(seg_dir: Path | str) -> Path:

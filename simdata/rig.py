@@ -1,4 +1,5 @@
-"""The nuScenes-style six-camera rig (OpenLane-V2 subset_B).
+"""The camera rigs of the two OpenLane-V2 subsets: nuScenes' six cameras (subset_B) and
+Argoverse 2's seven ring cameras (subset_A).
 
 Frames:
     * ego: x forward, y left, z up (origin: see :mod:`simdata.drive`).
@@ -10,6 +11,9 @@ Frames:
 Image coordinates are continuous: pixel ``(col, row)`` covers ``[col, col+1) x [row, row+1)``
 and its centre is ``(col + 0.5, row + 0.5)``. The principal point is the image centre,
 ``(W/2, H/2)``; a renderer must place its optical axis there.
+
+The front camera (the one traffic elements are boxed in) comes first in either rig:
+``CAM_FRONT`` (subset_B) or ``ring_front_center`` (subset_A, portrait).
 """
 
 from __future__ import annotations
@@ -41,8 +45,32 @@ _LAYOUT = (
 )
 
 
-def ego_R_cam_from_yaw(yaw: float) -> np.ndarray:
-    """Rotation of a level OpenCV camera looking along ego yaw ``yaw`` (radians, positive left).
+#: Argoverse 2 ring cameras, in the order of subset_A's ``sensor`` block: (name, width, height,
+#: fx at that size, yaw deg (positive left), pitch deg (positive down), lever arm x, y, z in
+#: metres). Rounded from the calibration of the Argoverse 2 sensor log
+#: 7fab2350-7eaf-3b7e-a39d-6937a4c1bede as av2-api ships it (tests/unit/test_data/sensor/val/
+#: .../calibration/{intrinsics,egovehicle_SE3_sensor}.feather); there the lever arms are measured
+#: from the rear axle, here from the ego origin. The principal point is moved to the image centre
+#: (published: within 12 px of it) and the radial distortion (k1 ~ -0.28) is left out: the renderer
+#: is a pinhole.
+AV2_LAYOUT = (
+    ("ring_front_center", 1550, 2048, 1776.0, 0.0, 0.0, 1.64, 0.00, 1.40),
+    ("ring_front_left", 2048, 1550, 1687.5, 45.0, 2.8, 1.55, 0.20, 1.39),
+    ("ring_front_right", 2048, 1550, 1685.9, -45.0, 3.0, 1.55, -0.20, 1.40),
+    ("ring_rear_left", 2048, 1550, 1683.9, 153.1, 0.1, 1.09, 0.13, 1.42),
+    ("ring_rear_right", 2048, 1550, 1689.2, -152.8, 0.0, 1.10, -0.13, 1.42),
+    ("ring_side_left", 2048, 1550, 1688.2, 99.2, 2.8, 1.31, 0.28, 1.41),
+    ("ring_side_right", 2048, 1550, 1686.8, -98.9, 3.0, 1.31, -0.28, 1.40),
+)
+#: Argoverse 2's landscape ring-camera size; ``Rig.argoverse2(scale)`` scales every camera by ``scale``
+AV2_REFERENCE_SIZE = (2048, 1550)
+#: rig name (``[rig] cameras``) -> the OpenLane-V2 subset whose layout it is
+RIG_SUBSETS = {"nuscenes": "subset_B", "av2": "subset_A"}
+
+
+def ego_R_cam_from_yaw(yaw: float, pitch: float = 0.0) -> np.ndarray:
+    """Rotation of an OpenCV camera looking along ego yaw ``yaw`` (radians, positive left),
+    tilted ``pitch`` radians down (0: level), with no roll.
 
     Columns are the camera axes in the ego frame: x (right), y (down), z (optical axis).
 
@@ -53,6 +81,9 @@ def ego_R_cam_from_yaw(yaw: float) -> np.ndarray:
     forward = np.array([c, s, 0.0])
     right = np.array([s, -c, 0.0])
     down = np.array([0.0, 0.0, -1.0])
+    if pitch != 0.0:  # tilt the optical axis down about the camera's x axis
+        cp, sp = math.cos(pitch), math.sin(pitch)
+        forward, down = cp * forward + sp * down, cp * down - sp * forward
     return np.stack([right, down, forward], axis=1)
 
 
@@ -179,7 +210,7 @@ class Camera:
 
 @dataclass(frozen=True)
 class Rig:
-    """An ordered set of cameras; ``cameras[0]`` is CAM_FRONT."""
+    """An ordered set of cameras; ``cameras[0]`` is the front camera (CAM_FRONT, ring_front_center)."""
 
     cameras: tuple[Camera, ...]
 
@@ -200,14 +231,44 @@ class Rig:
                                   width=width, height=height))
         return cls(tuple(cameras))
 
+    @classmethod
+    def argoverse2(cls, scale: float = 1.0) -> Rig:
+        """The seven subset_A ring cameras (`AV2_LAYOUT`), ``ring_front_center`` first and portrait.
+
+        Args:
+            scale: image size factor on the Argoverse 2 sizes (2048 x 1550, the front camera
+                1550 x 2048); K scales with it (:meth:`scaled`).
+        """
+        cameras = []
+        for name, width, height, fx, yaw_deg, pitch_deg, x, y, z in AV2_LAYOUT:
+            K = np.array([[fx, 0.0, width / 2], [0.0, fx, height / 2], [0.0, 0.0, 1.0]])
+            rotation = ego_R_cam_from_yaw(math.radians(yaw_deg), math.radians(pitch_deg))
+            cameras.append(Camera(name=name, K=K, ego_SE3_cam=se3(rotation, np.array([x, y, z])),
+                                  width=width, height=height))
+        return cls(tuple(cameras)).scaled(scale)
+
+    @classmethod
+    def named(cls, cameras: str, image_size: tuple[int, int] = REFERENCE_SIZE) -> Rig:
+        """The rig ``cameras`` (``"nuscenes"`` or ``"av2"``) for a preset's ``[rig] image_size``.
+
+        ``image_size`` is the nuScenes camera size; the Argoverse 2 rig is scaled by the same
+        factor, ``image_size[0] / 1600`` (640 x 360 -> 819 x 620 and the portrait 620 x 819).
+        """
+        if cameras == "nuscenes":
+            return cls.nuscenes(*image_size)
+        if cameras == "av2":
+            return cls.argoverse2(image_size[0] / REFERENCE_SIZE[0])
+        raise ValueError(f"Rig.named: expected one of {sorted(RIG_SUBSETS)}, got {cameras!r}")
+
     @property
     def names(self) -> tuple[str, ...]:
         return tuple(c.name for c in self.cameras)
 
     @property
     def front(self) -> Camera:
-        """CAM_FRONT, the camera traffic elements are annotated in."""
-        return self.camera("CAM_FRONT")
+        """The front camera (``cameras[0]``: CAM_FRONT or ring_front_center), the one traffic
+        elements are annotated in."""
+        return self.cameras[0]
 
     def camera(self, name: str) -> Camera:
         for cam in self.cameras:
@@ -274,3 +335,12 @@ class Rig:
             with numpy arrays, in rig order.
         """
         return {cam.name: cam.sensor_entry(image_path_fn(cam.name)) for cam in self.cameras}
+
+
+def subset_rig_name(subset: str, preset_rig: str) -> str:
+    """The rig a run renders: the subset's own (``subset_A``: ``"av2"``, ``subset_B``: ``"nuscenes"``),
+    or ``preset_rig`` (the preset's ``[rig] cameras``) for any other subset name."""
+    for name, owner in RIG_SUBSETS.items():
+        if owner == subset:
+            return name
+    return preset_rig

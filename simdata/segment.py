@@ -33,7 +33,9 @@ from simdata.job import (
 )
 from simdata.manifest import file_checksums, still_valid, versions
 from simdata.network import build_network
+from simdata.rig import subset_rig_name
 from simdata.roadmap import extract_roadmap
+from simdata.sdmap import write_sdmap
 
 #: the segment seed's sub-stream for the rig jitter (independent of the network, drive and look)
 RIG_STREAM = 1
@@ -48,6 +50,9 @@ def segment_inputs(job: GenerateJob, cfg, index: int):
         "segment_id": seg_id, "seed": seed, "frames_requested": job.frames, "params": params.to_dict(),
         "rendered": bool(job.render and cfg.render.enabled), "render": dataclasses.asdict(cfg.render),
         "generator": versions().get("hgeo-sim", "")})))
+    rig = subset_rig_name(job.subset, cfg.rig.cameras)
+    if rig != "nuscenes":  # recorded so that --resume under another rig rebuilds the segment
+        expected["rig"] = rig
     return seg_id, seed, params, expected
 
 
@@ -98,7 +103,7 @@ def _write_frame(seg_dir: Path, job: GenerateJob, seg_id: str, ego, roadmap, rig
     visibility = None
     if renderer is not None:
         renderer.write_async(seg_dir, ego.timestamp, renderer.render_frame(ego))
-        visibility = renderer.te_visibility(ego)  # occluded traffic elements are dropped
+        visibility = renderer.te_visibility(ego, rig.front.name)  # occluded traffic elements are dropped
     ann = annotate(roadmap, ego, rig, visibility=visibility)
     sensor = rig.sensor_block(lambda cam, ts=ego.timestamp: layout.image_path(job.split, seg_id, ts, cam))
     # the BEV road-structure raster: the rendered marking geometry when rendering, else the annotation
@@ -134,7 +139,9 @@ def build_segment(job: GenerateJob, index: int, previous: dict | None = None) ->
         sumo_dir.mkdir()
         net_path, roadmap, ego_frames = _drive(job, cfg, params, seed, index, sumo_dir)
         # the segment's camera rig: jittered per segment when the preset asks (its own stream of the seed)
-        rig = cfg.rig.make_rig(np.random.default_rng([seed, RIG_STREAM]))
+        rig = cfg.rig.make_rig(np.random.default_rng([seed, RIG_STREAM]),
+                               cameras=subset_rig_name(job.subset, cfg.rig.cameras))
+        write_sdmap(tmp, net_path)  # the release's sdmap.json, from the SUMO network
         renderer, rig, footprints = _start_renderer(job, cfg, net_path, roadmap, rig, seed)
         rss = []  # RSS after the first and the last frame: the check that memory does not grow with frames
         for frames, ego in enumerate(ego_frames, 1):  # nothing per frame is kept

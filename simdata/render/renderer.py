@@ -3,7 +3,9 @@
 Camera model (proved by ``tests/simdata/render``):
     * One ``batch`` sensor holds a ``perspective`` sub-sensor per rig camera, in rig order; the
       film is ``n * W`` wide and camera ``i`` is columns ``[i W, (i+1) W)``. Box reconstruction
-      filter, so no sample leaks across a seam.
+      filter, so no sample leaks across a seam. A rig with cameras of several sizes (subset_A's
+      portrait ``ring_front_center``) gets one batch sensor per size (``_size_groups``), the first
+      size's named ``sensor``, the others ``sensor_1``, ...; a one-size rig is exactly one batch.
     * ``fov`` is the horizontal one from ``fx`` (``fov_axis='x'``), pixels are square
       (``fx == fy`` is required), the principal point is the image centre (required), so
       ``principal_point_offset`` is zero.
@@ -31,7 +33,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from simdata.records import EgoFrame
-from simdata.render import llvm
+from simdata.render import llvm, materials, post
+from simdata.render.post import linear_to_srgb8
 from simdata.render.world import World
 from simdata.rig import Camera, Rig
 from simdata.semantics import SemanticClass
@@ -62,11 +65,13 @@ class CameraImages:
         rgb: (H, W, 3) uint8 sRGB.
         semantic: (H, W) uint8 ``SemanticClass`` ids.
         depth: (H, W) float32 camera z, metres; 0 = no hit (sky).
+        jpeg_quality: quality of the written JPEG (the look's camera effect; 90 by default).
     """
 
     rgb: np.ndarray
     semantic: np.ndarray
     depth: np.ndarray
+    jpeg_quality: int = 90
 
 
 def mitsuba_to_world(world_SE3_cam: np.ndarray) -> np.ndarray:
@@ -100,27 +105,18 @@ def _check_camera(cam: Camera) -> float:
     return math.degrees(2.0 * math.atan(0.5 * cam.width / K[0, 0]))
 
 
-def _write_ply(path: str, vertices: np.ndarray, faces: np.ndarray) -> None:
-    header = (f"ply\nformat binary_little_endian 1.0\nelement vertex {len(vertices)}\n"
-              "property float x\nproperty float y\nproperty float z\n"
-              f"element face {len(faces)}\nproperty list uchar int vertex_indices\nend_header\n")
-    rec = np.zeros(len(faces), dtype=[("n", "u1"), ("i", "<i4", (3,))])
-    rec["n"], rec["i"] = 3, faces
-    with open(path, "wb") as f:
-        f.write(header.encode("ascii"))
-        f.write(np.ascontiguousarray(vertices, dtype="<f4").tobytes())
-        f.write(rec.tobytes())
+def _size_groups(cameras) -> list[tuple[tuple[int, int], list[int]]]:
+    """``[((W, H), [camera indices]), ...]``: the rig's cameras by image size, sizes in the order
+    their first camera appears, indices in rig order (one batch sensor renders each group)."""
+    groups: dict[tuple[int, int], list[int]] = {}
+    for i, cam in enumerate(cameras):
+        groups.setdefault((cam.width, cam.height), []).append(i)
+    return list(groups.items())
 
 
 def frame_seed(timestamp: int) -> int:
     """The RGB sampler seed of a frame (CRC32 of its timestamp)."""
     return zlib.crc32(str(int(timestamp)).encode())
-
-
-def linear_to_srgb8(x: np.ndarray) -> np.ndarray:
-    x = np.clip(np.nan_to_num(np.asarray(x, dtype=np.float32), nan=0.0), 0.0, 1.0)
-    y = np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1 / 2.4) - 0.055)
-    return np.clip(np.rint(y * 255.0), 0, 255).astype(np.uint8)
 
 
 class Renderer:
@@ -148,10 +144,8 @@ class Renderer:
             dr.set_thread_count(int(threads))
         self.world, self.spp, self.max_depth, self.layout = world, int(spp), int(max_depth), layout
         self.rig = rig.scaled(resolution_scale)
-        sizes = {(c.width, c.height) for c in self.rig.cameras}
-        if len(sizes) != 1:
-            raise ValueError(f"all cameras must share one image size, got {sorted(sizes)}")
-        (self.width, self.height), = sizes
+        self._groups = _size_groups(self.rig.cameras)
+        (self.width, self.height) = self._groups[0][0]  # the front camera's size
         self._fovs = [_check_camera(c) for c in self.rig.cameras]
         self.scene = self._load(np.eye(4))
         self.params = mi.traverse(self.scene)
@@ -171,36 +165,30 @@ class Renderer:
             d["sampler"] = {"type": "independent", "sample_count": self.spp}
         return d
 
-    def _film(self, width: int) -> dict:
-        return {"type": "hdrfilm", "width": width, "height": self.height, "rfilter": {"type": "box"},
+    def _film(self, width: int, height: int) -> dict:
+        return {"type": "hdrfilm", "width": width, "height": height, "rfilter": {"type": "box"},
                 "pixel_format": "rgb", "component_format": "float32"}
 
     def _load(self, world_SE3_ego: np.ndarray):
         mi = self.mi
         look = self.world.appearance
-        el, az = math.radians(look.sun_elevation_deg), math.radians(look.sun_azimuth_deg)
-        sun_dir = [-math.cos(el) * math.cos(az), -math.cos(el) * math.sin(az), -math.sin(el)]
         scene = {"type": "scene", "integrator": {"type": "path", "max_depth": self.max_depth},
-                 "sky": {"type": "constant", "radiance": {"type": "rgb", "value": list(look.sky_radiance)}},
-                 "sun": {"type": "directional", "direction": sun_dir,
-                         "irradiance": {"type": "rgb", "value": list(look.sun_irradiance)}}}
-        n = len(self.rig.cameras)
+                 **materials.emitters(look)}  # sky + sun (no sun under the varied look's overcast)
         if self.layout == "batch":
-            batch = {"type": "batch", "film": self._film(n * self.width),
-                     "sampler": {"type": "independent", "sample_count": self.spp}}
-            for cam, fov in zip(self.rig.cameras, self._fovs):
-                batch[cam.name] = self._sensor(cam, fov, world_SE3_ego, None)
-            scene["sensor"] = batch
+            for g, ((w, h), members) in enumerate(self._groups):
+                batch = {"type": "batch", "film": self._film(len(members) * w, h),
+                         "sampler": {"type": "independent", "sample_count": self.spp}}
+                for i in members:
+                    batch[self.rig.cameras[i].name] = self._sensor(self.rig.cameras[i], self._fovs[i], world_SE3_ego, None)
+                scene[self._batch_key(g)] = batch
         else:
             for k, (cam, fov) in enumerate(zip(self.rig.cameras, self._fovs)):
-                scene[f"sensor_{k}_{cam.name}"] = self._sensor(cam, fov, world_SE3_ego, self._film(self.width))
+                scene[f"sensor_{k}_{cam.name}"] = self._sensor(cam, fov, world_SE3_ego,
+                                                               self._film(cam.width, cam.height))
         with tempfile.TemporaryDirectory(prefix="hgeo-render-") as tmp:
             for part in self.world.parts:
                 path = os.path.join(tmp, part.name + ".ply")
-                _write_ply(path, part.vertices, part.faces)
-                shape = {"type": "ply", "filename": path, "face_normals": True,
-                         "bsdf": {"type": "twosided", "bsdf": {
-                             "type": "diffuse", "reflectance": {"type": "rgb", "value": list(part.colour)}}}}
+                shape = materials.shape(mi, part, path)  # PLY (+ uv) and BSDF (texture, wet gloss)
                 if part.emission is not None:
                     shape["emitter"] = {"type": "area", "sampling_weight": LAMP_SAMPLING_WEIGHT,
                                         "radiance": {"type": "rgb", "value": list(part.emission)}}
@@ -219,95 +207,113 @@ class Renderer:
             lut[rid] = by_name[shape.id()]
         return lut
 
-    def _pixel_centres(self):
-        """Film positions of every pixel centre of every camera, camera-major, row-major."""
-        n, w, h = len(self.rig.cameras), self.width, self.height
-        cols, rows = np.meshgrid(np.arange(w, dtype=np.float64), np.arange(h, dtype=np.float64))
+    @staticmethod
+    def _batch_key(group: int) -> str:
+        return "sensor" if group == 0 else f"sensor_{group}"
+
+    def _sensor_cameras(self) -> list[list[int]]:
+        """Camera indices of each scene sensor, in ``scene.sensors()`` order."""
         if self.layout == "batch":
+            return [members for _, members in self._groups]
+        return [[k] for k in range(len(self.rig.cameras))]
+
+    def _pixel_centres(self):
+        """Per scene sensor: film positions ``(u, v)`` of every pixel centre of its cameras,
+        camera-major, row-major."""
+        out = []
+        for members in self._sensor_cameras():
+            n, w, h = len(members), self.rig.cameras[members[0]].width, self.rig.cameras[members[0]].height
+            cols, rows = np.meshgrid(np.arange(w, dtype=np.float64), np.arange(h, dtype=np.float64))
             u = np.concatenate([(i * w + cols.ravel() + 0.5) / (n * w) for i in range(n)])
             v = np.tile((rows.ravel() + 0.5) / h, n)
-        else:
-            u, v = (cols.ravel() + 0.5) / w, (rows.ravel() + 0.5) / h
-        return u.astype(np.float32), v.astype(np.float32)
+            out.append((u.astype(np.float32), v.astype(np.float32)))
+        return out
 
     # ------------------------------------------------------------------ per frame
     def update(self, ego: EgoFrame) -> None:
         """Move the cameras to the ego pose, place the vehicles, light the lamps."""
         mi, p = self.mi, self.params
-        for k, cam in enumerate(self.rig.cameras):
-            key = f"sensor.{cam.name}.to_world" if self.layout == "batch" else f"sensor_{k}_{cam.name}.to_world"
-            p[key] = self._to_world(ego.world_SE3_ego, cam)
+        for g, members in enumerate(self._sensor_cameras()):
+            for k in members:
+                cam = self.rig.cameras[k]
+                key = (f"{self._batch_key(g)}.{cam.name}.to_world" if self.layout == "batch"
+                       else f"sensor_{k}_{cam.name}.to_world")
+                p[key] = self._to_world(ego.world_SE3_ego, cam)
         for name, verts in self.world.frame_vertices(ego).items():
             if name in self._dynamic:
                 p[f"{name}.vertex_positions"] = mi.Float(np.ascontiguousarray(verts, dtype=np.float32).ravel())
         p.update()
 
-    def render_rgb(self, seed: int) -> np.ndarray:
-        """(n, H, W, 3) linear RGB float32 of the current state."""
+    def render_rgb(self, seed: int):
+        """(n, H, W, 3) linear RGB float32 of the current state; a list of (H_i, W_i, 3), one per
+        camera in rig order, when the cameras differ in size."""
         mi = self.mi
-        n, w = len(self.rig.cameras), self.width
-        if self.layout == "batch":
-            img = np.asarray(mi.render(self.scene, seed=seed, spp=self.spp), dtype=np.float32)
-            return np.stack([img[:, i * w:(i + 1) * w, :3] for i in range(n)])
-        return np.stack([np.asarray(mi.render(self.scene, sensor=k, seed=seed, spp=self.spp),
-                                    dtype=np.float32)[..., :3] for k in range(n)])
+        images: list[np.ndarray | None] = [None] * len(self.rig.cameras)
+        for s, members in enumerate(self._sensor_cameras()):
+            img = np.asarray(mi.render(self.scene, sensor=s, seed=seed, spp=self.spp), dtype=np.float32)
+            w = self.rig.cameras[members[0]].width
+            for j, k in enumerate(members):
+                images[k] = img[:, j * w:(j + 1) * w, :3]
+        return np.stack(images) if len(self._groups) == 1 else images
 
-    def cast(self, ego: EgoFrame) -> tuple[np.ndarray, np.ndarray]:
-        """Pixel-centre rays of the current state: ``(semantic (n, H, W) uint8, depth (n, H, W) float32)``."""
+    def cast(self, ego: EgoFrame):
+        """Pixel-centre rays of the current state: ``(semantic (n, H, W) uint8, depth (n, H, W) float32)``;
+        lists of (H_i, W_i) arrays, one per camera in rig order, when the cameras differ in size."""
         if self.variant.startswith("scalar"):
             return self._cast_scalar(ego)
         mi, dr = self.mi, self.dr
-        n, w, h = len(self.rig.cameras), self.width, self.height
-        u, v = self._pixel_samples
         sensors = self.scene.sensors()
-        hits, pos, cls = [], [], []
-        chunks = [(sensors[0], slice(None))] if self.layout == "batch" else \
-            [(sensors[k], slice(None)) for k in range(n)]
-        for sensor, _ in chunks:
-            ray, _ = sensor.sample_ray(0.0, 0.5, mi.Point2f(u, v), mi.Point2f(0.5, 0.5))
+        per_sensor = []
+        for s, members in enumerate(self._sensor_cameras()):
+            u, v = self._pixel_samples[s]
+            ray, _ = sensors[s].sample_ray(0.0, 0.5, mi.Point2f(u, v), mi.Point2f(0.5, 0.5))
             si = self.scene.ray_intersect(ray)
             valid = np.asarray(si.is_valid(), dtype=bool)
             rid = np.asarray(dr.reinterpret_array(mi.UInt32, si.shape), dtype=np.int64)
             p = np.asarray(si.p, dtype=np.float64)
             p = p.T if p.shape[0] == 3 and p.ndim == 2 and p.shape[1] != 3 else p
-            hits.append(valid)
-            pos.append(p.reshape(-1, 3))
-            cls.append(np.where(valid, self._class_lut[np.clip(rid, 0, len(self._class_lut) - 1)], 0))
-        valid = np.concatenate(hits).reshape(n, h * w)
-        p = np.concatenate(pos).reshape(n, h * w, 3)
-        semantic = np.concatenate(cls).reshape(n, h, w).astype(np.uint8)
-        depth = np.zeros((n, h * w), dtype=np.float32)
-        for i, cam in enumerate(self.rig.cameras):
-            world_SE3_cam = ego.world_SE3_ego @ cam.ego_SE3_cam
-            z = (p[i] - world_SE3_cam[:3, 3]) @ world_SE3_cam[:3, 2]
-            depth[i] = np.where(valid[i], z, 0.0)
-        return semantic, depth.reshape(n, h, w)
+            cls = np.where(valid, self._class_lut[np.clip(rid, 0, len(self._class_lut) - 1)], 0)
+            per_sensor.append((members, valid, p.reshape(-1, 3), cls))
+        return self._per_camera(ego, per_sensor)
 
-    def _cast_scalar(self, ego: EgoFrame) -> tuple[np.ndarray, np.ndarray]:
+    def _per_camera(self, ego: EgoFrame, per_sensor):
+        """Split each sensor's ray results ``(members, valid, hit points, class ids)`` into the
+        cameras' semantic and depth images (stacked when the cameras share one size)."""
+        semantic: list[np.ndarray | None] = [None] * len(self.rig.cameras)
+        depth: list[np.ndarray | None] = [None] * len(self.rig.cameras)
+        for members, valid, p, cls in per_sensor:
+            w, h = self.rig.cameras[members[0]].width, self.rig.cameras[members[0]].height
+            valid, p = valid.reshape(len(members), h * w), p.reshape(len(members), h * w, 3)
+            cls = cls.reshape(len(members), h, w).astype(np.uint8)
+            for j, i in enumerate(members):
+                world_SE3_cam = ego.world_SE3_ego @ self.rig.cameras[i].ego_SE3_cam
+                z = np.zeros(h * w, dtype=np.float32)
+                z[:] = np.where(valid[j], (p[j] - world_SE3_cam[:3, 3]) @ world_SE3_cam[:3, 2], 0.0)
+                semantic[i], depth[i] = cls[j], z.reshape(h, w)
+        if len(self._groups) == 1:
+            return np.stack(semantic), np.stack(depth)
+        return semantic, depth
+
+    def _cast_scalar(self, ego: EgoFrame):
         """Per-pixel Python loop for the scalar fallback (slow, same semantics)."""
         mi = self.mi
-        n, w, h = len(self.rig.cameras), self.width, self.height
         by_name = {p.name: int(p.semantic) for p in self.world.parts}
-        u, v = self._pixel_samples
-        semantic = np.zeros(len(u) if self.layout == "batch" else n * len(u), dtype=np.uint8)
-        hit = np.zeros((len(semantic), 3))
-        ok = np.zeros(len(semantic), dtype=bool)
         sensors = self.scene.sensors()
-        jobs = [(sensors[0], 0)] if self.layout == "batch" else [(sensors[k], k * len(u)) for k in range(n)]
-        for sensor, base in jobs:
+        per_sensor = []
+        for s, members in enumerate(self._sensor_cameras()):
+            u, v = self._pixel_samples[s]
+            semantic = np.zeros(len(u), dtype=np.uint8)
+            hit = np.zeros((len(u), 3))
+            ok = np.zeros(len(u), dtype=bool)
             for j in range(len(u)):
-                ray, _ = sensor.sample_ray(0.0, 0.5, mi.Point2f(float(u[j]), float(v[j])), mi.Point2f(0.5, 0.5))
+                ray, _ = sensors[s].sample_ray(0.0, 0.5, mi.Point2f(float(u[j]), float(v[j])), mi.Point2f(0.5, 0.5))
                 si = self.scene.ray_intersect(ray)
                 if si.is_valid():
-                    ok[base + j] = True
-                    semantic[base + j] = by_name.get(si.shape.id(), 0)
-                    hit[base + j] = np.asarray(si.p)
-        depth = np.zeros((n, h * w), dtype=np.float32)
-        hit, ok = hit.reshape(n, h * w, 3), ok.reshape(n, h * w)
-        for i, cam in enumerate(self.rig.cameras):
-            world_SE3_cam = ego.world_SE3_ego @ cam.ego_SE3_cam
-            depth[i] = np.where(ok[i], (hit[i] - world_SE3_cam[:3, 3]) @ world_SE3_cam[:3, 2], 0.0)
-        return semantic.reshape(n, h, w), depth.reshape(n, h, w)
+                    ok[j] = True
+                    semantic[j] = by_name.get(si.shape.id(), 0)
+                    hit[j] = np.asarray(si.p)
+            per_sensor.append((members, ok, hit, semantic))
+        return self._per_camera(ego, per_sensor)
 
     def _intersect(self, origins: np.ndarray, dirs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``(valid (N,) bool, hit points (N, 3))`` of world rays (the scene as currently updated)."""
@@ -385,11 +391,16 @@ class Renderer:
     def render(self, ego: EgoFrame, *, rgb: bool = True) -> dict[str, CameraImages]:
         """All cameras of one frame, ``{CAM: CameraImages}`` in rig order (``rgb=False`` leaves RGB black)."""
         self.update(ego)
-        n, w, h = len(self.rig.cameras), self.width, self.height
-        linear = self.render_rgb(frame_seed(ego.timestamp)) if rgb else np.zeros((n, h, w, 3), np.float32)
+        if rgb:
+            linear = self.render_rgb(frame_seed(ego.timestamp))
+        else:
+            linear = [np.zeros((c.height, c.width, 3), np.float32) for c in self.rig.cameras]
         semantic, depth = self.cast(ego)
-        srgb = linear_to_srgb8(linear)
-        return {cam.name: CameraImages(rgb=srgb[i], semantic=semantic[i], depth=depth[i])
+        look, seed = self.world.appearance, frame_seed(ego.timestamp)
+        # the plain look: sRGB alone; the varied one: haze + this camera's effects (simdata.render.post)
+        srgb = [post.finish(linear[i], depth[i], look, cam.name, seed) for i, cam in enumerate(self.rig.cameras)]
+        return {cam.name: CameraImages(rgb=srgb[i], semantic=semantic[i], depth=depth[i],
+                                       jpeg_quality=look.camera(cam.name).jpeg_quality)
                 for i, cam in enumerate(self.rig.cameras)}
 
 
