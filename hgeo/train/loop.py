@@ -1,5 +1,10 @@
 """Training loop: AdamW + warmup/cosine, grad clipping, seeded, AMP/compile on CUDA, DDP via torchrun.
 
+`train` runs a whole run: `start` builds a `TrainState` (model, optimiser, schedule, step; continued
+from a checkpoint on `--resume`) and `step` does one optimiser step on a batch; the loop around it
+logs, checkpoints and evaluates. The same seed gives the same losses and the same checkpoint, and a
+resumed run continues bit for bit.
+
 Run directory layout (`--out RUN`):
     RUN/last.pt        latest good checkpoint (model/optimizer/scheduler/step/RNG, flat config, git rev)
     RUN/config.json    the flat config of the run
@@ -166,210 +171,316 @@ def train(cfg, data_root, out_dir, *, resume: bool = False, stop_after: int | No
     """
     tc = cfg.train
     dist = init_distributed()
-    out = Path(out_dir)
-    ckpt_path = out / 'last.pt'
-    flat = cfg.flat()
-    state = None
-    if resume:
-        if not ckpt_path.exists():
-            raise TrainingError(f'--resume: no checkpoint at {ckpt_path}')
-        state = load_checkpoint(ckpt_path)
-        if state['config'] != flat:
-            diff = sorted(k for k in set(flat) | set(state['config']) if flat.get(k) != state['config'].get(k))
-            raise TrainingError(f'--resume: config differs from {ckpt_path} at {diff[0]} '
-                                f'({state["config"].get(diff[0])!r} in the checkpoint, {flat.get(diff[0])!r} now)')
+    run = _Run(cfg, data_root, Path(out_dir), cfg.flat(), dist)
+    saved = _saved_state(run.ckpt_path, run.flat) if resume else None
 
     seed_everything(tc.seed + dist.rank)
     if device is None:
         device = f'cuda:{dist.local_rank}' if torch.cuda.is_available() else 'cpu'
     dev = torch.device(device)
-    cuda = dev.type == 'cuda'
     mkldnn_before = torch.backends.mkldnn.enabled
     if dev.type == 'cpu' and not tc.cpu_mkldnn:
         torch.backends.mkldnn.enabled = False  # see TrainConfig.cpu_mkldnn
     try:
-        return _train(cfg, tc, dist, out, ckpt_path, flat, state, dev, cuda, data_root, stop_after,
-                      model_factory, dataset, progress)
+        # start-up: everything that can fail on bad input runs before the run folder is touched
+        ds = _training_set(cfg, data_root, dataset)
+        sampler = EpochSampler(len(ds), tc.seed, dist.rank, dist.world)
+        per_epoch = math.ceil(sampler.per_rank() / tc.batch_size)
+        total = tc.epochs * per_epoch if tc.epochs > 0 else tc.steps
+        state = start(cfg, dist, dev, total, saved, model_factory)
+        run.revision = git_revision()
+        _wrap(state, tc)
+        run.open(state, new=saved is None)
+        return _loop(run, state, ds, sampler, per_epoch, total if stop_after is None else min(total, stop_after),
+                     progress)
     finally:
         torch.backends.mkldnn.enabled = mkldnn_before
 
 
-def _train(cfg, tc, dist, out, ckpt_path, flat, state, dev, cuda, data_root, stop_after, model_factory, dataset,
-           progress):
+@dataclass
+class TrainState:
+    """What a run carries from one optimiser step to the next.
 
-    # start-up: everything that can fail on bad input runs before the run folder is touched
-    ds = dataset if dataset is not None else _datasets(cfg, data_root, 'train')
-    if len(ds) == 0:
-        raise TrainingError(f'no training frames in {data_root}')
-    if tc.cache_in_memory:
-        ds = MemoryCache(ds)
-    _probe_first_frame(ds, data_root)
-    sampler = EpochSampler(len(ds), tc.seed, dist.rank, dist.world)
-    per_epoch = math.ceil(sampler.per_rank() / tc.batch_size)
-    total = tc.epochs * per_epoch if tc.epochs > 0 else tc.steps
+    Attributes:
+        model: the bare model (its state dict is the checkpoint's).
+        train_model: what a step calls: `model`, or its DDP / `torch.compile` wrapper.
+        criterion: `criterion(outputs, batch) -> {name: loss}`.
+        weights: the loss weights (`ModelConfig.loss_weights`; None: the plain sum).
+        optimizer: AdamW over `param_groups`.
+        scheduler: the warmup-cosine schedule, stepped once per optimiser step.
+        dist: this process's place in the DDP group.
+        device: where the model and the batches live.
+        step: optimiser steps done (the global step).
+        scaler: the AMP gradient scaler (a no-op unless float16 autocast).
+        amp_dtype: the autocast dtype, used when `use_amp`.
+        use_amp: autocast on (`train.amp` on CUDA).
+    """
 
+    model: torch.nn.Module
+    train_model: torch.nn.Module
+    criterion: object
+    weights: object
+    optimizer: torch.optim.Optimizer
+    scheduler: object
+    dist: Dist
+    device: torch.device
+    step: int = 0
+    scaler: object = None
+    amp_dtype: torch.dtype = torch.float16
+    use_amp: bool = False
+
+
+@dataclass
+class StepResult:
+    """One optimiser step: the total loss and its parts, the gradient norm before clipping, the lr used."""
+
+    loss: torch.Tensor
+    losses: dict
+    grad_norm: torch.Tensor
+    lr: float
+
+
+def start(cfg, dist: Dist, device: torch.device, total: int, saved: dict | None = None,
+          model_factory=None) -> TrainState:
+    """The model, criterion, optimiser and schedule of `cfg` on `device`, continued from the
+    checkpoint `saved` (model, optimiser, scheduler, step and this rank's RNG) when given.
+
+    Raises:
+        TrainingError: the model cannot be built from `cfg.model`.
+    """
+    tc = cfg.train
     try:
         model, criterion, weights = (model_factory or build_model)(cfg.model)
     except (ValueError, TypeError, AssertionError, RuntimeError) as e:  # e.g. a negative size in the config
         raise TrainingError(f'cannot build the model of {cfg.source}: {e}') from None
-    model.to(dev)
+    model.to(device)
     if hasattr(criterion, 'to'):
-        criterion.to(dev)
+        criterion.to(device)
     optimizer = torch.optim.AdamW(param_groups(model, tc), lr=tc.lr)
     scheduler = warmup_cosine(optimizer, total, tc.warmup_steps, tc.min_lr_ratio)
-    step = 0
-    if state is not None:
-        model.load_state_dict(state['model'])
-        optimizer.load_state_dict(state['optimizer'])
-        scheduler.load_state_dict(state['scheduler'])
-        step = int(state['step'])
-        ranks = state.get('rng_ranks')  # one RNG state per rank when the run was saved under DDP
-        set_rng_state(ranks[dist.rank] if ranks and len(ranks) == dist.world else state['rng'])
-    revision = git_revision()
+    state = TrainState(model, model, criterion, weights, optimizer, scheduler, dist, device)
+    if saved is not None:
+        model.load_state_dict(saved['model'])
+        optimizer.load_state_dict(saved['optimizer'])
+        scheduler.load_state_dict(saved['scheduler'])
+        state.step = int(saved['step'])
+        ranks = saved.get('rng_ranks')  # one RNG state per rank when the run was saved under DDP
+        set_rng_state(ranks[dist.rank] if ranks and len(ranks) == dist.world else saved['rng'])
+    return state
 
-    train_model = model
-    if dist.world > 1:
+
+def _wrap(state: TrainState, tc) -> None:
+    """DDP (several processes), `torch.compile` and AMP (CUDA) around `state.model`."""
+    cuda = state.device.type == 'cuda'
+    if state.dist.world > 1:
         from torch.nn.parallel import DistributedDataParallel
         # find_unused_parameters: some heads get no gradient in some steps (e.g. a batch whose frames have
         # no matched traffic element), so the set of used parameters changes from step to step
-        train_model = DistributedDataParallel(model, device_ids=[dist.local_rank] if cuda else None,
-                                              find_unused_parameters=True)
+        state.train_model = DistributedDataParallel(state.model, device_ids=[state.dist.local_rank] if cuda else None,
+                                                    find_unused_parameters=True)
     if tc.compile and cuda:
-        train_model = torch.compile(train_model)
-    amp_dtype = torch.bfloat16 if cuda and torch.cuda.is_bf16_supported() else torch.float16
-    use_amp = tc.amp and cuda
-    scaler = torch.amp.GradScaler('cuda', enabled=use_amp and amp_dtype == torch.float16)
+        state.train_model = torch.compile(state.train_model)
+    state.amp_dtype = torch.bfloat16 if cuda and torch.cuda.is_bf16_supported() else torch.float16
+    state.use_amp = tc.amp and cuda
+    state.scaler = torch.amp.GradScaler('cuda', enabled=state.use_amp and state.amp_dtype == torch.float16)
 
-    def save(at: int) -> None:
+
+def step(state: TrainState, batch, tc, ckpt_path: Path) -> StepResult:
+    """One optimiser step on `batch`: views dropped (`train.drop_views`), forward, loss, backward,
+    gradient clipping, AdamW and schedule; `state.step` advances by one.
+
+    Raises:
+        NonFiniteLoss: the loss (on any rank) or the gradient norm is NaN/inf; nothing was updated,
+            and the message names the last good checkpoint at `ckpt_path`.
+    """
+    dist, cuda = state.dist, state.device.type == 'cuda'
+    if tc.drop_views > 0:
+        batch = _drop_random_views(batch, tc, state.step)
+    batch = batch.to(state.device, non_blocking=cuda)
+    with torch.autocast(state.device.type, dtype=state.amp_dtype, enabled=state.use_amp):
+        outputs = state.train_model(batch)
+    losses = state.criterion(outputs, batch)
+    loss = weighted_total(losses, state.weights)
+    if not _finite_everywhere(loss, dist):  # collective: every rank stops together
+        parts = ', '.join(f'{k}={_scalar(v):.4g}' for k, v in losses.items())
+        raise NonFiniteLoss(f'loss is {_scalar(loss)} at step {state.step + 1} ({parts}); stopped, '
+                            f'kept the last good checkpoint {ckpt_path} (step {_good_step(ckpt_path)})')
+    optimizer = state.optimizer
+    optimizer.zero_grad(set_to_none=True)
+    state.scaler.scale(loss).backward()
+    state.scaler.unscale_(optimizer)
+    params = [p for g in optimizer.param_groups for p in g['params']]
+    grad_norm = torch.nn.utils.clip_grad_norm_(params, tc.grad_clip if tc.grad_clip > 0 else float('inf'))
+    if not torch.isfinite(grad_norm):
+        raise NonFiniteLoss(f'gradient norm is {float(grad_norm)} at step {state.step + 1}; stopped, '
+                            f'kept the last good checkpoint {ckpt_path} (step {_good_step(ckpt_path)})')
+    lr = optimizer.param_groups[0]['lr']
+    state.scaler.step(optimizer)
+    state.scaler.update()
+    state.scheduler.step()
+    state.step += 1
+    return StepResult(loss, losses, grad_norm, lr)
+
+
+def _good_step(ckpt_path: Path):
+    return load_checkpoint(ckpt_path)['step'] if ckpt_path.exists() else None
+
+
+def _saved_state(ckpt_path: Path, flat: dict) -> dict:
+    """The checkpoint a `--resume` continues; refused when its config differs from `flat`."""
+    if not ckpt_path.exists():
+        raise TrainingError(f'--resume: no checkpoint at {ckpt_path}')
+    saved = load_checkpoint(ckpt_path)
+    if saved['config'] != flat:
+        diff = sorted(k for k in set(flat) | set(saved['config']) if flat.get(k) != saved['config'].get(k))
+        raise TrainingError(f'--resume: config differs from {ckpt_path} at {diff[0]} '
+                            f'({saved["config"].get(diff[0])!r} in the checkpoint, {flat.get(diff[0])!r} now)')
+    return saved
+
+
+def _training_set(cfg, data_root, dataset):
+    """The training frames (`dataset`, or the train split of `data_root`), first frame loaded."""
+    ds = dataset if dataset is not None else _datasets(cfg, data_root, 'train')
+    if len(ds) == 0:
+        raise TrainingError(f'no training frames in {data_root}')
+    if cfg.train.cache_in_memory:
+        ds = MemoryCache(ds)
+    _probe_first_frame(ds, data_root)
+    return ds
+
+
+@dataclass
+class _Run:
+    """The run folder and what goes into it: `last.pt`, `config.json`, `metrics.jsonl`, TensorBoard."""
+
+    cfg: object
+    data_root: object
+    out: Path
+    flat: dict
+    dist: Dist
+    revision: str = 'unknown'
+    created: _RunFolder | None = None
+    log: object = None
+    tb: object = None
+
+    @property
+    def ckpt_path(self) -> Path:
+        return self.out / 'last.pt'
+
+    def save(self, state: TrainState, at: int) -> None:
         """Write last.pt (rank 0). Under DDP every rank calls it at the same step: each rank's RNG
         state is gathered into the checkpoint, so that --resume continues every rank exactly."""
-        extra_rng = _gather_rng(dist)
-        if dist.main:
-            save_checkpoint(ckpt_path, model=model, optimizer=optimizer, scheduler=scheduler, step=at,
-                            config_flat=flat, revision=revision, rng_ranks=extra_rng)
+        extra_rng = _gather_rng(self.dist)
+        if self.dist.main:
+            save_checkpoint(self.ckpt_path, model=state.model, optimizer=state.optimizer, scheduler=state.scheduler,
+                            step=at, config_flat=self.flat, revision=self.revision, rng_ranks=extra_rng)
 
-    created = _RunFolder(out) if dist.main and state is None else None
-    try:
-        if dist.main:
-            out.mkdir(parents=True, exist_ok=True)
-            _atomic_text(out / 'config.json', json.dumps({'config': flat, 'git_revision': revision}, indent=2))
-        if state is None:
-            save(0)  # a good checkpoint exists from the start
-        log = open(out / 'metrics.jsonl', 'a') if dist.main else None  # noqa: SIM115 - closed in the finally below
-        tb = _tensorboard(out / 'tb') if dist.main else None
-    except OSError as e:
-        if created:
-            created.remove_new()
-        raise TrainingError(f'cannot write the run folder {out}: {e}') from None
+    def open(self, state: TrainState, new: bool) -> None:
+        """config.json, the step-0 checkpoint of a new run, and the log files (rank 0)."""
+        self.created = _RunFolder(self.out) if self.dist.main and new else None
+        try:
+            if self.dist.main:
+                self.out.mkdir(parents=True, exist_ok=True)
+                _atomic_text(self.out / 'config.json',
+                             json.dumps({'config': self.flat, 'git_revision': self.revision}, indent=2))
+            if new:
+                self.save(state, 0)  # a good checkpoint exists from the start
+            self.log = open(self.out / 'metrics.jsonl', 'a') if self.dist.main else None  # noqa: SIM115 - closed by close()
+            self.tb = _tensorboard(self.out / 'tb') if self.dist.main else None
+        except OSError as e:
+            if self.created:
+                self.created.remove_new()
+            raise TrainingError(f'cannot write the run folder {self.out}: {e}') from None
 
+    def record(self, rec: dict) -> None:
+        """One line of metrics.jsonl and its TensorBoard scalars."""
+        if self.log:
+            self.log.write(json.dumps(rec) + '\n')
+            self.log.flush()
+        if self.tb:
+            for k, v in rec.items():
+                if k not in ('step', 'epoch'):
+                    self.tb.add_scalar(f'train/{k}', v, rec['step'])
+
+    def close(self) -> None:
+        if self.log:
+            self.log.close()
+            self.log = None
+        if self.tb:
+            self.tb.close()
+            self.tb = None
+
+
+def _loop(run: _Run, state: TrainState, ds, sampler: EpochSampler, per_epoch: int, end: int, progress: bool) -> dict:
+    """Steps from `state.step` to `end`: log, checkpoint and evaluate at their intervals."""
+    tc, dist = run.cfg.train, run.dist
+    cuda = state.device.type == 'cuda'
     loader_kw = {'batch_size': tc.batch_size, 'sampler': sampler, 'collate_fn': _collate(), 'num_workers': tc.num_workers,
-                     'pin_memory': cuda, 'drop_last': False}
+                 'pin_memory': cuda, 'drop_last': False}
     if tc.num_workers > 0:
         loader_kw['persistent_workers'] = False
-
-    end = total if stop_after is None else min(total, stop_after)
     bar = None
     if progress and dist.main:
         from tqdm import tqdm
-        bar = tqdm(total=end, initial=step, desc='train', unit='step', dynamic_ncols=True)
+        bar = tqdm(total=end, initial=state.step, desc='train', unit='step', dynamic_ncols=True)
     t_start = time.perf_counter()
     last_loss = float('nan')
-    model.train()
-    first = step
+    state.model.train()
+    first = state.step
     try:
-        while step < end:
-            epoch, in_epoch = divmod(step, per_epoch)
+        while state.step < end:
+            epoch, in_epoch = divmod(state.step, per_epoch)
             sampler.set_position(epoch, in_epoch * tc.batch_size)
             # own generator: creating a loader must not draw from the global RNG (exact resume mid-epoch),
             # and worker seeds depend only on (seed, epoch)
             gen = torch.Generator().manual_seed(tc.seed * 7919 + epoch)
             loader = torch.utils.data.DataLoader(ds, generator=gen, **loader_kw)
             for batch in loader:
-                if step >= end:
+                if state.step >= end:
                     break
                 t0 = time.perf_counter()
-                if tc.drop_views > 0:
-                    batch = _drop_random_views(batch, tc, step)
-                batch = batch.to(dev, non_blocking=cuda)
-                with torch.autocast(dev.type, dtype=amp_dtype, enabled=use_amp):
-                    outputs = train_model(batch)
-                losses = criterion(outputs, batch)
-                loss = weighted_total(losses, weights)
-                if not _finite_everywhere(loss, dist):  # collective: every rank stops together
-                    parts = ', '.join(f'{k}={_scalar(v):.4g}' for k, v in losses.items())
-                    good = load_checkpoint(ckpt_path)['step'] if ckpt_path.exists() else None
-                    raise NonFiniteLoss(f'loss is {_scalar(loss)} at step {step + 1} ({parts}); stopped, '
-                                        f'kept the last good checkpoint {ckpt_path} (step {good})')
-                optimizer.zero_grad(set_to_none=True)
-                scaler.scale(loss).backward()
-                scaler.unscale_(optimizer)
-                params = [p for g in optimizer.param_groups for p in g['params']]
-                grad_norm = torch.nn.utils.clip_grad_norm_(params, tc.grad_clip if tc.grad_clip > 0 else float('inf'))
-                if not torch.isfinite(grad_norm):
-                    good = load_checkpoint(ckpt_path)['step'] if ckpt_path.exists() else None
-                    raise NonFiniteLoss(f'gradient norm is {float(grad_norm)} at step {step + 1}; stopped, '
-                                        f'kept the last good checkpoint {ckpt_path} (step {good})')
-                lr = optimizer.param_groups[0]['lr']
-                scaler.step(optimizer)
-                scaler.update()
-                scheduler.step()
-                step += 1
-                last_loss = float(loss.detach())
-                logging = step % tc.log_interval == 0 or step == end
+                done = step(state, batch, tc, run.ckpt_path)
+                losses, last_loss = done.losses, float(done.loss.detach())
+                logging = state.step % tc.log_interval == 0 or state.step == end
                 if logging and dist.world > 1:  # the logged losses are the mean over the ranks
-                    losses, last_loss = _mean_over_ranks(losses, loss)
+                    losses, last_loss = _mean_over_ranks(losses, done.loss)
                 if cuda:
-                    torch.cuda.synchronize(dev)
+                    torch.cuda.synchronize(state.device)
                 dt = time.perf_counter() - t0
                 if logging:
-                    rec = {'step': step, 'epoch': epoch, 'lr': lr, 'loss': last_loss,
-                           'grad_norm': float(grad_norm), 'seconds': dt,
-                           **{k: _scalar(v) for k, v in losses.items()}}
-                    if log:
-                        log.write(json.dumps(rec) + '\n')
-                        log.flush()
-                    if tb:
-                        for k, v in rec.items():
-                            if k not in ('step', 'epoch'):
-                                tb.add_scalar(f'train/{k}', v, step)
+                    run.record({'step': state.step, 'epoch': epoch, 'lr': done.lr, 'loss': last_loss,
+                                'grad_norm': float(done.grad_norm), 'seconds': dt,
+                                **{k: _scalar(v) for k, v in losses.items()}})
                     if bar:
-                        bar.set_postfix(loss=f'{last_loss:.3f}', lr=f'{lr:.2e}')
+                        bar.set_postfix(loss=f'{last_loss:.3f}', lr=f'{done.lr:.2e}')
                 if bar:
                     bar.update(1)
-                evaluating = bool(tc.eval_interval) and step % tc.eval_interval == 0
-                if step % tc.ckpt_interval == 0 or step == end or evaluating:
-                    save(step)
+                evaluating = bool(tc.eval_interval) and state.step % tc.eval_interval == 0
+                if state.step % tc.ckpt_interval == 0 or state.step == end or evaluating:
+                    run.save(state, state.step)
                 if evaluating and dist.main:  # the other ranks wait at the next collective
-                    _eval_during_training(cfg, data_root, ckpt_path, step, log, tb)
-                    model.train()
+                    _eval_during_training(run.cfg, run.data_root, run.ckpt_path, state.step, run.log, run.tb)
+                    state.model.train()
     except NonFiniteLoss:
         raise
     except BaseException as e:
-        if step == first and created:  # failed in the first step of a new run: leave nothing behind
-            if log:
-                log.close()
-                log = None
-            if tb:
-                tb.close()
-                tb = None
-            created.remove_new()
+        if state.step == first and run.created:  # failed in the first step of a new run: leave nothing behind
+            run.close()
+            run.created.remove_new()
         if isinstance(e, (OSError, KeyError, ValueError)) and not isinstance(e, TrainingError):
             head = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
-            kept = (f'kept the last good checkpoint {ckpt_path} (step {load_checkpoint(ckpt_path)["step"]})'
-                    if ckpt_path.exists() else 'no checkpoint written')
-            raise TrainingError(f'step {step + 1}: {type(e).__name__}: {head}; stopped, {kept}') from None
+            kept = (f'kept the last good checkpoint {run.ckpt_path} (step {_good_step(run.ckpt_path)})'
+                    if run.ckpt_path.exists() else 'no checkpoint written')
+            raise TrainingError(f'step {state.step + 1}: {type(e).__name__}: {head}; stopped, {kept}') from None
         raise
     finally:
         if bar:
             bar.close()
-        if log:
-            log.close()
-        if tb:
-            tb.close()
+        run.close()
     if dist.world > 1:
         import torch.distributed as tdist
         tdist.barrier()
-    return {'step': step, 'loss': last_loss, 'checkpoint': str(ckpt_path),
+    return {'step': state.step, 'loss': last_loss, 'checkpoint': str(run.ckpt_path),
             'seconds': time.perf_counter() - t_start}
 
 
