@@ -127,6 +127,38 @@ class LossWeights:
     aux: float = 1.0
 
 
+@dataclass(frozen=True)
+class BackboneConfig:
+    """Where the image backbone's weights come from.
+
+    Attributes:
+        init: ``""`` (the default): the small ResNet-style ``Backbone`` (``backbone_channels``), randomly
+            initialised. ``"segmenter:PATH"``: the perspective segmenter's UNet at PATH (a checkpoint of
+            ``hgeo segmenter train``) becomes the image encoder (``hgeo.models.segmenter_backbone``); its
+            stride-4 decoder features and class probabilities, through a trainable 1x1 projection.
+        frozen: keep the segmenter's weights fixed (BatchNorm in eval mode). Needs ``init = "segmenter:..."``.
+        cache: with ``frozen``, keep each camera image's frozen features in memory (keyed by the frame token,
+            the camera and a fingerprint of the image), so a repeated frame runs only the projection, the BEV
+            encoder and the decoder.
+    """
+
+    init: str = ""
+    frozen: bool = False
+    cache: bool = True
+
+    def __post_init__(self) -> None:
+        if self.init and not (self.init.startswith("segmenter:") and len(self.init) > len("segmenter:")):
+            raise ValueError(f"backbone.init must be '' or 'segmenter:PATH', got {self.init!r}")
+        if self.frozen and not self.init:
+            raise ValueError("backbone.frozen = true needs backbone.init = 'segmenter:PATH' (a random backbone "
+                             "cannot be frozen)")
+
+    @property
+    def segmenter_path(self) -> str:
+        """PATH of ``init = "segmenter:PATH"``, or ``""``."""
+        return self.init[len("segmenter:"):] if self.init.startswith("segmenter:") else ""
+
+
 def _grid_of(data: Any) -> tuple[tuple[float, float], tuple[float, float], int]:
     """((x_lo, x_hi), (y_lo, y_hi), C) of a ``DataConfig`` (``DataConfig()`` when None)."""
     if data is None:
@@ -135,6 +167,10 @@ def _grid_of(data: Any) -> tuple[tuple[float, float], tuple[float, float], int]:
         data = DataConfig()
     X, Y = (float(v) for v in data.bev_range)
     return (-X, X), (-Y, Y), len(data.prior.classes)
+
+
+_NESTED = {"backbone": BackboneConfig, "gal": GALConfig, "gcl": GCLConfig, "matcher": MatcherCosts,
+           "loss_weights": LossWeights}
 
 
 @dataclass(frozen=True)
@@ -154,6 +190,8 @@ class ModelConfig:
             offsets around the reference point and the lane's previous points, ``grid_sample``) or
             ``global`` (multi-head attention over every BEV cell).
         deform_points: sampling points per head and reference point of the deformable attention.
+        backbone: where the image backbone comes from (``BackboneConfig``: random, or a trained
+            perspective segmenter, optionally frozen with cached features).
     """
 
     embed_dim: int = 64
@@ -161,6 +199,7 @@ class ModelConfig:
     ffn_dim: int = 128
     dropout: float = 0.0
     backbone_channels: tuple[int, ...] = (16, 32, 64, 128)
+    backbone: BackboneConfig = field(default_factory=BackboneConfig)
     bev_h: int = 50
     bev_w: int = 25
     bev_layers: int = 2

@@ -13,6 +13,7 @@ from .coords import to_meters
 from .decoder import LaneDecoder
 from .gcl import ProjectionHead
 from .heads import TEHead
+from .segmenter_backbone import SegmenterBackbone
 
 Outputs = dict[str, Any]
 
@@ -37,10 +38,12 @@ class TopoModel(nn.Module):
     - ``gcl_embed (B, Q, proj_dim)`` L2-normalised when ``gcl.contrastive``.
     """
 
-    def __init__(self, cfg: ModelConfig) -> None:
+    def __init__(self, cfg: ModelConfig, backbone: nn.Module | None = None) -> None:
+        """``backbone``: an image encoder to use instead of ``Backbone(cfg.backbone_channels)`` (e.g. a
+        ``SegmenterBackbone``, built by ``hgeo.train.factory.build_model`` for ``backbone.init``)."""
         super().__init__()
         self.cfg = cfg
-        self.backbone = Backbone(cfg.backbone_channels, cfg.embed_dim)
+        self.backbone = backbone if backbone is not None else Backbone(cfg.backbone_channels, cfg.embed_dim)
         self.bev_encoder = BEVEncoder(cfg)
         self.decoder = LaneDecoder(cfg)
         self.te_head = TEHead(cfg)
@@ -49,7 +52,12 @@ class TopoModel(nn.Module):
     def forward(self, batch: Any) -> Outputs:
         images = _field(batch, "images")
         B, C, _, H, W = images.shape
-        feats = self.backbone(images.flatten(0, 1))
+        if isinstance(self.backbone, SegmenterBackbone):
+            tokens = batch.get("tokens") if isinstance(batch, dict) else getattr(batch, "tokens", None)
+            keys = None if tokens is None else [(tuple(t), c) for t in tokens for c in range(C)]
+            feats = self.backbone(images.flatten(0, 1), keys)
+        else:
+            feats = self.backbone(images.flatten(0, 1))
         feats = feats.view(B, C, *feats.shape[1:])
         bev = self.bev_encoder(feats, _field(batch, "intrinsics"), _field(batch, "ego_SE3_cam"), (H, W))
         prior = _field(batch, "prior_bev") if self.cfg.gal.enabled else None

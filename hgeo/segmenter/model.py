@@ -50,20 +50,41 @@ class UNet(nn.Module):
         self.register_buffer("std", torch.tensor(IMAGE_STD).view(1, 3, 1, 1), persistent=False)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.features(x)[0]
+
+    def features(self, x: torch.Tensor, level: int = 2, normalised: bool = False) -> tuple[torch.Tensor, torch.Tensor]:
+        """Logits and the decoder's feature map at stride ``2 ** level``.
+
+        Args:
+            x: images, RGB in [0, 1]; or already ImageNet-normalised when ``normalised``.
+            level: 0 .. levels - 1; the map after the decoder stage at that level (the deepest
+                encoder level when ``level = levels - 1``).
+
+        Shape:
+            - x: :math:`(B, 3, h, w)`.
+            - Returns: logits :math:`(B, K, h, w)` and features :math:`(B, channels[level],
+              ceil(h' / 2^level), ceil(w' / 2^level))`, h' and w' padded to a multiple of ``2 ** (levels - 1)``.
+        """
         if x.dim() != 4 or x.shape[1] != 3:
             raise ValueError(f"images must have shape (B, 3, h, w), got {tuple(x.shape)}")
+        if not 0 <= level < len(self.down):
+            raise ValueError(f"level must be in 0..{len(self.down) - 1}, got {level}")
         h, w = x.shape[-2:]
         m = 2 ** (len(self.down) - 1)
-        x = (x - self.mean) / self.std
+        if not normalised:
+            x = (x - self.mean) / self.std
         x = F.pad(x, (0, (-w) % m, 0, (-h) % m))
         skips = []
         for i, block in enumerate(self.down):
             x = block(x if i == 0 else F.max_pool2d(x, 2))
             skips.append(x)
+        feat = x
         for i in reversed(range(len(self.up))):
             x = F.interpolate(x, size=skips[i].shape[-2:], mode="bilinear", align_corners=False)
             x = self.up[i](torch.cat([x, skips[i]], dim=1))
-        return self.head(x)[..., :h, :w]
+            if i == level:
+                feat = x
+        return self.head(x)[..., :h, :w], feat
 
 
 __all__ = ["IMAGE_MEAN", "IMAGE_STD", "UNet"]

@@ -16,39 +16,20 @@ import io
 import os
 import pickle
 import random
-import re
-import subprocess
 import sys
+import typing
 from pathlib import Path
 
 import numpy as np
 import torch
 
+from hgeo.train.weights import (  # noqa: F401 - re-exported: the checkpoint API in one place
+    NUMPY_RNG_GLOBALS,
+    CheckpointError,
+    git_revision,
+    load_checkpoint,
+)
 from simdata.files import atomic_write
-
-try:  # numpy >= 2
-    from numpy._core.multiarray import _reconstruct
-except ImportError:  # numpy 1.x
-    from numpy.core.multiarray import _reconstruct
-
-#: what the numpy RNG state of an older checkpoint needs (an array of uint32), and nothing more
-NUMPY_RNG_GLOBALS = [_reconstruct, np.ndarray, np.dtype, type(np.dtype(np.uint32))]
-
-
-class CheckpointError(ValueError):
-    """A checkpoint that cannot be loaded safely, or is unreadable; one line naming the file."""
-
-
-def git_revision() -> str:
-    root = Path(__file__).resolve().parents[2]
-    try:
-        rev = subprocess.run(['git', 'rev-parse', 'HEAD'], cwd=root, capture_output=True, text=True, check=False,
-                             timeout=10).stdout.strip()
-        dirty = subprocess.run(['git', 'status', '--porcelain', '--untracked-files=no'], cwd=root,
-                               capture_output=True, text=True, timeout=10, check=False).stdout.strip()
-    except (OSError, subprocess.SubprocessError):
-        return 'unknown'
-    return (rev + ('-dirty' if dirty else '')) if rev else 'unknown'
 
 
 def rng_state() -> dict:
@@ -103,47 +84,6 @@ def save_checkpoint(path, *, model, optimizer, scheduler, step: int, config_flat
     _atomic_save(state, path)
 
 
-def _head(error: Exception) -> str:
-    """The line of torch's (often multi-paragraph) message that says what went wrong."""
-    text = str(error)
-    text = text.split('WeightsUnpickler error:', 1)[-1]  # weights_only: the cause follows this
-    lines = [line.strip() for line in text.splitlines() if line.strip()]
-    return lines[0][:160] if lines else type(error).__name__
-
-
-def _refused_global(error: Exception) -> str | None:
-    found = re.search(r'GLOBAL (\S+)', str(error))
-    return found.group(1).rstrip('.,') if found else None
-
-
-def load_checkpoint(path) -> dict:
-    """The checkpoint at ``path``, loaded with ``weights_only=True`` (no code runs).
-
-    Raises:
-        FileNotFoundError: no file at ``path``.
-        CheckpointError: one line naming the file: it holds something other than tensors,
-            containers, numbers, strings and the numpy RNG state (with how to convert it if it
-            is trusted), or it is not a checkpoint at all.
-    """
-    path = Path(path)
-    try:
-        with torch.serialization.safe_globals(NUMPY_RNG_GLOBALS):
-            state = torch.load(path, map_location='cpu', weights_only=True)
-    except FileNotFoundError:
-        raise
-    except pickle.UnpicklingError as e:
-        name = _refused_global(e)
-        if name is None:
-            raise CheckpointError(f'cannot read checkpoint {path}: not a weights_only checkpoint ({_head(e)})') from None
-        raise CheckpointError(f'refused to load checkpoint {path}: it holds the global {name}; if the file is '
-                              'your own, convert it: python -m hgeo.train.checkpoint --convert OLD.pt NEW.pt') from None
-    except (RuntimeError, OSError, EOFError, ValueError, TypeError, AttributeError, KeyError, IndexError) as e:
-        raise CheckpointError(f'cannot read checkpoint {path}: {type(e).__name__}: {_head(e)}') from None
-    if not isinstance(state, dict):
-        raise CheckpointError(f'checkpoint {path}: expected a dict of states, got {type(state).__name__}')
-    return state
-
-
 def _plain(value):
     """``value`` with numpy scalars as Python numbers and paths as strings, containers walked."""
     if isinstance(value, np.generic):
@@ -193,6 +133,67 @@ def load_model(ckpt_path, device='cpu', model_factory=None):
     unwrap(model).load_state_dict(state['model'])
     model.to(device).eval()
     return model, cfg, state
+
+
+class InitReport(typing.NamedTuple):
+    """What `init_from` took from a checkpoint.
+
+    Attributes:
+        path: the checkpoint.
+        loaded: names of the tensors copied into the model.
+        mismatched: ``(name, shape in the checkpoint, shape in the model)`` of tensors both have in
+            other shapes (another camera count: ``bev_encoder.cam_embed``; another head size).
+        missing: names of the model's tensors the checkpoint lacks (they keep their initialisation).
+        unexpected: names of the checkpoint's tensors the model lacks.
+    """
+
+    path: str
+    loaded: tuple[str, ...]
+    mismatched: tuple[tuple[str, tuple[int, ...], tuple[int, ...]], ...]
+    missing: tuple[str, ...]
+    unexpected: tuple[str, ...]
+
+    def lines(self) -> list[str]:
+        """The report, one line per group (the skipped tensors by name)."""
+        total = len(self.loaded) + len(self.mismatched) + len(self.missing)
+        out = [f'--init-from {self.path}: loaded {len(self.loaded)} of the model\'s {total} tensors']
+        if self.mismatched:
+            out.append('  skipped (shape): ' + ', '.join(f'{n} {list(a)} -> {list(b)}' for n, a, b in self.mismatched))
+        if self.missing:
+            out.append('  not in the checkpoint (initialised): ' + ', '.join(self.missing))
+        if self.unexpected:
+            out.append('  not in the model (ignored): ' + ', '.join(self.unexpected))
+        return out
+
+
+def init_from(model: torch.nn.Module, path) -> InitReport:
+    """Copy into ``model`` the tensors of the checkpoint at ``path`` (``weights_only`` loading) whose
+    name and shape match, e.g. a run pretrained on synthetic data for fine-tuning on OpenLane-V2;
+    the others keep their initialisation and are reported.
+
+    Raises:
+        CheckpointError: no readable checkpoint at ``path``, or one without a ``model`` state dict;
+            one line naming the file.
+    """
+    try:
+        state = load_checkpoint(path)
+    except FileNotFoundError:
+        raise CheckpointError(f'--init-from: no checkpoint at {path}') from None
+    weights = state.get('model')
+    if not isinstance(weights, dict) or not all(torch.is_tensor(v) for v in weights.values()):
+        raise CheckpointError(f'--init-from: {path} has no model state dict (key "model": expected '
+                              '{name: tensor}, as hgeo train writes)')
+    own = unwrap(model).state_dict()
+    take, mismatched = {}, []
+    for name, value in weights.items():
+        if name in own:
+            if tuple(value.shape) == tuple(own[name].shape):
+                take[name] = value
+            else:
+                mismatched.append((name, tuple(value.shape), tuple(own[name].shape)))
+    unwrap(model).load_state_dict(take, strict=False)
+    return InitReport(str(path), tuple(take), tuple(mismatched),
+                      tuple(n for n in own if n not in weights), tuple(n for n in weights if n not in own))
 
 
 def main(argv=None) -> int:
