@@ -1,0 +1,89 @@
+"""Protocol files: the shipped ones load, rows are checked configs, errors name the file and key."""
+
+from pathlib import Path
+
+import pytest
+
+from hgeo.experiment.protocol import ProtocolError, config_hash, flatten, load_protocol, resolve
+
+ROOT = Path(__file__).resolve().parents[3]
+SPLITS = """
+[experiment.splits.train]
+scene = "tiny"
+segments = 1
+frames = 2
+seed = 1
+[experiment.splits.val]
+scene = "tiny"
+segments = 1
+frames = 2
+seed = 2
+[experiment.splits.ood]
+scene = "roundabout"
+segments = 1
+frames = 2
+seed = 3
+"""
+
+
+def _write(tmp_path, text):
+    p = tmp_path / 'p.toml'
+    p.write_text(text)
+    return p
+
+
+@pytest.mark.parametrize('name', ['smoke', 'cpu', 'gpu'])
+def test_shipped_protocols_load(name):
+    p = load_protocol(name)
+    assert p.path == ROOT / 'configs' / 'experiments' / f'{name}.toml' and len(p.hash) == 64
+    assert set(p.splits) == {'train', 'val', 'ood'}
+    assert len({s.seed for s in p.splits.values()}) == 3
+    for table in p.tables.values():
+        assert table.baseline in table.rows
+        hashes = [config_hash({**r.config, 'u': r.untrained}) for r in table.rows.values()]
+        assert len(set(hashes)) == len(hashes), f'{name} {table.name}: two rows are the same run'
+
+
+def test_smoke_rows_are_overrides_of_the_baseline():
+    p = load_protocol('smoke')
+    core = p.table('core')
+    assert list(core.rows) == ['baseline', 'gal'] and p.seeds == 2
+    base, gal = core.rows['baseline'].config, core.rows['gal'].config
+    assert not base['model.gal.enabled'] and gal['model.gal.enabled']
+    assert {k for k in base if base[k] != gal[k]} == {'model.gal.enabled'}
+    assert 'train.seed' not in base  # the seed is the run's, not the row's
+
+
+def test_flatten_and_resolve():
+    assert flatten({'model': {'gal': {'enabled': True}}, 'train.lr': 1e-3}) == {'model.gal.enabled': True,
+                                                                                 'train.lr': 1e-3}
+    assert resolve('cpu') == ROOT / 'configs' / 'experiments' / 'cpu.toml'
+
+
+@pytest.mark.parametrize('table, match', [
+    ('[experiment.tables.t.rows]\na = { "model.nope" = 1 }\n', r"experiment.tables.t.rows.a: unknown config key 'model.nope'"),
+    ('[experiment.tables.t.rows]\na = { "model.num_heads" = 3 }\n', 'num_heads'),
+    ('[experiment.tables.t.rows]\na = { untrained = 1 }\n', 'experiment.tables.t.rows.a.untrained'),
+    ('[experiment.tables.t]\nbaseline = "b"\n[experiment.tables.t.rows]\na = {}\n', 'experiment.tables.t.baseline'),
+    ('[experiment.tables.t]\ncolour = 1\n[experiment.tables.t.rows]\na = {}\n', 'unknown key experiment.tables.t.colour'),
+])
+def test_row_errors_name_the_file_and_key(tmp_path, table, match):
+    p = _write(tmp_path, '[experiment]\n' + SPLITS + table)
+    with pytest.raises(ProtocolError, match=match) as e:
+        load_protocol(p)
+    assert str(p) in str(e.value) and '\n' not in str(e.value)
+
+
+def test_split_errors(tmp_path):
+    with pytest.raises(ProtocolError, match='experiment.splits.val.seed: 1 with the scene of train'):
+        load_protocol(_write(tmp_path, '[experiment]\n' + SPLITS.replace('seed = 2', 'seed = 1')))
+    with pytest.raises(ProtocolError, match='experiment.splits.ood.segments: expected an integer >= 1'):
+        load_protocol(_write(tmp_path, '[experiment]\n' + SPLITS.replace('segments = 1\nframes = 2\nseed = 3',
+                                                                         'segments = 0\nframes = 2\nseed = 3')))
+    with pytest.raises(ProtocolError, match='experiment.splits: expected the tables'):
+        load_protocol(_write(tmp_path, '[experiment]\nseeds = 2\n'))
+    with pytest.raises(ProtocolError, match='no such config file'):
+        load_protocol(tmp_path / 'missing.toml')
+    p = load_protocol(_write(tmp_path, '[experiment]\n' + SPLITS))
+    with pytest.raises(ProtocolError, match='no table experiment.tables.core'):
+        p.table('core')
