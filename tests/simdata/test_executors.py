@@ -1,0 +1,24 @@
+"""simdata.executors: segments run in worker processes, and every segment's result or failure comes back
+to the parent as (index, ...), whatever the others do (real SUMO, no render, one frame)."""
+
+import os
+
+from simdata.executors import EXECUTORS, run_processes
+from simdata.job import GenerateError, GenerateJob
+
+
+def test_processes_report_every_segment_done_or_failed(tmp_path):
+    out = tmp_path / "out"
+    (out / "train").mkdir(parents=True)
+    (out / "train" / "00001").write_text("a file where the segment folder must go")
+    job = GenerateJob(scene="tiny", out=out, split="train", frames=1, segments=2, seed=0, render=False, workers=2)
+    done, failed = {}, {}
+    run_processes(job, {0: None, 1: None}, lambda i, record, info: done.setdefault(i, (record, info)),
+                  lambda i, exc: failed.setdefault(i, exc))
+    assert sorted(done) == [0] and sorted(failed) == [1]
+    record, info = done[0]
+    assert record["segment_id"] == "00000" and (out / "train" / "00000" / "segment.json").is_file()
+    assert info["pid"] != os.getpid() and not info["reused"]  # built in a worker process
+    assert isinstance(failed[1], GenerateError) and "segment 00001" in str(failed[1])
+    assert "NotADirectoryError" in str(failed[1])
+    assert EXECUTORS["process"] is run_processes and set(EXECUTORS) == {"process", "ray"}
