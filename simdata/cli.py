@@ -118,7 +118,10 @@ def build_parser() -> argparse.ArgumentParser:
                         "and --out must then be on a file system every node shares")
     g.add_argument("--only-segment", type=int, default=None, metavar="I",
                    help="build segment I alone (to reproduce a failure); other recorded segments are kept")
-    g.add_argument("--subset", default="subset_B", help="subset name in data_dict_<subset>*.json/pkl")
+    g.add_argument("--subset", default="subset_B",
+                   help="subset name in data_dict_<subset>*.json/pkl; subset_A renders the seven Argoverse 2 "
+                        "ring cameras, subset_B (default) the six nuScenes ones, any other name the preset's "
+                        "[rig] cameras")
     g.add_argument("--no-render", action="store_true", help="ground truth and calibration only, no images")
     g.add_argument("--resume", action="store_true",
                    help="keep finished segments of an interrupted run made from the same inputs")

@@ -2,8 +2,11 @@
 
 Left: bird's-eye view in the ego frame — centerlines with arrows for direction (connectors
 dashed), lclc topology edges, lanelines by type, pedestrian crossings, road boundaries, stop lines,
-and the lanes each traffic element is linked to (lcte), in that element's colour.
-Right: CAM_FRONT — the rendered image when there is one — with the traffic-element boxes and the
+and the lanes each traffic element is linked to (lcte), in that element's colour; beneath them the
+segment's SD map (``sdmap.json``, brought into the ego frame as the devkit does): roads wide and
+pale, cross walks and side walks thin.
+Right: the front camera (the sensor block's first: CAM_FRONT, or subset_A's portrait
+ring_front_center) — the rendered image when there is one — with the traffic-element boxes and the
 centerlines projected through the written calibration (a visual check of the calibration).
 """
 
@@ -18,7 +21,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from simdata.files import read_json
-from simdata.layout import camera_path, info_paths
+from simdata.layout import camera_path, info_paths, sdmap_path
 from simdata.records import AreaCategory, LanelineType, TEAttribute
 from simdata.safe_paths import check_name, inside
 
@@ -27,6 +30,8 @@ TE_COLOURS = {
     TEAttribute.UNKNOWN: "#7f7f7f",
 }
 SIGN_COLOUR = "#1f77b4"
+#: SD map layer: category -> (colour, line width)
+SDMAP_STYLE = {"road": ("#ced4da", 7.0), "cross_walk": ("#f08c00", 1.2), "side_walk": ("#a9e34b", 1.0)}
 #: metres: an lclc edge is drawn as an arc from this far before the end of lane i to this far into lane j
 EDGE_ARROW_M = 4.0
 
@@ -79,8 +84,32 @@ def _te_colour(te: dict) -> str:
     return TE_COLOURS.get(TEAttribute(te["attribute"]), SIGN_COLOUR) if te["category"] == 1 else SIGN_COLOUR
 
 
-def _draw_bev(ax, cl: dict, ls: dict) -> None:
+def _draw_sdmap(ax, sdmap: dict[str, list[np.ndarray]]) -> None:
+    """The SD map layer (``simdata.sdmap.ego_sdmap`` output), beneath everything else."""
+    for category, lines in sdmap.items():
+        colour, lw = SDMAP_STYLE[category]
+        for k, pts in enumerate(lines):
+            ax.plot(pts[:, 0], pts[:, 1], color=colour, lw=lw, zorder=0.5 if category == "road" else 0.8,
+                    solid_capstyle="round", label=f"SD {category}" if k == 0 else None)
+
+
+def frame_sdmap(seg_dir: Path, cl: dict) -> dict[str, list[np.ndarray]] | None:
+    """The segment's SD map in this frame's ego frame, or None when the segment has no ``sdmap.json``."""
+    from simdata.sdmap import ego_sdmap, read_sdmap
+
+    path = sdmap_path(seg_dir)
+    if not path.is_file():
+        return None
+    pose = np.eye(4)
+    pose[:3, :3] = np.asarray(cl["pose"]["rotation"], dtype=float)
+    pose[:3, 3] = np.asarray(cl["pose"]["translation"], dtype=float)
+    return ego_sdmap(read_sdmap(path), pose)
+
+
+def _draw_bev(ax, cl: dict, ls: dict, sdmap: dict[str, list[np.ndarray]] | None = None) -> None:
     ann_cl, ann_ls = cl["annotation"], ls["annotation"]
+    if sdmap is not None:
+        _draw_sdmap(ax, sdmap)
     for area in ann_ls.get("area", []):
         pts = np.asarray(area["points"])
         if area["category"] == AreaCategory.PEDESTRIAN_CROSSING:
@@ -122,6 +151,8 @@ def _draw_bev(ax, cl: dict, ls: dict) -> None:
             m = lanes[i][len(lanes[i]) // 2]
             ax.text(m[0], m[1], f"T{k}", fontsize=6, color=_te_colour(te), zorder=7)
     ax.plot([0], [0], marker=(3, 0, -90), ms=12, color="k", zorder=8)
+    if sdmap is not None and any(sdmap.values()):
+        ax.legend(loc="lower left", fontsize=6, framealpha=0.7)
     ax.set_xlim(-52, 52)
     ax.set_ylim(-26.5, 26.5)
     ax.set_aspect("equal")
@@ -131,10 +162,11 @@ def _draw_bev(ax, cl: dict, ls: dict) -> None:
 
 
 def _draw_front(ax, root: Path, cl: dict) -> None:
-    cam = cl["sensor"]["CAM_FRONT"]
+    name = next(iter(cl["sensor"]))  # the front camera comes first
+    cam = cl["sensor"][name]
     K = np.asarray(cam["intrinsic"]["K"])
     width, height = 2 * K[0, 2], 2 * K[1, 2]
-    image = inside(root, cam["image_path"], "sensor.CAM_FRONT.image_path", root)
+    image = inside(root, cam["image_path"], f"sensor.{name}.image_path", root)
     if image.exists():
         ax.imshow(plt.imread(image), extent=(0, width, height, 0))
     else:
@@ -152,19 +184,23 @@ def _draw_front(ax, root: Path, cl: dict) -> None:
     ax.set_xlim(0, width)
     ax.set_ylim(height, 0)
     ax.set_aspect("equal")
-    ax.set_title("CAM_FRONT: traffic elements, projected centerlines", fontsize=9)
+    ax.set_title(f"{name}: traffic elements, projected centerlines", fontsize=9)
     ax.set_xticks([])
     ax.set_yticks([])
 
 
 def draw_frame(root: Path, ax_bev, ax_cam, token: str | None = None, title: str | None = None) -> None:
-    """Draw one frame of ``root`` onto two matplotlib axes (BEV, CAM_FRONT)."""
+    """Draw one frame of ``root`` onto two matplotlib axes (BEV with the SD map, front camera)."""
     root = Path(root)
     split, seg, ts = find_frame(root, token)
     cl_path, ls_path = info_paths(root / split / seg, ts)
     cl, ls = read_json(cl_path), read_json(ls_path)
     try:
-        _draw_bev(ax_bev, cl, ls)
+        sdmap = frame_sdmap(root / split / seg, cl)
+    except ValueError as exc:  # a malformed sdmap.json: its reader names the file and the entry
+        raise PreviewError(str(exc)) from None
+    try:
+        _draw_bev(ax_bev, cl, ls, sdmap)
     except (KeyError, TypeError, AttributeError, IndexError, ValueError) as exc:
         raise PreviewError(f"{cl_path}: malformed frame ({type(exc).__name__}: {exc}); expected the OpenLane-V2 "
                            "frame layout (`simdata validate` lists the problems)") from None
@@ -195,6 +231,36 @@ def preview(root: Path, out: Path, token: str | None = None, title: str | None =
 
 #: camera order on the sheet: front row left to right, then back row left to right
 SHEET_ORDER = (("CAM_FRONT_LEFT", "CAM_FRONT", "CAM_FRONT_RIGHT"), ("CAM_BACK_LEFT", "CAM_BACK", "CAM_BACK_RIGHT"))
+#: subset_A's sheet: the front three (the portrait centre one letterboxed), then the side and rear four
+SHEET_ORDER_AV2 = (("ring_front_left", "ring_front_center", "ring_front_right"),
+                   ("ring_side_left", "ring_rear_left", "ring_rear_right", "ring_side_right"))
+
+
+def sheet_order(sensor: dict) -> tuple[tuple[str, ...], ...]:
+    """The sheet's rows of camera names for a frame's sensor block (subset_A's or subset_B's)."""
+    return SHEET_ORDER_AV2 if "ring_front_center" in sensor else SHEET_ORDER
+
+
+def _fit(img: np.ndarray, w: int, h: int) -> np.ndarray:
+    """``img`` resized into a ``w`` x ``h`` tile, aspect kept, grey bars (an exact resize when the
+    aspect is the tile's)."""
+    import cv2
+
+    ih, iw = img.shape[:2]
+    if abs(iw * h - ih * w) <= max(iw, ih):
+        return cv2.resize(img, (w, h))
+    s = min(w / iw, h / ih)
+    nw, nh = max(1, round(iw * s)), max(1, round(ih * s))
+    tile = np.full((h, w, 3), 90, np.uint8)
+    x0, y0 = (w - nw) // 2, (h - nh) // 2
+    tile[y0:y0 + nh, x0:x0 + nw] = cv2.resize(img, (nw, nh))
+    return tile
+
+
+def _pad_rows(rows: list[np.ndarray]) -> list[np.ndarray]:
+    width = max(r.shape[1] for r in rows)
+    return [r if r.shape[1] == width else np.hstack([r, np.full((r.shape[0], width - r.shape[1], 3), 255, np.uint8)])
+            for r in rows]
 
 
 def _bgr(hex_colour: str) -> tuple[int, int, int]:
@@ -217,7 +283,7 @@ def _draw_gt_cv(img: np.ndarray, cl: dict, cam_name: str) -> np.ndarray:
             if ok[a] and ok[a + 1]:
                 cv2.line(out, tuple(np.rint(uv[a] * 4).astype(int)), tuple(np.rint(uv[a + 1] * 4).astype(int)),
                          (255, 255, 0), 1, cv2.LINE_AA, shift=2)
-    if cam_name == "CAM_FRONT":
+    if cam_name in ("CAM_FRONT", "ring_front_center"):  # traffic elements are boxed in the front camera
         for te in cl["annotation"]["traffic_element"]:
             (x1, y1), (x2, y2) = np.asarray(te["points"], dtype=float)
             cv2.rectangle(out, (round(x1 * 4), round(y1 * 4)), (round(x2 * 4), round(y2 * 4)),
@@ -242,29 +308,30 @@ def contact_sheet_image(root: Path, token: str | None = None) -> np.ndarray:
     seg_dir = root / split / seg
     cl_path, ls_path = info_paths(seg_dir, ts)
     cl, ls = read_json(cl_path), read_json(ls_path)
+    order = sheet_order(cl.get("sensor", {}))
     try:
         paths = [inside(root, cl["sensor"][cam]["image_path"], f"sensor.{cam}.image_path", cl_path)
-                 for row in SHEET_ORDER for cam in row]
+                 for row in order for cam in row]
     except (KeyError, TypeError) as exc:
-        raise PreviewError(f"{cl_path}: sensor: no image_path for {exc} (expected the six subset_B cameras)") from None
+        raise PreviewError(f"{cl_path}: sensor: no image_path for {exc} (expected the six subset_B cameras "
+                           "or the seven subset_A ones)") from None
     if not any(p.exists() for p in paths):
         raise PreviewError(f"{root}: {split}/{seg} has no rendered images (generated with --no-render or "
                            "render.enabled = false); `simdata preview` without --sheet draws its ground truth")
-    K = np.asarray(cl["sensor"]["CAM_FRONT"]["intrinsic"]["K"])
+    K = np.asarray(cl["sensor"][order[0][0]]["intrinsic"]["K"])  # the tile: a landscape camera's size
     w, h = round(2 * K[0, 2]), round(2 * K[1, 2])
     rgb_rows, sem_rows = [], []
-    for row in SHEET_ORDER:
+    for row in order:
         rgbs, sems = [], []
         for cam in row:
             img = cv2.imread(str(inside(root, cl["sensor"][cam]["image_path"], f"sensor.{cam}.image_path", cl_path)))
-            img = np.full((h, w, 3), 90, np.uint8) if img is None else cv2.resize(img, (w, h))
-            rgbs.append(_draw_gt_cv(img, cl, cam))
+            rgbs.append(np.full((h, w, 3), 90, np.uint8) if img is None else _fit(_draw_gt_cv(img, cl, cam), w, h))
             sem = cv2.imread(str(camera_path(seg_dir, "semantic", ts, cam)), cv2.IMREAD_UNCHANGED)
             sems.append(np.full((h, w, 3), 90, np.uint8) if sem is None
-                        else _draw_gt_cv(np.ascontiguousarray(colourise(sem)[..., ::-1]), cl, cam))
+                        else _fit(_draw_gt_cv(np.ascontiguousarray(colourise(sem)[..., ::-1]), cl, cam), w, h))
         rgb_rows.append(np.hstack(rgbs))
         sem_rows.append(np.hstack(sems))
-    grid = np.vstack(rgb_rows + sem_rows)
+    grid = np.vstack(_pad_rows(rgb_rows + sem_rows))
     bev = colourise_bev(rasterize(ls["annotation"]))[..., ::-1]
     bev = cv2.resize(bev, (max(1, round(bev.shape[1] * grid.shape[0] / bev.shape[0])), grid.shape[0]),
                      interpolation=cv2.INTER_NEAREST)

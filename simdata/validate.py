@@ -4,11 +4,14 @@ Checks, per frame: the JSON schema, shapes and finite values; ids unique across 
 elements; topology-matrix shapes against the lists; for every lclc edge, that the end of lane i
 lies within ``CONNECT_TOL`` of the start of lane j; lane ends that touch a lane start in the same
 direction without an edge (a connection the matrix misses); traffic-element boxes inside the image
-(its size from CAM_FRONT's K). For splits the manifest marks as rendered: every camera's JPEG,
+(its size from the front camera's K). The sensor block holds the subset's cameras (subset_B: the six
+nuScenes ones, subset_A: the seven Argoverse 2 ring cameras), the front camera first. For splits the manifest marks as rendered: every camera's JPEG,
 semantic and depth PNG exist and decode (OpenCV; a JPEG must end with its EOI marker and a PNG with
 its IEND chunk, so truncated files are found), and the first frame of each segment has images of
 the size K implies. Per split: that the collected .pkl files hold exactly the frames of the
 data_dict. Per segment recorded in ``manifest.json``: every file is there and matches its sha256.
+Per segment with an ``sdmap.json``: the release's layout (``simdata.sdmap.read_sdmap``), and every
+frame's ego position within ``SDMAP_EGO_TOL`` of an SD road (the SD map is in the global frame).
 For splits generated with ``annotation.lane_instances = "merged"`` (the manifest's config): no
 1-to-1 cut inside the crop (``one_to_one_cuts``) in the centerline block, and in the lane-segment
 block none where both laneline types stay the same and the two segments, the first wholly in the
@@ -32,12 +35,17 @@ import numpy as np
 
 from simdata import safe_pickle
 from simdata.files import sha256_file
-from simdata.layout import camera_path, collection_path, info_paths
+from simdata.layout import camera_path, collection_path, info_paths, sdmap_path
 from simdata.records import AreaCategory, LanelineType, TEAttribute, TECategory
 from simdata.rig import Rig
 from simdata.safe_paths import UnsafePathError, check_name, check_relative, inside
+from simdata.sdmap import read_sdmap
 
 CAMERAS = Rig.nuscenes().names  # subset_B's six, CAM_FRONT first
+#: the cameras each subset's sensor block holds, the front camera first
+SUBSET_CAMERAS = {"subset_B": CAMERAS, "subset_A": Rig.argoverse2().names}
+#: metres: every frame's ego lies this close to some SD road (lanes run beside the road's line)
+SDMAP_EGO_TOL = 25.0
 #: metres: an lclc edge must join the end of lane i to the start of lane j within this distance
 CONNECT_TOL = 0.5
 #: metres: an end and a start this close, heading the same way, should be connected
@@ -95,16 +103,18 @@ def _check_matrix(rep: Report, where, ann: dict, key: str, shape: tuple[int, int
     return mat
 
 
-def _check_sensor_pose(rep: Report, where, meta: dict) -> dict[str, tuple[float, float]]:
+def _check_sensor_pose(rep: Report, where, meta: dict, cameras=CAMERAS) -> dict[str, tuple[float, float]]:
     """Sensor block and pose; returns CAM -> (width, height) guessed from the principal point."""
     sizes = {}
     sensor = meta.get("sensor")
     if not isinstance(sensor, dict):
         rep.add(where, "sensor block is missing")
         return sizes
-    missing = [c for c in CAMERAS if c not in sensor]
+    missing = [c for c in cameras if c not in sensor]
     if missing:
         rep.add(where, f"sensor is missing cameras {missing}")
+    elif cameras and next(iter(sensor)) != cameras[0]:
+        rep.add(where, f"sensor: the front camera {cameras[0]} must come first, got {next(iter(sensor))}")
     for cam, block in sensor.items():
         try:
             rot = np.asarray(block["extrinsic"]["rotation"], dtype=float)
@@ -241,9 +251,10 @@ def _needless_cut(a: dict, b: dict) -> bool:
                <= SEGMENT_FIT_TOL for k in ("centerline", "left_laneline", "right_laneline"))
 
 
-def check_centerline_frame(rep: Report, path: Path, meta: dict, merged: bool = False) -> None:
-    """Check one ``info/{ts}.json`` dict (``merged``: also that no 1-to-1 cut lies inside the crop)."""
-    sizes = _check_sensor_pose(rep, path, meta)
+def check_centerline_frame(rep: Report, path: Path, meta: dict, merged: bool = False, cameras=CAMERAS) -> None:
+    """Check one ``info/{ts}.json`` dict (``merged``: also that no 1-to-1 cut lies inside the crop;
+    ``cameras``: the subset's, front camera first)."""
+    sizes = _check_sensor_pose(rep, path, meta, cameras)
     ann = meta.get("annotation")
     if not isinstance(ann, dict):
         rep.add(path, "annotation block is missing")
@@ -263,7 +274,7 @@ def check_centerline_frame(rep: Report, path: Path, meta: dict, merged: bool = F
         if not isinstance(lane.get("is_intersection_or_connector"), bool):
             rep.add(path, f"lane_centerline[{k}]: is_intersection_or_connector must be true or false")
         lines.append(pts)
-    tes = _check_traffic_elements(rep, path, ann, sizes.get("CAM_FRONT"))
+    tes = _check_traffic_elements(rep, path, ann, sizes.get(cameras[0] if cameras else "CAM_FRONT"))
     _check_ids(rep, path, lanes, tes)
     lclc = _check_matrix(rep, path, ann, "topology_lclc", (len(lanes), len(lanes)))
     _check_matrix(rep, path, ann, "topology_lcte", (len(lanes), len(tes)))
@@ -276,10 +287,10 @@ def check_centerline_frame(rep: Report, path: Path, meta: dict, merged: bool = F
                               "(lane_instances = \"merged\" draws it as one lane)")
 
 
-def check_lanesegment_frame(rep: Report, path: Path, meta: dict, merged: bool = False) -> None:
+def check_lanesegment_frame(rep: Report, path: Path, meta: dict, merged: bool = False, cameras=CAMERAS) -> None:
     """Check one ``info/{ts}-ls.json`` dict (``merged``: also that no 1-to-1 cut inside the crop keeps
     both laneline types)."""
-    sizes = _check_sensor_pose(rep, path, meta)
+    sizes = _check_sensor_pose(rep, path, meta, cameras)
     ann = meta.get("annotation")
     if not isinstance(ann, dict) or not isinstance(ann.get("lane_segment"), list):
         rep.add(path, "annotation.lane_segment is missing")
@@ -307,7 +318,7 @@ def check_lanesegment_frame(rep: Report, path: Path, meta: dict, merged: bool = 
             _check_in_range(rep, path, f"area[{k}]", pts)
         if area.get("category") not in {c.value for c in AreaCategory}:
             rep.add(path, f"area[{k}].category: expected 1 or 2, got {area.get('category')!r}")
-    tes = _check_traffic_elements(rep, path, ann, sizes.get("CAM_FRONT"))
+    tes = _check_traffic_elements(rep, path, ann, sizes.get(cameras[0] if cameras else "CAM_FRONT"))
     _check_ids(rep, path, segs, tes)
     lsls = _check_matrix(rep, path, ann, "topology_lsls", (len(segs), len(segs)))
     _check_matrix(rep, path, ann, "topology_lste", (len(segs), len(tes)))
@@ -361,6 +372,36 @@ def check_images(rep: Report, root: Path, meta: dict, seg_dir: Path, read_pixels
                 expected = (round(2 * K[1, 2]), round(2 * K[0, 2]))
                 if pixels.shape[:2] != expected:
                     rep.add(image, f"image is {pixels.shape[:2]} (h, w), the intrinsics say {expected}")
+
+
+def check_sdmap(rep: Report, seg_dir: Path, poses: list) -> None:
+    """A segment's ``sdmap.json``, when there is one: the release's layout, and each frame's ego
+    position (``poses``: the frames' ``pose`` dicts) within `SDMAP_EGO_TOL` of some SD road."""
+    path = sdmap_path(seg_dir)
+    if not path.is_file():
+        return
+    try:
+        elements = read_sdmap(path)
+    except ValueError as exc:
+        rep.add(path, str(exc).removeprefix(f"{path}: "))
+        return
+    roads = [e["points"] for e in elements if e["category"] == "road"]
+    if not roads:
+        rep.add(path, "no road polyline")
+        return
+    a = np.concatenate([r[:-1] for r in roads])
+    ab = np.concatenate([np.diff(r, axis=0) for r in roads])
+    for k, pose in enumerate(poses):
+        try:
+            xy = np.asarray(pose["translation"], dtype=float)[:2]
+        except (KeyError, TypeError, ValueError, IndexError):
+            continue  # reported by the frame check
+        t = np.clip(((xy - a) * ab).sum(-1) / np.maximum((ab * ab).sum(-1), 1e-12), 0.0, 1.0)
+        gap = float(np.linalg.norm(a + t[:, None] * ab - xy, axis=1).min())
+        if gap > SDMAP_EGO_TOL:
+            rep.add(path, f"frame {k} of the segment: the ego is {gap:.1f} m from every SD road (more than "
+                          f"{SDMAP_EGO_TOL} m; the SD map must be in the global frame of the poses)")
+            return
 
 
 def check_checksums(rep: Report, root: Path) -> int:
@@ -514,18 +555,23 @@ def validate(root: Path) -> Report:
     check_unknown_segments(rep, root)
     for dd_path in dicts:
         subset = dd_path.stem[len("data_dict_"):]
+        cameras = SUBSET_CAMERAS.get(subset, ())
         listed = _frames_of(rep, dd_path, _load_json(rep, dd_path))
+        poses: dict[tuple[str, str], list] = {}
         for split, seg, ts, first in listed:
             cl_path, ls_path = info_paths(root / split / seg, ts)
             meta = _load_frame(rep, cl_path)
             if meta is not None:
-                _guarded(check_centerline_frame, rep, cl_path, meta, split in merged)
+                _guarded(check_centerline_frame, rep, cl_path, meta, split in merged, cameras)
                 if split in rendered:
                     _guarded(_check_images_at, rep, cl_path, meta, root, root / split / seg, first)
+                poses.setdefault((split, seg), []).append(meta.get("pose"))
             meta = _load_frame(rep, ls_path)
             if meta is not None:
-                _guarded(check_lanesegment_frame, rep, ls_path, meta, split in merged)
+                _guarded(check_lanesegment_frame, rep, ls_path, meta, split in merged, cameras)
             rep.frames += 1
+        for (split, seg), seg_poses in poses.items():
+            check_sdmap(rep, root / split / seg, seg_poses)
         for split in dict.fromkeys(split for split, *_ in listed):
             keys = {(sp, seg, ts) for sp, seg, ts, _ in listed if sp == split}
             for ls in (False, True):

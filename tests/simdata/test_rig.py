@@ -168,3 +168,63 @@ def test_rig_config_jitter_keys():
     assert config.load_scene("hd").rig.image_size == (1600, 900)
     rig = cfg.rig.make_rig(np.random.default_rng(0))
     assert (rig.front.width, rig.front.height) == (640, 360)
+
+
+# --------------------------------------------------------------------------- subset_A (Argoverse 2)
+AV2_ORDER = ("ring_front_center", "ring_front_left", "ring_front_right", "ring_rear_left", "ring_rear_right",
+             "ring_side_left", "ring_side_right")
+#: yaw (degrees, positive left) of each ring camera's optical axis in the published calibration
+AV2_YAWS = {"ring_front_center": 0.0, "ring_front_left": 44.9, "ring_front_right": -45.0, "ring_rear_left": 153.1,
+            "ring_rear_right": -152.8, "ring_side_left": 99.2, "ring_side_right": -98.9}
+
+
+def test_av2_rig_layout_sizes_and_order():
+    from simdata.rig import Rig
+
+    rig = Rig.argoverse2()
+    assert rig.names == AV2_ORDER and rig.front is rig.cameras[0]
+    assert (rig.front.width, rig.front.height) == (1550, 2048)  # portrait
+    for cam in rig.cameras[1:]:
+        assert (cam.width, cam.height) == (2048, 1550)
+        hfov = 2 * math.degrees(math.atan(cam.width / 2 / cam.K[0, 0]))
+        assert hfov == pytest.approx(62.5, abs=0.5)  # Argoverse 2 ring cameras, fx ~ 1687 px
+    for cam in rig.cameras:
+        assert (cam.K[0, 2], cam.K[1, 2]) == (cam.width / 2, cam.height / 2) and cam.K[0, 0] == cam.K[1, 1]
+        r = cam.ego_SE3_cam[:3, :3]
+        np.testing.assert_allclose(r.T @ r, np.eye(3), atol=1e-12)
+        assert np.linalg.det(r) == pytest.approx(1.0)
+        forward = r[:, 2]
+        assert math.degrees(math.atan2(forward[1], forward[0])) == pytest.approx(AV2_YAWS[cam.name], abs=0.2)
+        assert -0.06 < forward[2] <= 1e-12  # level or pitched down by at most ~3.4 degrees
+        assert abs(r[2, 0]) < 1e-12  # no roll: the image x axis stays horizontal
+        assert 1.3 < cam.ego_SE3_cam[2, 3] < 1.5
+    # a point straight ahead projects to the centre column of the portrait front camera
+    uv, depth = rig.front.project(np.array([[30.0, rig.front.position_ego[1], rig.front.position_ego[2]]]))
+    assert depth[0] > 0 and uv[0, 0] == pytest.approx(775.0, abs=1e-6)
+
+
+def test_av2_rig_scales_with_the_preset_size():
+    from simdata.rig import Rig
+
+    rig = Rig.named("av2", (640, 360))  # the presets' size: 0.4 of nuScenes' 1600 x 900
+    assert (rig.front.width, rig.front.height) == (620, 819)
+    assert {(c.width, c.height) for c in rig.cameras[1:]} == {(819, 620)}
+    full = Rig.argoverse2()
+    for small, big in zip(rig.cameras, full.cameras):
+        assert small.K[0, 0] == pytest.approx(big.K[0, 0] * small.width / big.width)
+        np.testing.assert_array_equal(small.ego_SE3_cam, big.ego_SE3_cam)
+    assert Rig.named("nuscenes", (640, 360)).names == ORDER
+    with pytest.raises(ValueError, match="Rig.named"):
+        Rig.named("kitti")
+
+
+def test_subset_picks_the_rig():
+    from simdata import config
+    from simdata.rig import subset_rig_name
+
+    assert subset_rig_name("subset_A", "nuscenes") == "av2"
+    assert subset_rig_name("subset_B", "av2") == "nuscenes"
+    assert subset_rig_name("mine", "av2") == "av2"
+    cfg = config.load_scene("tiny")
+    assert cfg.rig.make_rig(cameras="av2").names == AV2_ORDER
+    assert cfg.rig.make_rig().names == ORDER
