@@ -100,13 +100,18 @@ def test_gal_gradcheck_float64():
     assert torch.autograd.gradcheck(lambda q, p: gal(q, torch.zeros_like(q), p, prior), (q, pts))
 
 
-def test_gal_no_occupied_cells_is_finite():
+def test_gal_without_occupied_cells_passes_the_queries_through_norm_and_ffn():
+    """An empty prior: every key is padding; the attention then adds exactly nothing (and no NaN from an
+    all-padding softmax reaches the output or the gradients)."""
     cfg = tiny_config()
     gal = GAL(cfg)
     q = torch.randn(2, 3, cfg.embed_dim, requires_grad=True)
     out = gal(q, torch.zeros_like(q), torch.rand(2, 3, 11, 3), torch.zeros(2, cfg.num_prior_channels, 20, 10))
+    n = gal.norm(q)
+    torch.testing.assert_close(out, gal.norm2(n + gal.ffn(n)))
     out.sum().backward()
-    assert torch.isfinite(out).all() and torch.isfinite(q.grad).all()
+    assert torch.isfinite(q.grad).all() and q.grad.abs().sum() > 0
+    assert not gal.mce[0].weight.grad.any()  # the prior's cells took no part
 
 
 def test_cell_positions_agree_with_ipm_grid():

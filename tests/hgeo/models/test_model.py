@@ -14,7 +14,6 @@ from hgeo.models import (
     ModelConfig,
     TopoModel,
     loss_names,
-    parameter_counts,
     tiny_config,
     total_loss,
 )
@@ -129,8 +128,16 @@ def test_attention_switches_run(cross, attention):
     cfg = tiny_config(cross_attention=cross, gal=GALConfig(attention=attention))
     model = TopoModel(cfg)
     out = model(fake_batch())
-    assert torch.isfinite(out["lane_points"]).all()
+    assert out["lane_points"].shape == (2, cfg.num_queries, cfg.num_points, 3)
     assert isinstance(model.decoder.layers[0].cross_attn, torch.nn.MultiheadAttention) == (cross == "global")
+    # masked GAL biases each query by its distance to the occupied cells; global GAL ignores where the lanes are
+    gal = model.decoder.gal["1"]
+    prior = torch.zeros(1, cfg.num_prior_channels, 20, 10)
+    prior[0, 0, 3, 2] = prior[0, 1, 15, 7] = prior[0, 2, 9, 5] = 1.0
+    q = torch.randn(1, 3, cfg.embed_dim, generator=torch.Generator().manual_seed(0))
+    pts = torch.rand(1, 3, cfg.num_points, 3, generator=torch.Generator().manual_seed(1))
+    moved = gal(q, torch.zeros_like(q), pts.flip(1), prior)
+    assert torch.equal(gal(q, torch.zeros_like(q), pts, prior), moved) == (attention == "global")
 
 
 def test_outputs_of_a_gal_layer_come_from_the_gal_queries():
@@ -144,12 +151,6 @@ def test_outputs_of_a_gal_layer_come_from_the_gal_queries():
     b = model(inputs_only(replace(batch, prior_bev=torch.zeros_like(batch.prior_bev))))["aux"][0]
     assert not torch.allclose(a["lane_logits"], b["lane_logits"])
     assert not torch.allclose(a["lane_points"], b["lane_points"])
-
-
-def test_parameter_counts():
-    counts = parameter_counts(TopoModel(tiny_config()))
-    assert counts["total"] == sum(v for k, v in counts.items() if k != "total")
-    assert {"backbone", "bev_encoder", "decoder", "te_head", "projection"} <= set(counts)
 
 
 def test_the_bev_grid_is_defined_once_in_data():

@@ -169,3 +169,40 @@ def test_backbone_lr_multiplier():
     net_params = sum(len(g['params']) for g in groups)
     assert net_params == 4 and len(by_lr[1e-3]) == 2 and abs(min(by_lr) - 1e-4) < 1e-12
     assert {g['weight_decay'] for g in groups} == {0.0, 0.5}
+
+
+def _batch(ds, idx):
+    from hgeo.data import collate
+    return collate([ds[i] for i in idx])
+
+
+def test_step_updates_the_state_once_and_a_bad_step_changes_nothing(tmp_path):
+    from hgeo.train.loop import Dist, _wrap, start, step
+
+    cfg = _cfg()
+    ds = SyntheticDataset(4)
+    torch.manual_seed(0)
+    state = start(cfg, Dist(), torch.device('cpu'), total=7, model_factory=standin_factory)
+    _wrap(state, cfg.train)  # no DDP, no compile, no AMP on CPU: the bare model
+    before = {k: v.clone() for k, v in state.model.state_dict().items()}
+    done = step(state, _batch(ds, [0, 1]), cfg.train, tmp_path / 'last.pt')
+    assert state.step == 1 and set(done.losses) == {'lane_cls', 'lane_pts'}
+    assert float(done.loss.detach()) == pytest.approx(sum(float(v.detach()) for v in done.losses.values()))
+    assert 0 < done.lr < cfg.train.lr  # the first step of the warmup
+    assert any(not torch.equal(before[k], v) for k, v in state.model.state_dict().items())
+    state.criterion = _NanAfter(0)
+    kept = {k: v.clone() for k, v in state.model.state_dict().items()}
+    with pytest.raises(NonFiniteLoss, match=r'loss is nan at step 2 .*\(step None\)'):
+        step(state, _batch(ds, [2, 3]), cfg.train, tmp_path / 'last.pt')
+    assert state.step == 1 and all(torch.equal(kept[k], v) for k, v in state.model.state_dict().items())
+
+
+def test_start_continues_a_checkpoint(tmp_path):
+    from hgeo.train.loop import Dist, start
+
+    cfg = _cfg(steps=4)
+    train(cfg, None, tmp_path, model_factory=standin_factory, dataset=SyntheticDataset(4), progress=False)
+    saved = load_checkpoint(tmp_path / 'last.pt')
+    state = start(cfg, Dist(), torch.device('cpu'), total=4, saved=saved, model_factory=standin_factory)
+    assert state.step == 4 and state.scheduler.last_epoch == 4
+    assert all(torch.equal(saved['model'][k], v) for k, v in state.model.state_dict().items())
