@@ -1,7 +1,7 @@
 """Parity with the official devkit on a few harness cases (benchmarks/devkit_parity.py).
 
 Needs the devkit's own interpreter, `.venv-devkit/bin/python` (build it with `make devkit`);
-skipped where it is missing (CI).
+skipped where it is missing (a clean clone: `make test` does not build it).
 """
 
 import importlib.util
