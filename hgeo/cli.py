@@ -8,8 +8,6 @@ the command needs) ends the command with exit status 2 and one line on stderr,
 from __future__ import annotations
 
 import argparse
-import glob
-import json
 import os
 import sys
 
@@ -50,37 +48,28 @@ def _non_negative(text: str) -> float:
     return value
 
 
-def dataset_splits(data: str) -> tuple[str, dict]:
-    """(path, index) of the dataset's `data_dict_*.json` (`data_dict_subset_B.json` first).
+def dataset_splits(data: str, subset: str = '') -> tuple[str, dict]:
+    """(path, index) of the dataset's `data_dict_{subset}` index (`hgeo.dataformat.read_index`:
+    the one subset present when `subset` is empty).
 
     Raises:
         ValueError: no dataset at `data`, or an unreadable index; one line naming the file.
     """
+    from hgeo.dataformat import read_index
+
     if not os.path.isdir(data):
         raise ValueError(f'--data: no such directory {data}')
-    found = sorted(glob.glob(os.path.join(data, 'data_dict_*.json')))
-    preferred = [p for p in found if os.path.basename(p) == 'data_dict_subset_B.json']
-    if not (preferred or found):
-        raise ValueError(f'{data} has no data_dict_*.json (is it a dataset written by `simdata generate`?)')
-    path = (preferred or found)[0]
-    try:
-        with open(path) as f:
-            index = json.load(f)
-    except (OSError, ValueError) as e:
-        raise ValueError(f'cannot read {path}: {e}') from None
-    if not isinstance(index, dict):
-        raise ValueError(  # noqa: TRY004 - a malformed file, reported like the others
-            f'{path}: expected {{split: {{segment: [frames]}}}}, got {type(index).__name__}')
-    return path, index
+    index = read_index(data, subset)
+    return str(index.path), index.splits
 
 
-def choose_split(data: str, split: str | None) -> str:
+def choose_split(data: str, split: str | None, subset: str = '') -> str:
     """`split` when the dataset has it; with None, `val` when present, else the one split there is.
 
     Raises:
         ValueError: the split is missing, or None was given and several splits (none `val`) exist.
     """
-    path, index = dataset_splits(data)
+    path, index = dataset_splits(data, subset)
     have = sorted(index)
     if split is not None:
         if split not in index:
@@ -93,9 +82,9 @@ def choose_split(data: str, split: str | None) -> str:
     raise ValueError(f'{path} has the splits {", ".join(have) or "(none)"}: pick one with --split')
 
 
-def _rendered_problem(data: str, split: str) -> str | None:
+def _rendered_problem(data: str, split: str, subset: str = '') -> str | None:
     """Why `split` of `data` cannot feed the model (no rendered images), or None."""
-    _, index = dataset_splits(data)
+    _, index = dataset_splits(data, subset)
     for segment in sorted(index.get(split) or {}):
         seg_dir = os.path.join(data, split, segment)
         if not os.path.isdir(os.path.join(seg_dir, 'image')):
@@ -194,6 +183,9 @@ def add_train(sub) -> None:
     p.add_argument('--out', required=True, help='run directory (last.pt, metrics.jsonl, config.json)')
     p.add_argument('--resume', action='store_true', help='continue exactly from RUN/last.pt')
     p.add_argument('--steps', type=_positive, help='override train.steps (a positive integer)')
+    p.add_argument('--init-from', metavar='CKPT', help='start a new run from the weights of another run\'s '
+                   'checkpoint (e.g. pretrained on synthetic data) where names and shapes match; the skipped '
+                   'ones (another camera count, head size) are listed')
     p.add_argument('--no-progress', action='store_true', help='no tqdm bar')
     p.set_defaults(func=train)
 
@@ -215,11 +207,14 @@ def train(args) -> int:
             return _fail('train', '--config is required (unless --resume)')
         if args.steps is not None:
             cfg = cfg.replace_train(steps=args.steps)
-        choose_split(args.data, 'train')
-        problem = _rendered_problem(args.data, 'train')
+        choose_split(args.data, 'train', cfg.data.subset)
+        problem = _rendered_problem(args.data, 'train', cfg.data.subset)
         if problem:
             return _fail('train', problem)
-        result = run(cfg, args.data, args.out, resume=args.resume, progress=not args.no_progress)
+        if args.init_from:
+            read_checkpoint(args.init_from, '--init-from')
+        result = run(cfg, args.data, args.out, resume=args.resume, progress=not args.no_progress,
+                     init_from=args.init_from)
     except (ConfigError, TrainingError, ValueError) as e:
         return _fail('train', e)
     except KeyboardInterrupt:
@@ -241,25 +236,28 @@ def add_eval(sub) -> None:
     p.add_argument('--point-interval', type=_positive, default=20,
                    help='GT centerline subsampling of full-resolution collections (default 20: 11 points)')
     p.add_argument('--batch-size', type=_positive, default=1)
+    p.add_argument('--subset', default='', help='the data_dict_{SUBSET} index to read (default: the one subset '
+                                                'whose index the dataset folder holds)')
     p.add_argument('--out', help='metrics JSON (the submission .pkl is written next to it)')
     p.set_defaults(func=eval_)
 
 
 def eval_(args) -> int:
     from hgeo.config import ConfigError
+    from hgeo.dataformat import split_cameras
     from hgeo.metrics import GroundTruthError
     from hgeo.train.evaluate import EvaluationError, evaluate, parse_cams
 
     try:
-        parse_cams(args.drop_cams)
-        split = choose_split(args.data, args.split)
+        split = choose_split(args.data, args.split, args.subset)
+        parse_cams(args.drop_cams, split_cameras(args.data, split, args.subset))
         read_checkpoint(args.ckpt)
-        problem = _rendered_problem(args.data, split)
+        problem = _rendered_problem(args.data, split, args.subset)
         if problem:
             return _fail('eval', problem)
         metrics = evaluate(args.ckpt, args.data, split=split, drop_cams=args.drop_cams, out=args.out,
                            batch_size=args.batch_size, score_threshold=args.score_threshold,
-                           point_interval=args.point_interval)
+                           point_interval=args.point_interval, subset=args.subset)
     except (EvaluationError, ConfigError, GroundTruthError, OSError, ValueError) as e:
         return _fail('eval', e)
     scores = {k: v for k, v in metrics.items() if isinstance(v, float)}

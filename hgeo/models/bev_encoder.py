@@ -105,7 +105,7 @@ class BEVEncoder(nn.Module):
         self.cfg = cfg
         D, N = cfg.embed_dim, cfg.bev_h * cfg.bev_w
         self.bev_query = nn.Parameter(torch.randn(N, D) * 0.02)
-        self.cam_embed = nn.Parameter(torch.zeros(cfg.num_cams, D))
+        self.cam_embed = nn.Parameter(torch.zeros(cfg.views, D))
         self.layers = nn.ModuleList(BEVEncoderLayer(cfg) for _ in range(cfg.bev_layers))
         uv = bev_cell_uv(cfg.bev_h, cfg.bev_w).reshape(N, 2)
         xy = to_meters(uv, cfg)
@@ -116,6 +116,9 @@ class BEVEncoder(nn.Module):
 
     def forward(self, feats, intrinsics, ego_SE3_cam, image_hw):
         B = feats.shape[0]
+        if feats.shape[1] > self.cam_embed.shape[0]:
+            raise ValueError(f"feats {tuple(feats.shape)} holds {feats.shape[1]} camera views, the model takes "
+                             f"{self.cam_embed.shape[0]} (model.num_cams)")
         feats = feats + self.cam_embed[None, : feats.shape[1], :, None, None]
         uv, valid = project_pillars(self.pillars, intrinsics, ego_SE3_cam, image_hw)
         q = self.bev_query[None].expand(B, -1, -1)

@@ -192,6 +192,9 @@ class ModelConfig:
         deform_points: sampling points per head and reference point of the deformable attention.
         backbone: where the image backbone comes from (``BackboneConfig``: random, or a trained
             perspective segmenter, optionally frozen with cached features).
+        num_cams: camera views the model takes (one learned embedding each): 6 for subset_B, 7 for
+            subset_A. None (the default) follows ``len(data.cameras)`` (``resolved``), and 6
+            (``views``) where no camera list is known.
     """
 
     embed_dim: int = 64
@@ -213,7 +216,7 @@ class ModelConfig:
     num_te_queries: int = 8
     te_layers: int = 2
     num_te_classes: int = 13
-    num_cams: int = 6
+    num_cams: int | None = None
     prior_channels: int | None = None
     bev_x_range: tuple[float, float] | None = None
     bev_y_range: tuple[float, float] | None = None
@@ -257,6 +260,11 @@ class ModelConfig:
         """C of the prior: ``len(data.prior.classes)``."""
         return self._grid[2]
 
+    @property
+    def views(self) -> int:
+        """Camera views of the model: ``num_cams``, 6 when unset."""
+        return 6 if self.num_cams is None else self.num_cams
+
     def resolved(self, data: Any) -> ModelConfig:
         """This config with the BEV grid and the prior's channel count taken from ``data`` (a
         ``DataConfig``).
@@ -274,7 +282,14 @@ class ModelConfig:
             if not same:
                 raise ValueError(f"model.{name} = {mine!r} disagrees with {key} (which gives {theirs!r}): the BEV grid is "
                                  f"defined once, in [data]; remove model.{name}")
-        return replace(self, bev_x_range=x, bev_y_range=y, prior_channels=c)
+        cams = len(getattr(data, "cameras", ()) or ())
+        if self.num_cams is not None and self.num_cams < 1:
+            raise ValueError(f"model.num_cams must be a positive number of cameras, got {self.num_cams}")
+        if cams and self.num_cams is not None and self.num_cams != cams:
+            raise ValueError(f"model.num_cams = {self.num_cams} disagrees with data.cameras ({cams} cameras): "
+                             "the model takes the cameras [data] lists; remove model.num_cams")
+        num_cams = self.num_cams if self.num_cams is not None else (cams or None)
+        return replace(self, bev_x_range=x, bev_y_range=y, prior_channels=c, num_cams=num_cams)
 
 
 def tiny_config(**overrides: Any) -> ModelConfig:

@@ -19,25 +19,27 @@ class EvaluationError(RuntimeError):
     """One-line failure of `hgeo eval`."""
 
 
-def parse_cams(text: str | None) -> tuple[str, ...]:
+def parse_cams(text: str | None, cameras=CAMERAS) -> tuple[str, ...]:
+    """`--drop-cams` names, each one of `cameras` (the dataset's, `OpenLaneDataset.cameras`)."""
     if not text:
         return ()
     cams = tuple(c.strip() for c in text.split(',') if c.strip())
-    bad = [c for c in cams if c not in CAMERAS]
+    bad = [c for c in cams if c not in cameras]
     if bad:
-        raise EvaluationError(f'--drop-cams: unknown camera {bad[0]!r} (cameras: {", ".join(CAMERAS)})')
+        raise EvaluationError(f'--drop-cams: unknown camera {bad[0]!r} (cameras: {", ".join(cameras)})')
     return cams
 
 
-def drop_cameras(batch, cams):
+def drop_cameras(batch, cams, cameras=CAMERAS):
     """A copy of `batch` without the `cams` views: their images are zeroed and the prior is re-fused
-    from the other cameras' shares (`hgeo.data.batch.drop_views`), so nothing of them reaches the model."""
+    from the other cameras' shares (`hgeo.data.batch.drop_views`), so nothing of them reaches the model.
+    `cameras` names the batch's views, in order."""
     if not cams:
         return batch
     from hgeo.data.batch import drop_views
     drop = torch.zeros(batch.images.shape[:2], dtype=torch.bool)
     for c in cams:
-        drop[:, CAMERAS.index(c)] = True
+        drop[:, list(cameras).index(c)] = True
     return drop_views(batch, drop)
 
 
@@ -64,11 +66,12 @@ def gt_collection(data_root, split: str, point_interval: int = 20) -> dict:
 
 
 @torch.no_grad()
-def predict(model, loader, device, drop_cams=(), score_threshold: float = 0.0, progress: bool = True) -> dict:
+def predict(model, loader, device, drop_cams=(), score_threshold: float = 0.0, progress: bool = True,
+            cameras=CAMERAS) -> dict:
     results = {}
     from tqdm import tqdm
     for batch in tqdm(loader, desc='eval', disable=not progress, leave=False):
-        batch = drop_cameras(batch, drop_cams).to(device)
+        batch = drop_cameras(batch, drop_cams, cameras).to(device)
         outputs = model(batch)
         results.update(to_submission(outputs, batch, score_threshold))
     return results
@@ -76,7 +79,7 @@ def predict(model, loader, device, drop_cams=(), score_threshold: float = 0.0, p
 
 def evaluate(ckpt, data_root, *, split: str = 'val', drop_cams=(), out=None, batch_size: int = 1,
              score_threshold: float = 0.0, point_interval: int = 20, progress: bool = True,
-             device: str | None = None, model_factory=None) -> dict:
+             device: str | None = None, model_factory=None, subset: str = '') -> dict:
     """Score checkpoint `ckpt` on `data_root`'s `split`.
 
     Writes `<out stem>.pkl` (the submission) next to `out` (metrics JSON) when `out` is given.
@@ -91,15 +94,19 @@ def evaluate(ckpt, data_root, *, split: str = 'val', drop_cams=(), out=None, bat
     if not Path(ckpt).exists():
         raise EvaluationError(f'no checkpoint at {ckpt}')
     device = device or ('cuda' if torch.cuda.is_available() else 'cpu')
-    drop_cams = parse_cams(drop_cams) if isinstance(drop_cams, str) else tuple(drop_cams)
     model, cfg, state = load_model(ckpt, device, model_factory)
     gt = gt_collection(data_root, split, point_interval)
     try:
-        ds = OpenLaneDataset(data_root, split, cfg.data)
+        ds = OpenLaneDataset(data_root, split, cfg.data, subset=subset or None)
     except (FileNotFoundError, ValueError, KeyError) as e:
         raise EvaluationError(f'cannot read split {split!r} of {data_root}: {e}') from None
+    if len(ds.cameras) != cfg.model.views:  # a run's config lists its cameras; older ones give only the count
+        raise EvaluationError(f'{ckpt}: the model takes {cfg.model.views} cameras (model.num_cams), the frames '
+                              f'of {data_root} have {len(ds.cameras)} ({", ".join(ds.cameras)})')
+    drop_cams = parse_cams(drop_cams, ds.cameras) if isinstance(drop_cams, str) else tuple(drop_cams)
+    parse_cams(','.join(drop_cams), ds.cameras)
     loader = torch.utils.data.DataLoader(ds, batch_size=batch_size, shuffle=False, collate_fn=collate)
-    results = predict(model, loader, device, drop_cams, score_threshold, progress)
+    results = predict(model, loader, device, drop_cams, score_threshold, progress, ds.cameras)
     results = {t: r for t, r in results.items() if t in gt}
     sub = submission(results)
     try:

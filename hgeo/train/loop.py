@@ -151,7 +151,8 @@ def _scalar(v) -> float:
 
 
 def train(cfg, data_root, out_dir, *, resume: bool = False, stop_after: int | None = None,
-          model_factory=None, dataset=None, progress: bool = True, device: str | None = None) -> dict:
+          model_factory=None, dataset=None, progress: bool = True, device: str | None = None,
+          init_from: str | None = None) -> dict:
     """Train `cfg` on `data_root`'s train split into `out_dir`.
 
     Args:
@@ -161,9 +162,12 @@ def train(cfg, data_root, out_dir, *, resume: bool = False, stop_after: int | No
             still follows `cfg.train.steps`.
         model_factory: `f(model_cfg) -> (model, criterion, weights)` (tests); the real model by default.
         dataset: a ready training dataset (tests); `OpenLaneDataset(data_root, 'train', cfg.data)` by default.
+        init_from: a new run starts from this checkpoint's weights where names and shapes match
+            (`hgeo.train.checkpoint.init_from`; the skipped ones are printed and returned).
 
     Returns:
-        {'step', 'loss', 'checkpoint', 'seconds'} of the finished run.
+        {'step', 'loss', 'checkpoint', 'seconds'} of the finished run (and 'init_from', the
+        `InitReport`, when given).
 
     Raises:
         NonFiniteLoss: a NaN/inf loss; `out_dir/last.pt` still holds the last good state.
@@ -171,6 +175,7 @@ def train(cfg, data_root, out_dir, *, resume: bool = False, stop_after: int | No
     """
     tc = cfg.train
     dist = init_distributed()
+    cfg = _with_cameras(cfg, data_root, dataset, resume, init_from)
     run = _Run(cfg, data_root, Path(out_dir), cfg.flat(), dist)
     saved = _saved_state(run.ckpt_path, run.flat) if resume else None
 
@@ -188,11 +193,13 @@ def train(cfg, data_root, out_dir, *, resume: bool = False, stop_after: int | No
         per_epoch = math.ceil(sampler.per_rank() / tc.batch_size)
         total = tc.epochs * per_epoch if tc.epochs > 0 else tc.steps
         state = start(cfg, dist, dev, total, saved, model_factory)
+        report = _init_from(state, init_from) if init_from else None
         run.revision = git_revision()
         _wrap(state, tc)
         run.open(state, new=saved is None)
-        return _loop(run, state, ds, sampler, per_epoch, total if stop_after is None else min(total, stop_after),
-                     progress)
+        result = _loop(run, state, ds, sampler, per_epoch, total if stop_after is None else min(total, stop_after),
+                       progress)
+        return {**result, 'init_from': report} if report else result
     finally:
         torch.backends.mkldnn.enabled = mkldnn_before
 
@@ -347,6 +354,33 @@ def _training_set(cfg, data_root, dataset):
         ds = MemoryCache(ds)
     _probe_first_frame(ds, data_root)
     return ds
+
+
+def _with_cameras(cfg, data_root, dataset, resume: bool, init_from):
+    """`cfg` with the train split's camera list (`hgeo.data.dataset.with_dataset_cameras`), so the
+    run's config names them; a run on a ready `dataset` keeps `cfg`."""
+    if init_from and resume:
+        raise TrainingError(f'--init-from {init_from} starts a new run from other weights, --resume continues '
+                            'this run: pass one of them')
+    if dataset is not None:
+        return cfg
+    from hgeo.data.dataset import with_dataset_cameras
+    try:
+        return with_dataset_cameras(cfg, data_root, 'train')
+    except (OSError, ValueError) as e:
+        raise TrainingError(f'cannot read the train split of {data_root}: {" ".join(str(e).split())}') from None
+
+
+def _init_from(state: TrainState, path):
+    """Load the matching weights of checkpoint `path` into `state.model`; print what was skipped (rank 0)."""
+    from hgeo.train.checkpoint import init_from
+    try:
+        report = init_from(state.model, path)
+    except ValueError as e:
+        raise TrainingError(str(e)) from None
+    if state.dist.main:
+        print('\n'.join(report.lines()), flush=True)
+    return report
 
 
 @dataclass

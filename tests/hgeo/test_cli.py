@@ -196,7 +196,7 @@ def test_prior_error_paths_and_source_none(tmp_path, capsys, gt_only):
     _one_line(capsys, ['prior', str(gt_only), '--out', str(tmp_path / 'p')], 'no rendered semantic images',
               '--source none')
     _one_line(capsys, ['prior', str(gt_only), '--source', 'bogus'], '--source')
-    _one_line(capsys, ['prior', str(tmp_path / 'nowhere')], 'data_dict_subset_B.json')
+    _one_line(capsys, ['prior', str(tmp_path / 'nowhere')], 'no such dataset directory', 'nowhere')
     _one_line(capsys, ['prior', str(gt_only), '--split', 'val', '--source', 'none'], '--split val')
     _one_line(capsys, ['prior', str(gt_only), '--classes', 'divider,kerb'], 'kerb')
     assert main(['prior', str(gt_only), '--source', 'none', '--no-cache', '--out', str(tmp_path / 'p')]) == 0
