@@ -670,6 +670,14 @@ def look_names() -> tuple[str, ...]:
     return ("plain",) + tuple(sorted(p.stem for p in LOOKS_DIR.glob("*.toml")))
 
 
+def load_look(name: str) -> AppearanceConfig:
+    """The ``[appearance]`` of a preset that says only ``look = name`` (``plain`` or a look file)."""
+    table = _Table({"look": name}, "appearance", "look")
+    out = AppearanceConfig.read(table)
+    table.done()
+    return out
+
+
 @dataclass(frozen=True)
 class AppearanceConfig:
     """``[appearance]``: how a segment looks; sampled per segment by ``simdata.appearance.sample_look``.
@@ -744,9 +752,9 @@ class AppearanceConfig:
         if "look" in base.data:
             raise ConfigError(f"{source}: appearance.look: not allowed in a look file")
         base.seen.add("look")
-        defaults = cls._read_values(base, {})
+        cls._read_values(base, {})  # the look file itself must be valid
         base.done()
-        return cls(look, **cls._read_values(t, defaults))
+        return cls(look, **cls._read_values(t, base.data))
 
     @staticmethod
     def _read_values(t: _Table, d: dict) -> dict:

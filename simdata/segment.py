@@ -93,7 +93,8 @@ def _start_renderer(job: GenerateJob, cfg, net_path: Path, roadmap, rig, seed: i
         return None, rig, None
     from simdata.render.segment import SegmentRenderer
 
-    renderer = SegmentRenderer(net_path, roadmap, rig, cfg.render, threads=job.render_threads, seed=seed)
+    renderer = SegmentRenderer(net_path, roadmap, rig, cfg.render, threads=job.render_threads, seed=seed,
+                               appearance=cfg.appearance)
     # the rig at the rendered size: boxes and K must match the images; the footprints are built once
     return renderer, renderer.rig, world_footprints(renderer.world)
 
@@ -106,6 +107,8 @@ def _write_frame(seg_dir: Path, job: GenerateJob, seg_id: str, ego, roadmap, rig
         visibility = renderer.te_visibility(ego, rig.front.name)  # occluded traffic elements are dropped
     ann = annotate(roadmap, ego, rig, visibility=visibility)
     sensor = rig.sensor_block(lambda cam, ts=ego.timestamp: layout.image_path(job.split, seg_id, ts, cam))
+    for cam, effects in (renderer.camera_metadata() if renderer is not None else {}).items():
+        sensor[cam]["camera_effects"] = effects  # a varied look's exposure, white balance, noise, ...
     # the BEV road-structure raster: the rendered marking geometry when rendering, else the annotation
     raster = (rasterize_world(footprints, ego.world_SE3_ego) if renderer is not None
               else rasterize(ann.lanesegment))

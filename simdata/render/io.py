@@ -2,7 +2,7 @@
 
 Layout (next to ``info/``), for a frame ``ts`` and camera ``CAM``:
 
-* ``image/{CAM}/{ts}.jpg``: RGB, JPEG quality ``JPEG_QUALITY`` (OpenCV).
+* ``image/{CAM}/{ts}.jpg``: RGB, JPEG quality ``CameraImages.jpeg_quality`` (default ``JPEG_QUALITY``; OpenCV).
 * ``semantic/{CAM}/{ts}.png``: uint8 PNG of ``SemanticClass`` ids (exact).
 * ``depth/{CAM}/{ts}.png``: uint16 PNG, camera z in **millimetres** (rounded), ``0`` = no hit
   (sky); depths beyond 65.534 m saturate at ``65535``.
@@ -62,7 +62,7 @@ def write_camera_images(seg_dir, timestamp: int, images: dict) -> list[Path]:
     for cam, im in images.items():
         paths = camera_image_paths(seg_dir, timestamp, cam)
         atomic_write(paths["rgb"], encode_image(".jpg", np.ascontiguousarray(im.rgb[..., ::-1]),
-                                            (cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY)))
+                                            (cv2.IMWRITE_JPEG_QUALITY, int(getattr(im, "jpeg_quality", JPEG_QUALITY)))))
         atomic_write(paths["semantic"], encode_image(".png", np.ascontiguousarray(im.semantic, dtype=np.uint8)))
         atomic_write(paths["depth"], encode_image(".png", depth_to_png16(im.depth)))
         written += list(paths.values())

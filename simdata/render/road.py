@@ -235,3 +235,103 @@ def ground(road_points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         faces += [np.stack([i, i + 1, i + nx + 1], 1), np.stack([i, i + nx + 1, i + nx], 1)]
     return v, np.concatenate(faces)
 
+
+
+# --------------------------------------------------------------------------- varied look: textured surfaces
+
+
+def _along(points: np.ndarray) -> np.ndarray:
+    """(N,) cumulative xy distance along a polyline."""
+    return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(points[:, :2], axis=0), axis=1))])
+
+
+def concat_uv(meshes: list[tuple[np.ndarray, np.ndarray, np.ndarray]]):
+    """``concat`` of ``(vertices, faces, uv)`` triples (the uv rows follow their vertices)."""
+    meshes = [m for m in meshes if len(m[1])]
+    if not meshes:
+        return np.zeros((0, 3)), np.zeros((0, 3), dtype=np.int64), np.zeros((0, 2))
+    offsets = np.cumsum([0] + [len(v) for v, _, _ in meshes[:-1]])
+    return (np.concatenate([v for v, _, _ in meshes]).astype(np.float64),
+            np.concatenate([f + o for (_, f, _), o in zip(meshes, offsets)]).astype(np.int64),
+            np.concatenate([uv for _, _, uv in meshes]).astype(np.float64))
+
+
+def xy_uv(vertices: np.ndarray, tile: float) -> np.ndarray:
+    """(V, 2) planar texture coordinates: world x, y over ``tile`` metres."""
+    return np.asarray(vertices, np.float64)[:, :2] / float(tile)
+
+
+def lane_strips_uv(roadmap: RoadMap, tile: float):
+    """The non-junction lanes as strips with lane texture coordinates (``u`` 0 on the left border,
+    1 on the right; ``v`` = distance along / ``tile``), and the junction-internal lanes without
+    them: ``((vertices, faces, uv), (vertices, faces))``."""
+    lanes, internal = [], []
+    for lane in roadmap.lanes:
+        n = max(len(lane.left_laneline), len(lane.right_laneline),
+                int(np.linalg.norm(np.diff(lane.centerline, axis=0), axis=1).sum() / 2.0) + 2)
+        left, right = resample_polyline(lane.left_laneline, n), resample_polyline(lane.right_laneline, n)
+        v, f = strip(left, right)
+        if lane.is_intersection_or_connector:
+            internal.append((v, f))
+            continue
+        s = _along(0.5 * (left + right)) / tile
+        uv = np.vstack([np.column_stack([np.zeros(n), s]), np.column_stack([np.ones(n), s])])
+        lanes.append((v, f, uv))
+    return concat_uv(lanes), concat(internal)
+
+
+def junction_areas(net) -> tuple[np.ndarray, np.ndarray]:
+    """SUMO junction polygons, 5 mm below the lanes (as in :func:`road_surface`)."""
+    pieces = []
+    for node in net.getNodes():
+        shape = node.getShape3D() if hasattr(node, "getShape3D") else None
+        if not shape or len(shape) < 3:
+            continue
+        ring = np.asarray(shape, dtype=np.float64)
+        poly = Polygon(ring[:, :2]).buffer(0)
+        if poly.is_empty or poly.area < 1.0:
+            continue
+        z_of = plane_z(ring)
+        pieces.append(polygon_mesh(poly, lambda xy, z_of=z_of: z_of(xy) - 0.005))
+    return concat(pieces)
+
+
+def ribbon_uv(points: np.ndarray, width: float, lift: float, tile: float, v0: float = 0.0):
+    """:func:`ribbon` with ``u`` across (0 left, 1 right) and ``v = v0 + distance / tile``."""
+    v, f = ribbon(points, width, lift)
+    s = v0 + _along(points) / tile
+    n = len(points)
+    return v, f, np.vstack([np.column_stack([np.zeros(n), s]), np.column_stack([np.ones(n), s])])
+
+
+def markings_uv(roadmap: RoadMap, rng: np.random.Generator, dash_missing: float, tile: float) -> dict:
+    """The paint of :func:`markings` with texture coordinates, each ribbon at a random ``v``
+    phase; a ``dash_missing`` fraction of the dashes goes to ``dashed_gone`` (drawn almost
+    entirely worn away; still a dashed divider in the labels):
+    ``{"dashed" | "dashed_gone" | "solid" | "yellow": (vertices, faces, uv)}``."""
+    lines = marking_lines(roadmap)
+    out = {"dashed": [], "dashed_gone": [], "solid": [], "yellow": []}
+    for p in lines["dashed_white"]:
+        gone = rng.random() < dash_missing
+        out["dashed_gone" if gone else "dashed"].append(ribbon_uv(p, MARKING_WIDTH, MARKING_LIFT, tile, rng.random()))
+    for p in lines["solid_white"]:
+        out["solid"].append(ribbon_uv(p, MARKING_WIDTH, MARKING_LIFT, tile, rng.random()))
+    for p in lines["double_yellow"]:
+        out["yellow"].append(ribbon_uv(p, DOUBLE_YELLOW_WIDTH, MARKING_LIFT, tile, rng.random()))
+    return {k: concat_uv(v) for k, v in out.items()}
+
+
+def junction_joints(net, width: float = 0.12, lift: float = 0.004) -> tuple[np.ndarray, np.ndarray]:
+    """Dark sealed joints: thin bands along every junction polygon's outline, just above the road."""
+    pieces = []
+    for node in net.getNodes():
+        shape = node.getShape3D() if hasattr(node, "getShape3D") else None
+        if not shape or len(shape) < 3:
+            continue
+        ring = np.asarray(shape, dtype=np.float64)
+        if Polygon(ring[:, :2]).buffer(0).area < 1.0:
+            continue
+        closed = densify_polyline(np.vstack([ring, ring[:1]]), 1.0)
+        if len(closed) >= 2:
+            pieces.append(ribbon(closed, width, lift))
+    return concat(pieces)

@@ -5,7 +5,8 @@ from __future__ import annotations
 from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 
-from simdata.config import RenderConfig
+from simdata.appearance import sample_look
+from simdata.config import AppearanceConfig, RenderConfig
 from simdata.records import EgoFrame, RoadMap
 from simdata.render.io import write_camera_images
 from simdata.render.overlay import semantic_palette, write_palette
@@ -26,6 +27,8 @@ class SegmentRenderer:
         threads: drjit worker threads (None: drjit's default, all cores).
         seed: the segment seed: appearance (asphalt, marking wear, car paints, sun / sky /
             overcast) and the buildings and trees derive from it alone. None: a fixed default look.
+        appearance: the preset's ``[appearance]`` (None or ``look = "plain"``: the plain seeded
+            look); sampled with ``seed`` and the rig's camera names (``simdata.appearance.sample_look``).
 
     Attributes:
         rig: the rig **at the rendered size** (K scaled by ``resolution_scale``). The ``sensor``
@@ -34,15 +37,26 @@ class SegmentRenderer:
     """
 
     def __init__(self, net_path, roadmap: RoadMap, rig: Rig, render_cfg: RenderConfig, *,
-                 threads: int | None = None, seed: int | None = None):
+                 threads: int | None = None, seed: int | None = None, appearance: AppearanceConfig | None = None):
         self.roadmap = roadmap
-        self.world = build_world(Path(net_path), roadmap, seed=seed)
+        look = None
+        if appearance is not None and not appearance.plain:
+            look = sample_look(appearance, 0 if seed is None else seed, tuple(c.name for c in rig.cameras))
+        self.world = build_world(Path(net_path), roadmap, seed=seed, look=look)
         self.renderer = Renderer(self.world, rig, spp=render_cfg.spp, max_depth=render_cfg.max_depth,
                                  resolution_scale=render_cfg.resolution_scale, threads=threads)
         self.rig = self.renderer.rig
         self.variant = self.renderer.variant
         self._pool: ThreadPoolExecutor | None = None
         self._pending: list[Future] = []
+
+    def camera_metadata(self) -> dict[str, dict]:
+        """``{CAM: camera effects}`` of a varied look, for the frame's ``sensor`` block
+        (``sensor.CAM.camera_effects``); empty for the plain look (nothing is added)."""
+        look = self.world.appearance
+        if not look.varied:
+            return {}
+        return {cam.name: look.camera(cam.name).to_dict() for cam in self.rig.cameras}
 
     def render_frame(self, ego: EgoFrame) -> dict[str, CameraImages]:
         """``{CAM: CameraImages}`` of one frame, in rig order."""

@@ -1,0 +1,96 @@
+"""One scene under six looks: the README's contact sheet (docs/figures/looks.png).
+
+    .venv/bin/python benchmarks/looks_sheet.py [--out docs/figures/looks.png --scene crossroad
+                                                --width 640 --height 360 --spp 16 --cam CAM_FRONT]
+
+Builds the preset's first segment (SUMO), drives it, and renders one camera of one frame under:
+plain (the original look), randomised (``scenes/looks/randomised.toml`` as sampled for the
+segment), randomised + overcast, randomised + wet at midday, randomised + thick haze, and the
+held-out look (``scenes/looks/heldout.toml``: dusk, wet, vivid paints). Same network, traffic and
+camera in every tile; the semantic labels are identical across looks (checked, printed).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import tempfile
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from simdata import config
+from simdata.config import Range
+from simdata.drive import drive
+from simdata.files import atomic_write
+from simdata.network import build_network
+from simdata.rig import Rig
+from simdata.roadmap import extract_roadmap
+
+
+def looks() -> list[tuple[str, object]]:
+    """``[(label, AppearanceConfig or None for plain)]`` of the sheet."""
+    base = config.load_look("randomised")
+    held = config.load_look("heldout")
+    return [
+        ("plain", None),
+        ("randomised", base),
+        ("randomised, overcast", dataclasses.replace(base, overcast=1.0, haze=Range(0.0, 0.0))),
+        ("randomised, wet, midday", dataclasses.replace(base, wet=1.0, overcast=0.0, time_of_day=Range(11.5, 12.5))),
+        ("randomised, haze 0.012/m", dataclasses.replace(base, overcast=1.0, haze=Range(0.012, 0.012))),
+        ("held-out: dusk, wet, vivid", held),
+    ]
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", default="docs/figures/looks.png")
+    ap.add_argument("--scene", default="crossroad")
+    ap.add_argument("--width", type=int, default=640)
+    ap.add_argument("--height", type=int, default=360)
+    ap.add_argument("--spp", type=int, default=16)
+    ap.add_argument("--cam", default="CAM_FRONT")
+    ap.add_argument("--frame", type=int, default=2)
+    args = ap.parse_args()
+
+    from simdata.appearance import sample_look
+    from simdata.render.renderer import Renderer
+    from simdata.render.world import build_world
+
+    cfg = config.load_scene(args.scene)
+    params = config.sample_segment(cfg, np.random.default_rng(0))
+    rig = Rig.nuscenes(args.width, args.height)
+    names = tuple(c.name for c in rig.cameras)
+    tiles, labels = [], None
+    with tempfile.TemporaryDirectory() as tmp:
+        net = build_network(params, Path(tmp))
+        roadmap = extract_roadmap(net)
+        frames = drive(net, seed=params.seed, n_frames=args.frame + 1, hz=2.0,
+                       n_vehicles=params.traffic.vehicles, workdir=Path(tmp))
+        ego = frames[min(args.frame, len(frames) - 1)]
+        for title, app in looks():
+            look = None if app is None else sample_look(app, params.seed, names)
+            world = build_world(net, roadmap, seed=params.seed, look=look)
+            images = Renderer(world, rig, spp=args.spp, max_depth=2, threads=2).render(ego)
+            im = images[args.cam]
+            # the labels of the shared static world are the same under every look; vehicles differ in shape
+            static = ~np.isin(im.semantic, [9])
+            if labels is not None:
+                same = float((im.semantic[static & labels[1]] == labels[0][static & labels[1]]).mean())
+                print(f"{title:28s} labels equal to plain on {same:.4f} of the non-vehicle pixels")
+            else:
+                labels = (im.semantic, static)
+            tile = np.ascontiguousarray(im.rgb[..., ::-1])
+            cv2.rectangle(tile, (0, 0), (12 + 11 * len(title), 26), (0, 0, 0), -1)
+            cv2.putText(tile, title, (6, 19), cv2.FONT_HERSHEY_SIMPLEX, 0.55, (255, 255, 255), 1, cv2.LINE_AA)
+            tiles.append(tile)
+    rows = [np.hstack(tiles[k:k + 3]) for k in (0, 3)]
+    sheet = np.vstack(rows)
+    buf = cv2.imencode(".png", sheet)[1]
+    atomic_write(Path(args.out), buf.tobytes())
+    print(f"wrote {args.out} ({sheet.shape[1]}x{sheet.shape[0]})")
+
+
+if __name__ == "__main__":
+    main()
