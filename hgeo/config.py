@@ -14,7 +14,6 @@ when first needed (the model's module pulls in torch).
 from __future__ import annotations
 
 import dataclasses
-import importlib
 import tomllib
 import types
 import typing
@@ -31,20 +30,20 @@ class ConfigError(ValueError):
     """A bad config file; the message names the file and the key."""
 
 
-#: the annotations of `Config`, imported under TYPE_CHECKING only: name -> module
-_DEFERRED = {'DataConfig': 'hgeo.data.config', 'ModelConfig': 'hgeo.models.config', 'TrainConfig': 'hgeo.train.config'}
-
-
-def _deferred(name: str):
-    return getattr(importlib.import_module(_DEFERRED[name]), name)
+def _deferred() -> dict:
+    """The annotations of `Config`, imported under TYPE_CHECKING only (the model's module pulls in torch)."""
+    from hgeo.data.config import DataConfig
+    from hgeo.models.config import ModelConfig
+    from hgeo.train.config import TrainConfig
+    return {'DataConfig': DataConfig, 'ModelConfig': ModelConfig, 'TrainConfig': TrainConfig}
 
 
 def _field_types(cls) -> dict:
-    """Field name -> resolved annotation of dataclass `cls` (the `_DEFERRED` names imported on demand)."""
+    """Field name -> resolved annotation of dataclass `cls` (the `_deferred` names imported on demand)."""
     try:
         return typing.get_type_hints(cls)
     except NameError:
-        return typing.get_type_hints(cls, localns={name: _deferred(name) for name in _DEFERRED})
+        return typing.get_type_hints(cls, localns=_deferred())
 
 
 def _nested_cls(t):
@@ -251,7 +250,7 @@ class Tables:
 
 
 def _default(name: str):
-    return lambda: _deferred(name)()
+    return lambda: _deferred()[name]()
 
 
 @dataclass(frozen=True)
