@@ -46,12 +46,13 @@ def _pool_any(fine: np.ndarray, cfg: DataConfig) -> np.ndarray:
     return np.maximum.reduceat(np.maximum.reduceat(f, rows, axis=0), cols, axis=1) > 0
 
 
-def reference_bev(root: Path, token: tuple[str, str, str], cfg: DataConfig) -> np.ndarray:
+def reference_bev(root: Path, token: tuple[str, str, str], cfg: DataConfig) -> np.ndarray | None:
     """Reference occupancy (C, H, W) bool over ``cfg.prior.classes`` (unknown categories: all False).
 
     From ``bev/{ts}.png`` (``hgeo.dataformat.read_bev``: the rendered marking footprints) when
     present, else ``hgeo.dataformat.rasterize`` of the frame's ``-ls.json`` at a quarter of the
-    BEV cell; either is pooled onto the BEV grid by `_pool_any`.
+    BEV cell; either is pooled onto the BEV grid by `_pool_any`. None when the frame has neither
+    (the official subset_B release ships no ``-ls.json``): nothing to score against.
     """
     from hgeo.dataformat import bev_path, ls_info_path, rasterize, read_bev, segment_dir
 
@@ -61,7 +62,10 @@ def reference_bev(root: Path, token: tuple[str, str, str], cfg: DataConfig) -> n
         arr = read_bev(png)
         layers = {k: _crop_raster(arr[i] > 0, cfg) for i, k in enumerate(RASTER_CHANNELS)}
     else:
-        ls = json.loads(ls_info_path(segment_dir(root, split, seg), ts).read_text())
+        path = ls_info_path(segment_dir(root, split, seg), ts)
+        if not path.exists():
+            return None
+        ls = json.loads(path.read_text())
         (bx, by), res = cfg.bev_range, cfg.cell_size[0] / FINE
         arr = rasterize(ls.get("annotation") or {}, resolution=res, x_range=(-bx, bx), y_range=(-by, by))
         layers = {k: _pool_any(arr[i] > 0, cfg) for i, k in enumerate(RASTER_CHANNELS)}
@@ -86,14 +90,24 @@ def _crop_raster(layer: np.ndarray, cfg: DataConfig) -> np.ndarray:
     return _pool_any(canvas, cfg)
 
 
-def frame_calibration(meta: dict) -> tuple[torch.Tensor, torch.Tensor, tuple[int, int]]:
-    """``(K (1, 6, 3, 3), ego_SE3_cam (1, 6, 4, 4), (h, w))`` of a frame JSON, at the image size on disk."""
-    from hgeo.data.dataset import CAMERAS, ego_SE3_cam_of
+def frame_calibration(meta: dict, cameras: tuple[str, ...] | None = None,
+                      ) -> tuple[torch.Tensor, torch.Tensor, tuple[int, int]]:
+    """``(K (1, N, 3, 3), ego_SE3_cam (1, N, 4, 4), (h, w))`` of a frame JSON's ``cameras`` (default: all
+    of its ``sensor`` table, front camera first); ``(h, w)`` is the front camera's image size on disk.
 
-    cams = [meta["sensor"][c] for c in CAMERAS]
-    K = torch.tensor(np.stack([c["intrinsic"]["K"] for c in cams]), dtype=torch.float64)[None]
+    Every K is scaled to that one size (``diag(w / w_i, h / h_i, 1) K_i``, the image size ``(h_i, w_i)``
+    being ``2 * (cy, cx)``), so ``camera_coverage`` sees each camera's whole image even where sizes
+    differ (subset_A's portrait ``ring_front_center`` beside landscape cameras)."""
+    from hgeo.data.dataset import ego_SE3_cam_of
+    from hgeo.dataformat import frame_cameras
+
+    cams = [meta["sensor"][c] for c in (cameras or frame_cameras(meta))]
+    Ks = np.stack([np.asarray(c["intrinsic"]["K"], np.float64) for c in cams])
+    h, w = 2 * Ks[0, 1, 2], 2 * Ks[0, 0, 2]
+    Ks = np.stack([np.diag([w / (2 * k[0, 2]), h / (2 * k[1, 2]), 1.0]) @ k for k in Ks])
+    K = torch.tensor(Ks, dtype=torch.float64)[None]
     T = torch.tensor(np.stack([ego_SE3_cam_of(c) for c in cams]), dtype=torch.float64)[None]
-    return K, T, (round(2 * float(K[0, 0, 1, 2])), round(2 * float(K[0, 0, 0, 2])))
+    return K, T, (round(h), round(w))
 
 
 OCCLUSION_SLACK = 0.9  # a ground point is observed when the rendered depth there is >= 0.9 x its own depth
@@ -126,13 +140,13 @@ def observed_cells(depths: list[np.ndarray], K: torch.Tensor, T: torch.Tensor, c
     return seen
 
 
-def read_depths(seg_dir: Path, ts: str) -> list[np.ndarray] | None:
-    """The six ``depth/{CAM}/{ts}.png`` of a frame in metres, camera order; None when one is missing."""
-    from hgeo.data.dataset import CAMERAS
+def read_depths(seg_dir: Path, ts: str, cameras: tuple[str, ...]) -> list[np.ndarray] | None:
+    """The ``depth/{CAM}/{ts}.png`` of a frame's ``cameras`` in metres, camera order; None when one is
+    missing (the official release has no depth)."""
     from hgeo.dataformat import read_depth
 
     out = []
-    for cam in CAMERAS:
+    for cam in cameras:
         depth = read_depth(seg_dir, ts, cam)
         if depth is None:
             return None
@@ -183,20 +197,23 @@ def compare_png(path: Path, prior: np.ndarray, ref: np.ndarray, mask: np.ndarray
 
 def compute(root: Path, cfg: DataConfig, splits: list[str] | None = None, out: Path | None = None,
             write_cache: bool = True, png_token: int = 0, log=print) -> dict:
-    """Cache priors of every frame and return ``{"classes", "iou", "frames", "source"}``."""
+    """Cache priors of every frame and return ``{"classes", "iou", "frames", "scored_frames", "source"}``.
+
+    The IoU is pooled over the frames that have a reference (``reference_bev``); ``None`` per class
+    where none has (``scored_frames`` 0: the official subset_B release)."""
     from hgeo.data.dataset import OpenLaneDataset, prior_cache_key, prior_cache_path
-    from hgeo.dataformat import data_dict_path
+    from hgeo.dataformat import read_index
     from hgeo.ipm import camera_coverage, ipm_range_mask
 
-    dd = json.loads(data_dict_path(root).read_text())
-    splits = splits or sorted(dd)
+    index = read_index(root, cfg.subset)
+    splits = splits or sorted(index.splits)
     mask = ipm_range_mask(cfg).numpy()
     C = len(cfg.prior.classes)
     inter, union = np.zeros(C), np.zeros(C)
     inter_obs, union_obs, observed_frames = np.zeros(C), np.zeros(C), 0
-    n, first = 0, None
+    n, scored, first = 0, 0, None
     for split in splits:
-        ds = OpenLaneDataset(root, split, cfg, with_images=False)
+        ds = OpenLaneDataset(root, split, cfg, subset=index.subset, with_images=False)
         for i, token in enumerate(ds.tokens):
             meta = ds.info(i)
             cams = ds.compute_prior_cams(i, meta).numpy()
@@ -205,25 +222,28 @@ def compute(root: Path, cfg: DataConfig, splits: list[str] | None = None, out: P
                 _atomic_npz(prior_cache_path(root, *token), prior_bev=prior.astype(np.float16),
                             prior_cams=cams.astype(np.float16), key=np.array(prior_cache_key(cfg)))
             ref = reference_bev(root, token, cfg)
-            K, T, hw = frame_calibration(meta)
+            n += 1
+            if ref is None:
+                continue
+            K, T, hw = frame_calibration(meta, ds.cameras)
             seen = mask & camera_coverage(K, T, hw, cfg)[0].numpy()
             a, b = iou_counts(prior > 0.5, ref, seen)
             inter += a
             union += b
-            depths = read_depths(root / token[0] / token[1], token[2])
+            depths = read_depths(root / token[0] / token[1], token[2], ds.cameras)
             if depths is not None:
                 a, b = iou_counts(prior > 0.5, ref, seen & observed_cells(depths, K, T, cfg))
                 inter_obs += a
                 union_obs += b
                 observed_frames += 1
-            if n == png_token:
+            if scored == png_token:
                 first = (token, prior, ref, seen)
-            n += 1
+            scored += 1
     iou = {c: (float(inter[k] / union[k]) if union[k] else None) for k, c in enumerate(cfg.prior.classes)}
     iou_obs = ({c: (float(inter_obs[k] / union_obs[k]) if union_obs[k] else None)
-                for k, c in enumerate(cfg.prior.classes)} if observed_frames == n and n else None)
+                for k, c in enumerate(cfg.prior.classes)} if observed_frames == scored and scored else None)
     res = {"source": cfg.prior.source, "classes": list(cfg.prior.classes), "iou": iou, "iou_observed": iou_obs,
-           "frames": n, "ipm_range": list(cfg.ipm_range)}
+           "frames": n, "scored_frames": scored, "subset": index.subset, "ipm_range": list(cfg.ipm_range)}
     if out is not None:
         from hgeo.dataformat import atomic_write_json
         out.mkdir(parents=True, exist_ok=True)
@@ -254,26 +274,25 @@ def add_prior(sub) -> argparse.ArgumentParser:
     p.add_argument("--z0", type=float, default=0.0)
     p.add_argument("--segmenter", default="", help="--source learned: segmenter checkpoint (hgeo segmenter train's "
                                                   "SEG/last.pt)")
+    p.add_argument("--subset", default="", help="the data_dict_{SUBSET} index to read (default: the one subset "
+                                                "whose index the folder holds)")
     p.add_argument("--no-cache", action="store_true", help="score only, write no prior/*.npz")
     p.set_defaults(func=run_prior)
     return p
 
 
 def run_prior(args: argparse.Namespace) -> int:
-    if not (args.dir / "data_dict_subset_B.json").exists():
-        print(f"hgeo prior: {args.dir} has no data_dict_subset_B.json", file=sys.stderr)
-        return 2
     try:
-        cfg = DataConfig(z0=args.z0, prior=PriorConfig(source=args.source, target_miou=args.target_miou,
-                                                       seed=args.seed, classes=tuple(args.classes.split(",")),
-                                                       segmenter=args.segmenter))
+        cfg = DataConfig(z0=args.z0, subset=args.subset,
+                         prior=PriorConfig(source=args.source, target_miou=args.target_miou, seed=args.seed,
+                                           classes=tuple(args.classes.split(",")), segmenter=args.segmenter))
         if cfg.prior.source == "learned":
             from hgeo.segmenter.predict import Segmenter
             Segmenter.load(cfg.prior.segmenter)  # a missing or foreign checkpoint: one line, before any work
     except (ValueError, OSError) as e:
         print(f"hgeo prior: {' '.join(str(e).split())}", file=sys.stderr)
         return 2
-    problem = _unrendered(args.dir, args.split, cfg.prior.source)
+    problem = _unrendered(args.dir, args.split, cfg.prior.source, cfg.subset)
     if problem:
         print(f"hgeo prior: {problem}", file=sys.stderr)
         return 2
@@ -284,27 +303,49 @@ def run_prior(args: argparse.Namespace) -> int:
     except (OSError, ValueError, KeyError) as e:
         print(f"hgeo prior: {' '.join(str(e).split()) or type(e).__name__}", file=sys.stderr)
         return 2
+    if not res["scored_frames"]:
+        print(f"{res['frames']} frames cached; none has a reference raster (bev/ or info/*-ls.json) to score "
+              f"against; wrote {out}/prior_iou.json")
+        return 0
     print(f"{res['frames']} frames; wrote {out}/prior_iou.json, {out}/prior_compare.png")
     return 0
 
 
-def _unrendered(root: Path, splits: list[str] | None, source: str) -> str | None:
-    """Why ``root`` cannot give ``source`` priors (a split missing, a segment without semantic images), or None."""
+def _unrendered(root: Path, splits: list[str] | None, source: str, subset: str = "") -> str | None:
+    """Why ``root`` cannot give ``source`` priors (no index, a split missing, a segment without the
+    images, no semantic class table), or None."""
+    from hgeo.dataformat import read_index
+
     try:
-        index = json.loads((root / "data_dict_subset_B.json").read_text())
-    except (OSError, ValueError) as e:
-        return f"cannot read {root / 'data_dict_subset_B.json'}: {e}"
-    for split in splits or sorted(index):
-        if split not in index:
-            return f"--split {split}: not in {root / 'data_dict_subset_B.json'} (it has {', '.join(sorted(index))})"
-        for seg in sorted(index[split]) if source != "none" else ():
+        index = read_index(root, subset)
+    except ValueError as e:
+        return " ".join(str(e).split())
+    for split in splits or sorted(index.splits):
+        if split not in index.splits:
+            return f"--split {split}: not in {index.path} (it has {', '.join(sorted(index.splits))})"
+        for seg in sorted(index.splits[split]) if source != "none" else ():
             if source == "learned":  # the segmenter reads the camera images only
                 if not (root / split / seg / "image").is_dir():
                     return f"{root / split / seg} has no camera images (image/), which --source learned needs"
             elif not (root / split / seg / "semantic").is_dir():
-                return (f"{root / split / seg} has no rendered semantic images (semantic/), which "
-                        f"--source {source} needs: pass --source none, or generate the data with rendering")
+                table = "" if _has_classes(root) else (f" and {root} no semantic class table (manifest.json "
+                                                       "semantic_classes)")
+                return (f"{root / split / seg} has no rendered semantic images (semantic/){table}, which "
+                        f"--source {source} needs: pass --source none or --source learned --segmenter "
+                        "SEG/last.pt, or generate the data with rendering")
+    if source in ("gt", "noisy") and not _has_classes(root):
+        return (f"{root / 'manifest.json'}: no semantic_classes table (or no manifest at all), which --source {source} "
+                "needs to read the semantic/ labels: pass --source learned --segmenter SEG/last.pt, or --source none")
     return None
+
+
+def _has_classes(root: Path) -> bool:
+    from hgeo.dataformat import semantic_classes
+
+    try:
+        return semantic_classes(root) is not None
+    except ValueError:
+        return False
 
 
 def main(argv=None) -> int:

@@ -1,10 +1,15 @@
-"""``OpenLaneDataset``: OpenLane-V2 frames (as ``simdata generate`` writes them) as torch samples.
+"""``OpenLaneDataset``: OpenLane-V2 frames as torch samples, from a dataset ``simdata generate``
+wrote or from the official release (``info/*.json``, images and the ``data_dict_*`` files only).
 
-A sample is a dict (``hgeo.data.collate`` turns a list of them into a ``Batch``):
+The frames come from the ``data_dict_{subset}`` index present (``hgeo.dataformat.read_index``;
+``cfg.subset`` picks one where several are), the N cameras from ``cfg.cameras`` or else the first
+frame JSON's ``sensor`` table, front camera first (``hgeo.dataformat.frame_cameras``): six for
+subset_B, seven for subset_A. A sample is a dict (``hgeo.data.collate`` turns a list of them into a
+``Batch``):
 
-- ``images (6, 3, H, W)`` float32, resized to ``cfg.image_size``, ImageNet-normalised;
-  ``intrinsics (6, 3, 3)`` scaled to that size; ``ego_SE3_cam (6, 4, 4)``;
-- ``prior_cams (6, C, Hb, Wb)``: the perspective road maps (``cfg.prior.source``) of the semantic
+- ``images (N, 3, H, W)`` float32, resized to ``cfg.image_size``, ImageNet-normalised;
+  ``intrinsics (N, 3, 3)`` scaled to that size; ``ego_SE3_cam (N, 4, 4)``;
+- ``prior_cams (N, C, Hb, Wb)``: the perspective road maps (``cfg.prior.source``) of the semantic
   images at their on-disk resolution, warped by ``hgeo.ipm.ipm`` with the on-disk K, one warp per
   camera (masked beyond the IPM range), and ``prior_bev (C, Hb, Wb)`` their sum over the cameras
   (``hgeo.ipm.fuse_cameras``): a dropped view (``hgeo.data.batch.drop_views``) takes its share of
@@ -14,6 +19,10 @@ A sample is a dict (``hgeo.data.collate`` turns a list of them into a ``Batch``)
 - ``lanes (n, 11, 3)`` (201-point JSON centerlines ``[::20]``), ``te_boxes (t, 4)`` normalised
   cxcywh of the original CAM_FRONT image, ``te_labels (t,)`` attributes, ``topology_ll (n, n)``,
   ``topology_lt (n, t)``; ``token (split, segment, timestamp)``; ``image_hw`` of the original CAM_FRONT.
+
+"CAM_FRONT" is the front camera (``ring_front_center`` in subset_A, which is portrait). The ``gt``
+and ``noisy`` priors read ``semantic/`` and ``manifest.json``'s class table, which only a rendered
+dataset has; ``learned`` and ``none`` need neither.
 """
 
 from __future__ import annotations
@@ -28,10 +37,10 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
-from hgeo.data.batch import CAMERAS
 from hgeo.data.config import DataConfig
 from hgeo.data.priors import perspective_maps
-from simdata.safe_paths import check_name, inside
+from hgeo.dataformat import DatasetError, frame_cameras, read_index, semantic_classes
+from simdata.safe_paths import inside
 
 IMAGENET_MEAN = np.array([0.485, 0.456, 0.406], np.float32)
 IMAGENET_STD = np.array([0.229, 0.224, 0.225], np.float32)
@@ -39,11 +48,32 @@ LANE_STRIDE = 20  # 201 points -> 11
 
 
 @lru_cache(maxsize=8)
-def _manifest_classes(root: str) -> dict[str, int]:
-    p = Path(root) / "manifest.json"
-    if not p.exists():
-        return {}
-    return dict(json.loads(p.read_text()).get("semantic_classes", {}))
+def _manifest_classes(root: str) -> dict[str, int] | None:
+    return semantic_classes(root)
+
+
+def with_dataset_cameras(cfg, root: str | Path, split: str = "train"):
+    """The run config ``cfg`` (``hgeo.config.Config``) with ``data.cameras`` set to the cameras of
+    ``split``'s first frame JSON when it lists none, and ``model.num_cams`` to their number, so that a
+    run's stored config says which cameras it was trained on, in which order.
+
+    Raises:
+        DatasetError: the dataset cannot be read, or ``model.num_cams`` is set to another count
+            than the frames have; one line naming the file and the key.
+    """
+    from dataclasses import replace
+
+    if cfg.data.cameras:
+        return cfg
+    ds = OpenLaneDataset(root, split, cfg.data, with_images=False)
+    if not ds.cameras:
+        return cfg
+    if cfg.model.num_cams is not None and cfg.model.num_cams != len(ds.cameras):
+        raise DatasetError(f"model.num_cams = {cfg.model.num_cams} in {cfg.source}, but the frames of {root} have "
+                           f"{len(ds.cameras)} cameras ({', '.join(ds.cameras)}; {ds.info_path(0)}): remove "
+                           "model.num_cams, or list the cameras to use in data.cameras")
+    data = replace(cfg.data, cameras=ds.cameras)
+    return replace(cfg, data=data, model=replace(cfg.model, num_cams=None).resolved(data))
 
 
 def prior_cache_key(cfg: DataConfig) -> str:
@@ -66,6 +96,25 @@ def _segmenter_hash(prior) -> list[str]:
         raise SegCheckpointError(f"prior.segmenter: no segmenter checkpoint at {prior.segmenter}") from None
 
 
+def _common_size(sems: list[np.ndarray], Ks: list[np.ndarray]) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """Label images of one size (the most common one; nearest-neighbour), each K scaled with its image:
+    subset_A's portrait front camera beside landscape ones."""
+    from collections import Counter
+
+    shapes = Counter(s.shape for s in sems)
+    if len(shapes) <= 1:
+        return sems, Ks
+    h, w = shapes.most_common(1)[0][0]
+    out_s, out_k = [], []
+    for sem, K in zip(sems, Ks):
+        if sem.shape != (h, w):
+            K = np.diag([w / sem.shape[1], h / sem.shape[0], 1.0]) @ K
+            sem = cv2.resize(sem, (w, h), interpolation=cv2.INTER_NEAREST)
+        out_s.append(sem)
+        out_k.append(K)
+    return out_s, out_k
+
+
 def prior_cache_path(root: Path, split: str, seg: str, ts: str) -> Path:
     return Path(root) / split / seg / "prior" / f"{ts}.npz"
 
@@ -81,52 +130,72 @@ class OpenLaneDataset(Dataset):
     """Frames of one split of an OpenLane-V2 layout dataset.
 
     Args:
-        root: dataset folder (holds ``data_dict_subset_B.json``).
+        root: dataset folder (holds ``data_dict_{subset}.json`` or ``data_dict_{subset}_{split}.pkl``).
         split: ``train`` / ``val`` / ``test``.
         cfg: what to produce (``DataConfig``).
-        subset: data_dict subset name.
-        with_images: False skips image decoding (``images`` becomes an empty (6, 3, 0, 0) tensor;
+        subset: data_dict subset name; None: ``cfg.subset`` (``""``: the one subset present).
+        with_images: False skips image decoding (``images`` becomes an empty (N, 3, 0, 0) tensor;
             used by ``hgeo prior``).
+
+    Attributes:
+        subset: the subset read.  cameras: the N camera names, in sample order, front camera first.
+
+    Raises:
+        DatasetError: (a ``ValueError``) no index, the split missing, a first frame without cameras;
+            one line naming the file.
     """
 
-    def __init__(self, root: str | Path, split: str, cfg: DataConfig | None = None, subset: str = "subset_B",
+    def __init__(self, root: str | Path, split: str, cfg: DataConfig | None = None, subset: str | None = None,
                  with_images: bool = True):
         self.root, self.split, self.cfg = Path(root), split, cfg or DataConfig()
-        dd = self.root / f"data_dict_{subset}.json"
-        if not dd.exists():
-            raise FileNotFoundError(f"{dd} not found (is {self.root} a dataset written by `simdata generate`?)")
-        data = json.loads(dd.read_text())
-        if split not in data:
-            raise ValueError(f"split {split!r} not in {dd} (has {sorted(data)})")
-        check_name(split, "split name", dd)  # names become paths: none may leave the root
-        for seg, frames in data[split].items():
-            check_name(seg, "segment id", dd)
-            for f in frames:
-                check_name(f.removesuffix(".json") if isinstance(f, str) else f, f"frame name in segment {seg}", dd)
+        index = read_index(self.root, self.cfg.subset if subset is None else subset)
+        self.subset = index.subset
         self.tokens: list[tuple[str, str, str]] = [
-            (split, seg, Path(f).stem) for seg, frames in sorted(data[split].items()) for f in sorted(frames)]
+            (split, seg, Path(str(f)).stem) for seg, frames in sorted(index.split(split).items())
+            for f in sorted(frames)]
         self.with_images = with_images
         self.semantic_classes = _manifest_classes(str(self.root))
+        self.cameras: tuple[str, ...] = self.cfg.cameras or (
+            frame_cameras(self.info(0), self.info_path(0)) if self.tokens else ())
 
     def __len__(self) -> int:
         return len(self.tokens)
 
-    def info(self, idx: int) -> dict:
+    def info_path(self, idx: int) -> Path:
         split, seg, ts = self.tokens[idx]
-        return json.loads((self.root / split / seg / "info" / f"{ts}.json").read_text())
+        return self.root / split / seg / "info" / f"{ts}.json"
+
+    def info(self, idx: int) -> dict:
+        path = self.info_path(idx)
+        try:
+            return json.loads(path.read_text())
+        except ValueError as e:
+            raise DatasetError(f"cannot read {path}: {' '.join(str(e).split())}") from None
+
+    def sensor(self, idx: int, meta: dict, cam: str) -> dict:
+        """``meta["sensor"][cam]``; ``DatasetError`` naming the frame JSON when the camera is not there."""
+        try:
+            return meta["sensor"][cam]
+        except (KeyError, TypeError):
+            have = ", ".join(meta.get("sensor") or ()) if isinstance(meta, dict) else ""
+            raise DatasetError(f"{self.info_path(idx)}: key sensor.{cam} missing (the cameras are "
+                               f"{', '.join(self.cameras)}: data.cameras or the first frame's; this frame has "
+                               f"{have or 'none'})") from None
 
     # ------------------------------------------------------------------ prior
     def perspective(self, idx: int, meta: dict | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(maps (6, C, h, w) float32, K (6, 3, 3), ego_SE3_cam (6, 4, 4)) at the semantic images' resolution
+        """(maps (N, C, h, w) float32, K (N, 3, 3), ego_SE3_cam (N, 4, 4)) at the semantic images' resolution
         (``learned``: the segmenter's maps of the camera images, at its input size)."""
         meta = meta or self.info(idx)
         if self.cfg.prior.source == "learned":  # a segmenter on the camera images: no semantic/ needed
             from hgeo.segmenter.prior import learned_perspective
-            return learned_perspective(self.root, self.tokens[idx], meta, CAMERAS, self.cfg.prior)
+            for cam in self.cameras:
+                self.sensor(idx, meta, cam)
+            return learned_perspective(self.root, self.tokens[idx], meta, self.cameras, self.cfg.prior)
         split, seg, ts = self.tokens[idx]
         sems, Ks, Ts = [], [], []
-        for cam in CAMERAS:
-            c = meta["sensor"][cam]
+        for cam in self.cameras:
+            c = self.sensor(idx, meta, cam)
             img_rel = Path(c["image_path"])
             sem_path = self.root / split / seg / "semantic" / cam / f"{ts}.png"
             sem = cv2.imread(str(sem_path), cv2.IMREAD_UNCHANGED)
@@ -143,16 +212,22 @@ class OpenLaneDataset(Dataset):
             sems.append(sem)
             Ks.append(K)
             Ts.append(ego_SE3_cam_of(c))
+        sems, Ks = _common_size(sems, Ks)
+        if self.semantic_classes is None:
+            raise DatasetError(f"{self.root / 'manifest.json'}: no semantic_classes table (or no manifest at all): "
+                               f"prior.source = {self.cfg.prior.source!r} needs it and the rendered semantic/ "
+                               "images, which only a dataset `simdata generate` rendered has (use "
+                               "prior.source = 'learned' or 'none')")
         maps = perspective_maps(sems, self.cfg.prior, self.semantic_classes, (split, seg, ts))
         return maps, np.stack(Ks), np.stack(Ts)
 
     def compute_prior_cams(self, idx: int, meta: dict | None = None) -> torch.Tensor:
-        """``prior_cams (6, C, Hb, Wb)``: one IPM warp per camera, computed from the semantic images (no cache)."""
+        """``prior_cams (N, C, Hb, Wb)``: one IPM warp per camera, computed from the semantic images (no cache)."""
         from hgeo.ipm import foot_channels, ipm
 
         C = len(self.cfg.prior.classes)
         if self.cfg.prior.source == "none":
-            return torch.zeros(len(CAMERAS), C, *self.cfg.bev_size)
+            return torch.zeros(len(self.cameras), C, *self.cfg.bev_size)
         maps, K, T = self.perspective(idx, meta)
         return ipm(torch.from_numpy(maps), torch.from_numpy(K).float(), torch.from_numpy(T).float(), self.cfg,
                    fuse=False, foot=foot_channels(self.cfg, maps.shape[1]))
@@ -164,7 +239,7 @@ class OpenLaneDataset(Dataset):
         return fuse_cameras(self.compute_prior_cams(idx, meta))
 
     def prior_views(self, idx: int, meta: dict | None = None) -> torch.Tensor:
-        """``prior_cams (6, C, Hb, Wb)``, from the cache when it exists and its key matches, else computed."""
+        """``prior_cams (N, C, Hb, Wb)``, from the cache when it exists and its key matches, else computed."""
         if self.cfg.prior.cache and self.cfg.prior.source != "none":
             p = prior_cache_path(self.root, *self.tokens[idx])
             if p.exists():
@@ -192,7 +267,7 @@ class OpenLaneDataset(Dataset):
     def _controlled_prior(self, idx: int, meta: dict) -> torch.Tensor:
         control = self.cfg.prior.control
         if control == "zero":
-            return torch.zeros(len(CAMERAS), len(self.cfg.prior.classes), *self.cfg.bev_size)
+            return torch.zeros(len(self.cameras), len(self.cfg.prior.classes), *self.cfg.bev_size)
         if control == "shuffle":
             j = self.control_index(idx)
             return self.prior_views(j, None if j != idx else meta)
@@ -205,8 +280,8 @@ class OpenLaneDataset(Dataset):
         W, H = self.cfg.image_size
         images, Ks, Ts = [], [], []
         hw0 = None
-        for cam in CAMERAS:
-            c = meta["sensor"][cam]
+        for cam in self.cameras:
+            c = self.sensor(idx, meta, cam)
             K = np.asarray(c["intrinsic"]["K"], np.float64)
             if self.with_images:
                 path = inside(self.root, c["image_path"], f"sensor.{cam}.image_path",
@@ -222,7 +297,7 @@ class OpenLaneDataset(Dataset):
                 images.append(img.transpose(2, 0, 1))
             else:
                 h0, w0 = round(2 * K[1, 2]), round(2 * K[0, 2])
-            if cam == "CAM_FRONT":
+            if cam == self.cameras[0]:  # the front camera: traffic-element boxes are in its pixels
                 hw0 = (h0, w0)
             S = np.diag([W / w0, H / h0, 1.0])
             Ks.append(S @ K)
@@ -245,7 +320,7 @@ class OpenLaneDataset(Dataset):
         lt = lt[:n, :t] if lt.size else np.zeros((n, t), np.float32)
         cams = self._controlled_prior(idx, meta)
         return {
-            "images": torch.from_numpy(np.stack(images)) if images else torch.zeros(6, 3, 0, 0),
+            "images": torch.from_numpy(np.stack(images)) if images else torch.zeros(len(self.cameras), 3, 0, 0),
             "intrinsics": torch.from_numpy(np.stack(Ks)).float(),
             "ego_SE3_cam": torch.from_numpy(np.stack(Ts)).float(),
             "prior_cams": cams,
@@ -260,4 +335,5 @@ class OpenLaneDataset(Dataset):
         }
 
 
-__all__ = ["IMAGENET_MEAN", "IMAGENET_STD", "OpenLaneDataset", "prior_cache_key", "prior_cache_path"]
+__all__ = ["IMAGENET_MEAN", "IMAGENET_STD", "OpenLaneDataset", "prior_cache_key", "prior_cache_path",
+           "with_dataset_cameras"]

@@ -1,6 +1,6 @@
 """Training and evaluation images of the segmenter: every camera of every frame of a split.
 
-The frames come from the dataset's ``data_dict_*.json``, the cameras from each frame JSON's
+The frames come from the dataset's ``data_dict_*`` index, the cameras from each frame JSON's
 ``sensor`` table (so any rig works), the RGB image from its ``image_path`` and the label from
 ``{split}/{seg}/semantic/{CAM}/{ts}.png``, whose ids ``label_lut`` maps onto ``SEG_CLASSES`` by
 the names in ``manifest.json`` ``semantic_classes``. Images are resized to the model's input size
@@ -41,21 +41,18 @@ def label_lut(semantic_classes: dict[str, int]) -> np.ndarray:
     return lut
 
 
-def data_index(root: Path) -> tuple[Path, dict]:
-    """(path, ``{split: {segment: [frame, ...]}}``) of the dataset's ``data_dict_*.json``."""
+def data_index(root: Path, subset: str = "") -> tuple[Path, dict]:
+    """(path, ``{split: {segment: [frame, ...]}}``) of the dataset's ``data_dict_{subset}`` index
+    (``hgeo.dataformat.read_index``: the one subset present when ``subset`` is empty)."""
+    from hgeo.dataformat import read_index
+
     if not Path(root).is_dir():
         raise SegDataError(f"--data: no such directory {root}")
-    found = sorted(Path(root).glob("data_dict_*.json"))
-    if not found:
-        raise SegDataError(f"{root} has no data_dict_*.json (expected a dataset in the OpenLane-V2 layout)")
-    path = next((p for p in found if p.name == "data_dict_subset_B.json"), found[0])
     try:
-        index = json.loads(path.read_text())
-    except (OSError, ValueError) as e:
-        raise SegDataError(f"cannot read {path}: {' '.join(str(e).split())}") from None
-    if not isinstance(index, dict):
-        raise SegDataError(f"{path}: expected {{split: {{segment: [frames]}}}}, got {type(index).__name__}")
-    return path, index
+        index = read_index(root, subset)
+    except ValueError as e:
+        raise SegDataError(" ".join(str(e).split())) from None
+    return index.path, index.splits
 
 
 def frame_tokens(root: Path, split: str) -> list[tuple[str, str, str]]:
