@@ -169,10 +169,6 @@ def _grid_of(data: Any) -> tuple[tuple[float, float], tuple[float, float], int]:
     return (-X, X), (-Y, Y), len(data.prior.classes)
 
 
-_NESTED = {"backbone": BackboneConfig, "gal": GALConfig, "gcl": GCLConfig, "matcher": MatcherCosts,
-           "loss_weights": LossWeights}
-
-
 @dataclass(frozen=True)
 class ModelConfig:
     """TopoModel hyper-parameters. Coordinates: ego metres.
