@@ -1,0 +1,88 @@
+"""Reports from run folders with known metrics: means, intervals, paired differences, missing-view
+drops and their verdicts, the written JSON / Markdown / PNG, and `check` against the stored report."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import pytest
+from scipy import stats
+
+from hgeo.experiment.check import compare
+from hgeo.experiment.protocol import load_protocol
+from hgeo.experiment.report import build, write
+from hgeo.experiment.run import CAMERAS, is_finished, run_dir, run_spec
+from simdata.files import atomic_write_json
+
+# DET_l per (row, seed) with all views, and the drop with CAM_FRONT dropped (the other cameras: 0)
+ALL = {'baseline': [0.30, 0.34, 0.32], 'drop_views': [0.31, 0.35, 0.36]}
+FRONT_DROP = {'baseline': [-0.20, -0.22, -0.18], 'drop_views': [-0.05, -0.06, -0.04]}
+
+
+def _fake_runs(root, protocol, table):
+    for row in ALL:
+        for seed in range(3):
+            spec = run_spec(protocol, protocol.table(table), row, seed)
+            path = run_dir(root, table, row, seed)
+            atomic_write_json(path / 'run.json', spec)
+            full = ALL[row][seed]
+            score = {'DET_l': full, 'TOP_ll': full / 2, 'DET_t': 0.5, 'TOP_lt': 0.1, 'OLS': 0.4, 'frames': 4}
+            val = {'all': score}
+            for cam in CAMERAS:
+                drop = FRONT_DROP[row][seed] if cam == 'CAM_FRONT' else 0.0
+                val[cam] = {**score, 'DET_l': full + drop}
+            atomic_write_json(path / 'metrics.json', {
+                'row': row, 'seed': seed, 'config_hash': spec['config_hash'], 'step': 3,
+                'params': 1000, 'train_s_per_step': 0.1, 'eval_ms_per_frame': 5.0,
+                'scores': {'val': val, 'ood': {'all': score}}})
+            assert is_finished(path, spec)
+
+
+def test_missing_view_report_from_known_runs(tmp_path):
+    protocol = load_protocol('smoke')
+    _fake_runs(tmp_path / 'runs', protocol, 'missing_views')
+    report = build(protocol, 'missing_views', tmp_path / 'runs', seeds=3)
+    assert report['missing_runs'] == [] and report['baseline'] == 'baseline'
+    row = report['rows']['drop_views']
+    det = row['val']['DET_l']
+    ref = stats.t.interval(0.95, 2, loc=sum(ALL['drop_views']) / 3,
+                           scale=stats.tstd(ALL['drop_views']) / math.sqrt(3))
+    assert det['mean'] == pytest.approx(sum(ALL['drop_views']) / 3) and (det['low'], det['high']) == pytest.approx(ref)
+    diffs = [a - b for a, b in zip(ALL['drop_views'], ALL['baseline'], strict=True)]  # 0.01, 0.01, 0.04
+    assert det['diff']['mean'] == pytest.approx(0.02) and det['diff']['low'] < 0 < det['diff']['high']
+    assert det['verdict'] == 'no detectable difference' and det['diff']['n'] == len(diffs)
+
+    front = row['missing_views']['DET_l']['CAM_FRONT']
+    assert front['mean'] == pytest.approx(-0.05) and front['verdict'] == 'better'  # degrades less than the baseline
+    assert front['diff']['mean'] == pytest.approx(0.15) and front['diff']['low'] > 0
+    assert row['missing_views']['DET_l']['CAM_BACK']['mean'] == 0.0
+    assert row['missing_views']['DET_l']['mean']['mean'] == pytest.approx(-0.05 / 6)
+    assert row['missing_views']['DET_l']['mean']['relative'] == pytest.approx(-0.05 / 6 / det['mean'])
+
+    paths = write(report, tmp_path / 'results')
+    assert [p.name for p in paths] == ['missing_views.json', 'missing_views.md', 'missing_views.png']
+    md = paths[1].read_text()
+    assert '## Missing views' in md and '| `drop_views` | 3 |' in md and 'better' in md
+    assert paths[2].read_bytes()[:4] == b'\x89PNG'
+    assert json.loads(paths[0].read_text())['rows']['baseline']['val']['DET_l']['n'] == 3
+
+    stored = json.loads(paths[0].read_text())
+    moved, checked = compare(report, stored)
+    assert moved == [] and checked == 2 * 11
+    # one seed of the baseline scores 0.3 higher: its mean leaves the stored interval
+    metrics = run_dir(tmp_path / 'runs', 'missing_views', 'baseline', 0) / 'metrics.json'
+    m = json.loads(metrics.read_text())
+    m['scores']['val']['all']['DET_l'] += 0.3
+    atomic_write_json(metrics, m)
+    moved, _ = compare(build(protocol, 'missing_views', tmp_path / 'runs', seeds=3), stored)
+    assert [(x.row, x.key) for x in moved] == [('baseline', 'val.DET_l')]
+
+
+def test_missing_runs_are_listed(tmp_path):
+    protocol = load_protocol('smoke')
+    _fake_runs(tmp_path / 'runs', protocol, 'missing_views')
+    (run_dir(tmp_path / 'runs', 'missing_views', 'drop_views', 2) / 'metrics.json').unlink()
+    report = build(protocol, 'missing_views', tmp_path / 'runs', seeds=3)
+    assert report['missing_runs'] == [['drop_views', 2]]
+    assert report['rows']['drop_views']['val']['DET_l']['n'] == 2 and report['rows']['drop_views']['seeds'] == [0, 1]
