@@ -25,13 +25,22 @@ from pathlib import Path
 LOCAL_RAY = "local"
 
 
+def _preset_subset(scene: str) -> str:
+    """The subset whose rig the preset's ``[rig] cameras`` names (subset_B for nuscenes, the default)."""
+    from simdata.config import load_scene
+    from simdata.rig import RIG_SUBSETS
+
+    return RIG_SUBSETS[load_scene(scene).rig.cameras]
+
+
 def _cmd_generate(args) -> int:
     from simdata.generate import GenerateJob, generate
 
     ray_address = None if args.ray in (None, LOCAL_RAY) else args.ray
+    subset = args.subset if args.subset is not None else _preset_subset(args.scene)
     job = GenerateJob(scene=args.scene, out=Path(args.out), split=args.split,
                       frames=args.frames, segments=args.segments, seed=args.seed, workers=args.workers,
-                      render=not args.no_render, subset=args.subset, resume=args.resume,
+                      render=not args.no_render, subset=subset, resume=args.resume,
                       backend="ray" if args.ray is not None else "process", ray_address=ray_address,
                       only_segment=args.only_segment, overwrite=args.overwrite)
     with warnings.catch_warnings():
@@ -118,10 +127,10 @@ def build_parser() -> argparse.ArgumentParser:
                         "and --out must then be on a file system every node shares")
     g.add_argument("--only-segment", type=int, default=None, metavar="I",
                    help="build segment I alone (to reproduce a failure); other recorded segments are kept")
-    g.add_argument("--subset", default="subset_B",
+    g.add_argument("--subset", default=None,
                    help="subset name in data_dict_<subset>*.json/pkl; subset_A renders the seven Argoverse 2 "
-                        "ring cameras, subset_B (default) the six nuScenes ones, any other name the preset's "
-                        "[rig] cameras")
+                        "ring cameras, subset_B the six nuScenes ones, any other name the preset's [rig] cameras "
+                        "(default: the subset of the preset's [rig] cameras, subset_B for nuscenes)")
     g.add_argument("--no-render", action="store_true", help="ground truth and calibration only, no images")
     g.add_argument("--resume", action="store_true",
                    help="keep finished segments of an interrupted run made from the same inputs")

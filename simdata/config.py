@@ -580,7 +580,8 @@ class RigConfig:
             640 x 360; ``hd.toml`` 1600 x 900). The code default stays the nuScenes 1600 x 900.
         cameras: camera rig name: ``"nuscenes"`` (subset_B's six cameras) or ``"av2"`` (subset_A's
             seven Argoverse 2 ring cameras, scaled by ``image_size[0] / 1600``; ``Rig.named``).
-            ``simdata generate --subset subset_A|subset_B`` picks the subset's rig over this.
+            ``simdata generate --subset subset_A|subset_B`` picks the subset's rig over this; without
+            ``--subset`` the subset is this rig's (``simdata.rig.RIG_SUBSETS``).
         pose_jitter_deg: per-camera pose-angle std, degrees (``Rig.jittered``; 0 = none).
         pose_jitter_m: per-camera lever-arm std, metres.
         intrinsics_jitter: per-segment relative focal-length std.

@@ -147,3 +147,26 @@ def test_devkit_collects_and_reads_subset_a(dataset, tmp_path):
             assert len(frame["sd_map"][category]) == len(lines), category
             for a, b in zip(lines, frame["sd_map"][category]):
                 np.testing.assert_allclose(a, np.asarray(b), atol=1e-3)  # the devkit keeps float32
+
+
+def test_a_preset_naming_the_av2_rig_writes_subset_a(tmp_path):
+    """`[rig] cameras = "av2"` makes subset_A the default of `simdata generate`; --subset subset_B
+    still picks the nuScenes rig for the same preset."""
+    from simdata.cli import main
+
+    rendered_tiny_preset(tmp_path / "p.toml", '[rig]\ncameras = "av2"\n[render]\nenabled = false\n')
+    args = ["generate", str(tmp_path / "p.toml"), "--frames", "1", "--quiet"]
+    assert main([*args, "--out", str(tmp_path / "a")]) == 0
+    assert main([*args, "--out", str(tmp_path / "b"), "--subset", "subset_B"]) == 0
+    _, meta = _first_frame_of(tmp_path / "a", "subset_A", "train")
+    assert list(meta["sensor"]) == AV2_ORDER
+    _, meta = _first_frame_of(tmp_path / "b", "subset_B", "train")
+    assert next(iter(meta["sensor"])) == "CAM_FRONT" and len(meta["sensor"]) == 6
+    assert not (tmp_path / "b" / "data_dict_subset_A.json").exists()
+
+
+def _first_frame_of(root: Path, subset: str, split: str) -> tuple[Path, dict]:
+    data_dict = json.loads((root / f"data_dict_{subset}.json").read_text())
+    seg, frames = next(iter(data_dict[split].items()))
+    path = root / split / seg / "info" / frames[0]
+    return path, json.loads(path.read_text())
