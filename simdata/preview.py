@@ -12,6 +12,7 @@ centerlines projected through the written calibration (a visual check of the cal
 
 from __future__ import annotations
 
+import io
 from pathlib import Path
 
 import matplotlib
@@ -20,7 +21,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from simdata.files import read_json
+from simdata.files import atomic_write, read_json
 from simdata.layout import camera_path, info_paths, sdmap_path
 from simdata.records import AreaCategory, LanelineType, TEAttribute
 from simdata.safe_paths import check_name, inside
@@ -218,10 +219,9 @@ def preview(root: Path, out: Path, token: str | None = None, title: str | None =
     try:
         draw_frame(root, ax_bev, ax_cam, token, title)
         fig.tight_layout()
-        out.parent.mkdir(parents=True, exist_ok=True)
-        tmp = out.with_name(f".{out.name}.tmp.png")
-        fig.savefig(tmp, dpi=110)
-        tmp.replace(out)
+        buf = io.BytesIO()
+        fig.savefig(buf, format="png", dpi=110)
+        atomic_write(out, buf.getvalue())
     finally:
         plt.close(fig)
     return out
@@ -342,7 +342,6 @@ def contact_sheet_image(root: Path, token: str | None = None) -> np.ndarray:
 
 def contact_sheet(root: Path, out: Path, token: str | None = None) -> Path:
     """Write :func:`contact_sheet_image` of one frame of ``root`` as the PNG ``out`` (atomically)."""
-    from simdata.files import atomic_write
     from simdata.render.io import encode_image
 
     out = Path(out)

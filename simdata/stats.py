@@ -16,13 +16,14 @@ share is 0; it publishes no per-frame lane count or length distribution to set b
 
 from __future__ import annotations
 
+import io
 from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from simdata.files import read_json
+from simdata.files import atomic_write, read_json
 from simdata.layout import info_paths
 from simdata.manifest import load_manifest, split_segments
 from simdata.records import TEAttribute
@@ -202,7 +203,8 @@ def plot_stats(st: DatasetStats, out: Path) -> Path:
     fig.suptitle(f"{sum(st.segments.values())} segments, {frames} frames")
     fig.tight_layout()
     out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=80)
+    buf = io.BytesIO()
+    fig.savefig(buf, format=out.suffix.lstrip(".") or "png", dpi=80)
     plt.close(fig)
+    atomic_write(out, buf.getvalue())
     return out

@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import io
 from pathlib import Path
 
 import numpy as np
+
+from simdata.files import atomic_write
 
 
 def _mid(points: np.ndarray) -> np.ndarray:
@@ -59,9 +62,10 @@ def plot_bev(path, pred: dict, gt: dict | None = None, *, score_threshold: float
     ax.legend(loc='upper right', fontsize=7)
     fig.tight_layout()
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path)
+    buf = io.BytesIO()
+    fig.savefig(buf, format='png')
     plt.close(fig)
+    atomic_write(path, buf.getvalue())
     return path
 
 

@@ -13,9 +13,11 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from simdata.files import atomic_write
 from simdata.frame import project_traffic_element
 from simdata.geometry import inverse_se3, polyline_length, resample_polyline, transform_points
 from simdata.records import EgoFrame, RoadMap, TECategory
+from simdata.render.io import encode_image
 from simdata.render.renderer import CameraImages
 from simdata.rig import Camera
 from simdata.roadmap import lane_layers
@@ -105,6 +107,5 @@ def overlay_image(images: CameraImages, roadmap: RoadMap, ego: EgoFrame, cam: Ca
 def overlay_png(path, images: CameraImages, roadmap: RoadMap, ego: EgoFrame, cam: Camera) -> Path:
     """Write :func:`overlay_image` as a PNG (typically for CAM_FRONT) and return its path."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    cv2.imwrite(str(path), overlay_image(images, roadmap, ego, cam)[..., ::-1])
+    atomic_write(path, encode_image(".png", np.ascontiguousarray(overlay_image(images, roadmap, ego, cam)[..., ::-1])))
     return path
