@@ -4,7 +4,7 @@ Road boundary method: the drivable surface is the union of every kept lane's pol
 (left laneline + reversed right laneline; normal and junction-internal lanes), closed by
 a small morphological buffer so seams between adjacent lanes vanish. Its rings are the
 boundaries, except holes lying inside a junction shape (gaps between turning lanes, not
-curbs) and sliver holes. Rings are oriented (exterior counter-clockwise, holes clockwise,
+road edges) and sliver holes. Rings are oriented (exterior counter-clockwise, holes clockwise,
 so the drivable side is always on the left), simplified, and cut into pieces of at most
 ``BOUNDARY_PIECE_LENGTH`` metres. z comes from the nearest point of the lane centerlines
 (sampled every ``Z_SAMPLE_STEP`` m, so a constant grade stays a constant grade).
@@ -12,7 +12,7 @@ so the drivable side is always on the left), simplified, and cut into pieces of 
 Short pieces: a ring is cut into ``ceil(length / BOUNDARY_PIECE_LENGTH)`` pieces of equal
 arc length, so a cut ring never leaves a sliver (every piece of a cut ring is longer than
 half of ``BOUNDARY_PIECE_LENGTH``); a ring shorter than ``MIN_BOUNDARY_LENGTH`` (1 m) is
-not a curb but a seam of the lane union, and is dropped whole.
+not a road edge but a seam of the lane union, and is dropped whole.
 """
 
 from __future__ import annotations
@@ -77,7 +77,7 @@ def drivable_surface(lanes: list[Lane]):
 
 
 def boundary_rings(surface, junctions: list[Polygon]) -> list[np.ndarray]:
-    """(N, 2) closed rings of the drivable surface that are real curbs."""
+    """(N, 2) closed rings of the drivable surface that are real road edges."""
     junction_tree = shapely.STRtree(junctions) if junctions else None
     rings = []
     polygons = getattr(surface, "geoms", [surface])

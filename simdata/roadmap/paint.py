@@ -103,7 +103,7 @@ def marking_lines(roadmap: RoadMap) -> dict[str, list[np.ndarray]]:
       every ``DASH_ON + DASH_OFF`` m, phase from the laneline start), ``MARKING_WIDTH`` wide;
     * ``solid_white``: other solid lanelines, ``MARKING_WIDTH`` wide; a road-edge line (a laneline
       no other lane shares) is painted ``EDGE_LINE_INSET`` inside its lane, so the whole line lies on
-      the asphalt beside the curb instead of half under it (the annotation keeps the lane edge);
+      the asphalt beside the boundary band instead of half under it (the annotation keeps the lane edge);
     * ``double_yellow``: borders between opposite directions, two ``DOUBLE_YELLOW_WIDTH`` lines
       ``DOUBLE_YELLOW_GAP`` apart, centred on the border (each returned polyline is one line).
     None inside junctions.
