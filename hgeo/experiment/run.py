@@ -64,7 +64,7 @@ def run_spec(protocol: Protocol, table: Table, row: str, seed: int) -> dict:
     r = table.rows[row]
     config = dict(r.config)
     config['train.eval_interval'] = 0
-    key = config_hash({**config, 'untrained': r.untrained})
+    key = config_hash({**config, 'untrained': r.untrained, 'data': data_hash(protocol)})
     config['train.seed'] = seed
     return {'protocol': protocol.name, 'protocol_hash': protocol.hash, 'table': table.name, 'row': row,
             'seed': seed, 'untrained': r.untrained, 'overrides': r.overrides, 'config_hash': key,
@@ -103,6 +103,35 @@ def _prepare_folder(path: Path, spec: dict) -> str:
         (path / 'metrics.json').unlink(missing_ok=True)  # e.g. evaluations were added: score again
     atomic_write_json(existing, spec, indent=2, allow_nan=True)
     return ''
+
+
+def reuse_training(runs: Path, path: Path, spec: dict) -> Path | None:
+    """Copy the training (and the scores) of a finished run of the same config and seed in another table.
+
+    Tables share rows (the models of `core` are those of `missing_views`; `controls` has the full
+    model): a run already trained elsewhere under `runs` is copied into `path` (its `train/` and
+    `eval/`), so only the evaluations it lacks are made. Returns the donor folder, or None.
+    """
+    import shutil
+
+    if (path / 'train').exists():
+        return None
+    for other in sorted(runs.glob(f'*/*/seed{spec["seed"]}/run.json')):
+        donor = other.parent
+        if donor == path:
+            continue
+        try:
+            metrics = json.loads((donor / 'metrics.json').read_text())
+        except (OSError, ValueError):
+            continue
+        if metrics.get('config_hash') != spec['config_hash'] or not (donor / 'train' / 'last.pt').exists():
+            continue
+        shutil.copytree(donor / 'train', path / '.train.tmp', dirs_exist_ok=True)
+        (path / '.train.tmp').rename(path / 'train')
+        if (donor / 'eval').is_dir():
+            shutil.copytree(donor / 'eval', path / 'eval', dirs_exist_ok=True)
+        return donor
+    return None
 
 
 def available_cores() -> int:
@@ -155,6 +184,9 @@ def run_table(protocol: Protocol, table_name: str, data, runs, *, seeds: int | N
                 results.append(RunResult(row, seed, path, 'failed', error=problem))
                 echo(f'{row} seed {seed}: FAILED: {problem}')
                 continue
+            donor = reuse_training(Path(runs), path, spec)
+            if donor:
+                echo(f'{row} seed {seed}: the same run is finished in {donor}: its training and scores are reused')
             pending.append((row, seed, path))
     running: list = []
     env = dict(os.environ, OMP_NUM_THREADS=str(threads), MKL_NUM_THREADS=str(threads))

@@ -87,3 +87,28 @@ def test_split_errors(tmp_path):
     p = load_protocol(_write(tmp_path, '[experiment]\n' + SPLITS))
     with pytest.raises(ProtocolError, match='no table experiment.tables.core'):
         p.table('core')
+
+
+@pytest.mark.parametrize('name', ['smoke', 'cpu', 'gpu'])
+def test_splits_are_held_out_and_rendered_at_the_model_size(name):
+    from simdata.config import load_scene
+
+    p = load_protocol(name)
+    scenes = {k: load_scene(s.scene_path) for k, s in p.splits.items()}
+    assert p.splits['train'].scene == p.splits['val'].scene  # the same mixture, another seed
+    assert not set(scenes['ood'].families.options) & set(scenes['train'].families.options)  # a family train never saw
+    image_size = tuple(p.run['data']['image_size'])
+    assert all(tuple(c.rig.image_size) == image_size for c in scenes.values())
+
+
+def test_cpu_tables_are_the_papers():
+    p = load_protocol('cpu')
+    assert set(p.tables) == {'core', 'gal_position', 'loss_weights', 'gad_cl', 'controls', 'missing_views'}
+    assert p.seeds >= 3 and p.tables['missing_views'].missing_views
+    core = p.tables['core'].rows
+    assert core['untrained'].untrained and core['gal_gcl'].config['model.gcl.contrastive']
+    betas = sorted(r.config['model.loss_weights.beta'] for n, r in p.tables['loss_weights'].rows.items()
+                   if n.startswith('beta'))
+    assert betas == [0.001, 0.01, 0.1, 1.0]
+    assert [r.config['model.gal.layers'] for n, r in p.tables['gal_position'].rows.items() if n != 'baseline'] \
+        == [[1], [3], [5], [1, 3, 5]]

@@ -87,6 +87,21 @@ def test_run_report_resume_and_check(data, runs, tmp_path, capsys):
     assert 'ok: 0 of' in capsys.readouterr().out
 
 
+def test_missing_views_reuse_the_training_of_another_table(data, runs, capsys):
+    capsys.readouterr()
+    assert main(['experiment', 'run', '--protocol', 'smoke', '--table', 'missing_views', '--data', str(data),
+                 '--runs', str(runs), '--rows', 'baseline', '--seeds', '1']) == 0
+    assert 'its training and scores are reused' in capsys.readouterr().out
+    core = json.loads((runs / 'core' / 'baseline' / 'seed0' / 'metrics.json').read_text())
+    mv = json.loads((runs / 'missing_views' / 'baseline' / 'seed0' / 'metrics.json').read_text())
+    assert mv['config_hash'] == core['config_hash'] and mv['scores']['ood'] == core['scores']['ood']
+    val = mv['scores']['val']
+    assert set(val) == {'all', 'CAM_FRONT', 'CAM_FRONT_RIGHT', 'CAM_FRONT_LEFT', 'CAM_BACK', 'CAM_BACK_LEFT',
+                        'CAM_BACK_RIGHT'} and val['all'] == core['scores']['val']['all']
+    log = (runs / 'missing_views' / 'baseline' / 'seed0' / 'train' / 'metrics.jsonl').read_text()
+    assert log == (runs / 'core' / 'baseline' / 'seed0' / 'train' / 'metrics.jsonl').read_text()  # not retrained
+
+
 def test_failed_run_is_reported_and_check_fails_on_a_changed_model(data, runs, tmp_path, capsys):
     # a changed model (half the width) and a row that fails at its first frame (a missing segmenter)
     text = SMOKE.read_text().replace('embed_dim = 32', 'embed_dim = 16').replace('ffn_dim = 64', 'ffn_dim = 32')
