@@ -10,6 +10,12 @@ segment seeds, and with them the networks, differ between splits; `prepare` chec
 network (`sumo/segment.net.xml`) of one split appears in another. Preparing again resumes: segments
 whose files match their checksums are kept, so the bytes are the same.
 
+A row with the learned prior (``"data.prior.source" = "learned"``) whose ``data.prior.segmenter`` is a
+relative path names a file of DATA: ``prepare`` trains that segmenter on the train split's rendered
+labels (``hgeo segmenter train`` with ``[experiment] segmenter_config``, default
+``configs/segmenter.toml``) when it is not there yet, and the runs read it from DATA
+(``hgeo.experiment.worker``).
+
 The group statistics are those of GCL's grouping (`hgeo.models.gcl.group_lanes`, with the
 protocol's `[model.gcl]`) applied to each frame's GT centerlines as the model sees them (11 points,
 the first `data.max_lanes`): curved, G_l1, G_l2, and the frames where the contrastive term has
@@ -26,6 +32,8 @@ from hgeo.experiment.protocol import SIMDATA_SPLIT, SPLITS, Protocol, ProtocolEr
 from simdata.files import atomic_write_json
 
 LANE_STRIDE = 20  # 201-point JSON centerlines -> 11 points, as hgeo.data.dataset
+#: what `prepare` trains a learned prior's segmenter with
+SEGMENTER_CONFIG = Path(__file__).resolve().parents[2] / 'configs' / 'segmenter.toml'
 
 
 def generate_split(protocol: Protocol, name: str, data: Path, workers: int = 1, progress: bool = False) -> None:
@@ -94,6 +102,48 @@ def describe(name: str, stats: dict) -> str:
             f'({100 * stats["frames_with_negatives"] / f:.0f} %) with two groups or more')
 
 
+def learned_segmenters(protocol: Protocol) -> list[str]:
+    """The relative `data.prior.segmenter` paths (files of DATA) of the protocol's learned-prior rows."""
+    found = set()
+    for table in protocol.tables.values():
+        for row in table.rows.values():
+            path = row.config.get('data.prior.segmenter') or ''
+            if row.config.get('data.prior.source') == 'learned' and path and not Path(path).is_absolute():
+                if Path(path).name != 'last.pt' or '..' in Path(path).parts:
+                    raise ProtocolError(f'{protocol.path}: table {table.name}, row {row.name}: data.prior.segmenter '
+                                        f'{path!r}: expected DIR/last.pt inside the prepared data (hgeo segmenter '
+                                        'train --out DIR writes DIR/last.pt), or an absolute path')
+                found.add(path)
+    return sorted(found)
+
+
+def segmenter_config(protocol: Protocol) -> Path:
+    """`[experiment] segmenter_config` of the protocol file (default `SEGMENTER_CONFIG`)."""
+    from hgeo.config import read_toml
+
+    value = (read_toml(protocol.path).get('experiment') or {}).get('segmenter_config', str(SEGMENTER_CONFIG))
+    if not isinstance(value, str) or not Path(value).is_file():
+        raise ProtocolError(f'{protocol.path}: experiment.segmenter_config: expected a segmenter TOML file '
+                            f'(configs/segmenter.toml), got {value!r}')
+    return Path(value)
+
+
+def train_segmenters(protocol: Protocol, data: Path, echo=print) -> None:
+    """Train the segmenter of every learned-prior row whose checkpoint is not in `data` yet."""
+    from hgeo.segmenter.config import SegmenterConfig
+    from hgeo.segmenter.train import train
+
+    wanted = learned_segmenters(protocol)
+    config = segmenter_config(protocol) if wanted else None
+    for rel in wanted:
+        ckpt = Path(data) / rel
+        if ckpt.exists():
+            echo(f'{rel}: kept')
+            continue
+        echo(f'{rel}: hgeo segmenter train --data {data} --out {ckpt.parent} --config {config}')
+        train(SegmenterConfig.load(config), Path(data), ckpt.parent, log=echo)
+
+
 def prepare(protocol: Protocol, data, workers: int | None = None, echo=print, progress: bool = False) -> dict:
     """Generate (or resume) the three splits, check them, write and return `DATA/experiment.json`."""
     data = Path(data)
@@ -112,6 +162,7 @@ def prepare(protocol: Protocol, data, workers: int | None = None, echo=print, pr
              f'--split {SIMDATA_SPLIT[name]}')
         generate_split(protocol, name, data, workers or protocol.workers, progress)
     check_disjoint(data)
+    train_segmenters(protocol, data, echo)
     for name in SPLITS:
         s = protocol.splits[name]
         stats = group_statistics(data, SIMDATA_SPLIT[name], cfg.model.gcl, cfg.data.max_lanes)

@@ -53,13 +53,25 @@ def _params(ckpt: Path) -> int:
     return int(sum(v.numel() for v in load_checkpoint(ckpt)['model'].values() if hasattr(v, 'numel')))
 
 
+def data_segmenter(cfg, data):
+    """`cfg` with a learned prior's relative `data.prior.segmenter` taken inside the prepared `data`
+    (where `hgeo experiment prepare` trains it)."""
+    import dataclasses
+
+    prior = cfg.data.prior
+    if prior.source != 'learned' or Path(prior.segmenter).is_absolute():
+        return cfg
+    prior = dataclasses.replace(prior, segmenter=str(Path(data).resolve() / prior.segmenter))
+    return dataclasses.replace(cfg, data=dataclasses.replace(cfg.data, prior=prior))
+
+
 def run_one(run_dir: Path, data: str) -> dict:
     """Train and score the run described by `run_dir/run.json`; returns (and writes) its metrics."""
     from hgeo.config import Config
     from hgeo.train.evaluate import evaluate
 
     spec = json.loads((run_dir / 'run.json').read_text())
-    cfg = Config.from_flat(spec['config'], str(run_dir / 'run.json'))
+    cfg = data_segmenter(Config.from_flat(spec['config'], str(run_dir / 'run.json')), data)
     train_dir = run_dir / 'train'
     t0 = time.perf_counter()
     step = _train(cfg, data, train_dir, spec['untrained'])

@@ -172,18 +172,21 @@ def test_prior_train_eval_on_the_release_copy(release, tmp_path, capsys):
 
 
 def test_pretrain_on_synthetic_then_fine_tune_on_the_release_copy(release, tmp_path, capsys):
-    """The README's recipe: pretrain with the gt prior on synthetic data (here on six cameras and four
-    traffic-element queries), fine-tune on the release with the learned prior and --init-from."""
+    """The README's recipe with a small model: the learned prior's segmenter trained on the synthetic
+    labels, pretraining on the synthetic data (here on six cameras and four traffic-element queries),
+    fine-tuning on the release with --init-from (all cameras, six queries)."""
     from hgeo.config import Config
     from hgeo.train.checkpoint import init_from, load_checkpoint
     from hgeo.train.factory import build_model
 
     cams = tuple(json.loads(_frame_jsons(release.syn)[0].read_text())["sensor"])
     pre, fine = tmp_path / "pretrain", tmp_path / "finetune"
-    pre_cfg = run_config(tmp_path / "pre.toml", 'source = "gt"', cameras=cams[:6], te_queries=4)
+    learned = f'source = "learned"\nsegmenter = "{release.seg}"'
+    pre_cfg = run_config(tmp_path / "pre.toml", learned, cameras=cams[:6], te_queries=4)
+    assert main(["prior", str(release.syn), "--source", "learned", "--segmenter", str(release.seg)]) == 0
     assert main(["train", "--config", str(pre_cfg), "--data", str(release.syn), "--out", str(pre), "--steps", "5",
                  "--no-progress"]) == 0
-    fine_cfg = run_config(tmp_path / "fine.toml", f'source = "learned"\nsegmenter = "{release.seg}"', te_queries=6)
+    fine_cfg = run_config(tmp_path / "fine.toml", learned, te_queries=6)
     capsys.readouterr()
     assert main(["train", "--config", str(fine_cfg), "--data", str(release.rel), "--out", str(fine), "--steps", "5",
                  "--no-progress", "--init-from", str(pre / "last.pt")]) == 0
