@@ -43,11 +43,12 @@ def drop_cameras(batch, cams, cameras=CAMERAS):
     return drop_views(batch, drop)
 
 
-def gt_collection(data_root, split: str, point_interval: int = 20) -> dict:
-    """`{token: frame}` GT of `split` from `DATA/data_dict_*_{split}.pkl`, centerlines taken
-    `[::point_interval]` when the collection keeps every point (train: 201 -> 11 points, as val/test)."""
+def gt_collection(data_root, split: str, point_interval: int = 20, subset: str = '') -> dict:
+    """`{token: frame}` GT of `split` from `DATA/data_dict_{subset}_{split}.pkl` (any subset's when
+    `subset` is empty), centerlines taken `[::point_interval]` when the collection keeps every point
+    (train: 201 -> 11 points, as val/test)."""
     from hgeo.metrics import GroundTruthError, load_ground_truth
-    paths = [p for p in sorted(glob.glob(os.path.join(data_root, f'data_dict_*_{split}.pkl')))
+    paths = [p for p in sorted(glob.glob(os.path.join(data_root, f'data_dict_{subset or "*"}_{split}.pkl')))
              if not p.endswith('_lanesegnet.pkl')]
     if not paths:
         if glob.glob(os.path.join(data_root, 'data_dict_*.json')):
@@ -95,7 +96,7 @@ def evaluate(ckpt, data_root, *, split: str = 'val', drop_cams=(), out=None, bat
         raise EvaluationError(f'no checkpoint at {ckpt}')
     device = device or ('cuda' if torch.cuda.is_available() else 'cpu')
     model, cfg, state = load_model(ckpt, device, model_factory)
-    gt = gt_collection(data_root, split, point_interval)
+    gt = gt_collection(data_root, split, point_interval, subset or cfg.data.subset)
     try:
         ds = OpenLaneDataset(data_root, split, cfg.data, subset=subset or None)
     except (FileNotFoundError, ValueError, KeyError) as e:
