@@ -100,9 +100,9 @@ def write_sdmap(seg_dir: Path | str, net_path: Path | str) -> Path:
     from simdata.roadmap import read_net
 
     path = sdmap_path(seg_dir)
-    elements = sdmap_elements(read_net(Path(net_path)))
-    atomic_write_json(path, [{"points": np.round(e["points"], SDMAP_DECIMALS), "category": e["category"]}
-                             for e in elements])
+    rounded = [(_polyline(np.round(e["points"], SDMAP_DECIMALS)), e["category"])
+               for e in sdmap_elements(read_net(Path(net_path)))]
+    atomic_write_json(path, [{"points": p, "category": c} for p, c in rounded if len(p) >= 2])
     return path
 
 
