@@ -236,8 +236,8 @@ def add_eval(sub) -> None:
     p.add_argument('--point-interval', type=_positive, default=20,
                    help='GT centerline subsampling of full-resolution collections (default 20: 11 points)')
     p.add_argument('--batch-size', type=_positive, default=1)
-    p.add_argument('--subset', default='', help='the data_dict_{SUBSET} index to read (default: the one subset '
-                                                'whose index the dataset folder holds)')
+    p.add_argument('--subset', default='', help='the data_dict_{SUBSET} index to read (default: the run\'s '
+                                                'data.subset, else the one subset whose index the folder holds)')
     p.add_argument('--out', help='metrics JSON (the submission .pkl is written next to it)')
     p.set_defaults(func=eval_)
 
@@ -249,15 +249,16 @@ def eval_(args) -> int:
     from hgeo.train.evaluate import EvaluationError, evaluate, parse_cams
 
     try:
-        split = choose_split(args.data, args.split, args.subset)
-        parse_cams(args.drop_cams, split_cameras(args.data, split, args.subset))
+        subset = args.subset or _checkpoint_subset(args.ckpt)
+        split = choose_split(args.data, args.split, subset)
+        parse_cams(args.drop_cams, split_cameras(args.data, split, subset))
         read_checkpoint(args.ckpt)
-        problem = _rendered_problem(args.data, split, args.subset)
+        problem = _rendered_problem(args.data, split, subset)
         if problem:
             return _fail('eval', problem)
         metrics = evaluate(args.ckpt, args.data, split=split, drop_cams=args.drop_cams, out=args.out,
                            batch_size=args.batch_size, score_threshold=args.score_threshold,
-                           point_interval=args.point_interval, subset=args.subset)
+                           point_interval=args.point_interval, subset=subset)
     except (EvaluationError, ConfigError, GroundTruthError, OSError, ValueError) as e:
         return _fail('eval', e)
     scores = {k: v for k, v in metrics.items() if isinstance(v, float)}
@@ -266,6 +267,15 @@ def eval_(args) -> int:
         title += f', dropped {",".join(metrics["drop_cams"])}'
     print(_table(scores, title))
     return 0
+
+
+def _checkpoint_subset(path: str) -> str:
+    """The `data.subset` a run was trained on ('' when unset or the checkpoint is unreadable: the
+    checkpoint's own errors come later, after the dataset's)."""
+    try:
+        return str(read_checkpoint(path)['config'].get('data.subset') or '')
+    except (ValueError, AttributeError, TypeError):
+        return ''
 
 
 def add_summary(sub) -> None:

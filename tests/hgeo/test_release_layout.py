@@ -363,3 +363,25 @@ def test_a_seven_camera_model_and_init_from_a_six_camera_one(tmp_path):
     torch.save({"weights": [1, 2]}, tmp_path / "other.pt")
     with pytest.raises(ValueError, match='other.pt has no model state dict'):
         init_from(seven, tmp_path / "other.pt")
+
+
+def test_two_subsets_side_by_side(release, tmp_path, capsys):
+    """The release keeps both subsets' indexes in one folder: commands ask for one, a run keeps its own."""
+    import shutil
+
+    root = tmp_path / "both"
+    shutil.copytree(release.rel, root, ignore=shutil.ignore_patterns("prior", "prior_report"))
+    other = {"subset_A": "subset_B", "subset_B": "subset_A"}[release.subset]
+    index = json.loads((root / f"data_dict_{release.subset}.json").read_text())
+    (root / f"data_dict_{other}.json").write_text(json.dumps({"val": index["val"]}))
+    _one_line_failure(capsys, ["prior", str(root), "--source", "learned", "--segmenter", str(release.seg)],
+                      "subset_A, subset_B", "--subset")
+    assert main(["prior", str(root), "--subset", release.subset, "--source", "learned", "--segmenter",
+                 str(release.seg), "--no-cache"]) == 0
+    cfg = run_config(tmp_path / "run.toml", f'source = "learned"\nsegmenter = "{release.seg}"')
+    cfg.write_text(cfg.read_text().replace("[data]\n", f'[data]\nsubset = "{release.subset}"\n', 1))
+    assert main(["train", "--config", str(cfg), "--data", str(root), "--out", str(tmp_path / "run"), "--steps", "2",
+                 "--no-progress"]) == 0
+    capsys.readouterr()  # eval takes the run's subset, and scores against that subset's collection
+    assert main(["eval", "--ckpt", str(tmp_path / "run" / "last.pt"), "--data", str(root)]) == 0
+    assert "(1 frames, step 2)" in capsys.readouterr().out
