@@ -251,7 +251,8 @@ def eval_(args) -> int:
     try:
         subset = args.subset or _checkpoint_subset(args.ckpt)
         split = choose_split(args.data, args.split, subset)
-        parse_cams(args.drop_cams, split_cameras(args.data, split, subset))
+        if args.drop_cams:
+            parse_cams(args.drop_cams, split_cameras(args.data, split, subset))
         read_checkpoint(args.ckpt)
         problem = _rendered_problem(args.data, split, subset)
         if problem:
