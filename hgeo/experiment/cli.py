@@ -13,12 +13,26 @@
 
 from __future__ import annotations
 
+import argparse
+import sys
 from pathlib import Path
 
 
 def _fail(command: str, message) -> int:
-    from hgeo.cli import _fail as fail
-    return fail(f'experiment {command}', message)
+    """`hgeo experiment COMMAND: message` as one line on stderr; the exit status 2."""
+    text = ' '.join(str(message).split()) or type(message).__name__
+    print(f'hgeo experiment {command}: {text}', file=sys.stderr)
+    return 2
+
+
+def _positive(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'expected a positive integer, got {text!r}') from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f'expected a positive integer, got {value}')
+    return value
 
 
 def _default(args, name: str) -> Path:
@@ -30,10 +44,8 @@ def _rows(text: str | None) -> list[str] | None:
 
 
 def add_experiment(sub) -> None:
-    from hgeo.cli import OneLineParser, _positive
-
     p = sub.add_parser('experiment', help='the paper\'s tables on held-out synthetic data, over seeds')
-    cmds = p.add_subparsers(dest='experiment_command', required=True, parser_class=OneLineParser)
+    cmds = p.add_subparsers(dest='experiment_command', required=True)  # parsers of hgeo's class: one-line errors
 
     def common(q, table: bool = True):
         q.add_argument('--protocol', required=True, help='protocol name (configs/experiments/NAME.toml) or file')

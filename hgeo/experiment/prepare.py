@@ -26,6 +26,8 @@ from __future__ import annotations
 
 import hashlib
 import json
+import subprocess
+import sys
 from pathlib import Path
 
 from hgeo.experiment.protocol import SIMDATA_SPLIT, SPLITS, Protocol, ProtocolError, data_hash, row_config
@@ -37,14 +39,25 @@ SEGMENTER_CONFIG = Path(__file__).resolve().parents[2] / 'configs' / 'segmenter.
 
 
 def generate_split(protocol: Protocol, name: str, data: Path, workers: int = 1, progress: bool = False) -> None:
-    """`simdata generate` of one protocol split into `data` (resuming what is there)."""
-    from simdata.generate import generate
-    from simdata.job import GenerateJob
+    """`simdata generate --resume` of one protocol split into `data` (the command line: hgeo uses
+    simdata's public interface only).
 
+    Raises:
+        ProtocolError: simdata failed; its last error line and the command to reproduce it.
+    """
     s = protocol.splits[name]
-    job = GenerateJob(scene=s.scene_path, out=data, split=SIMDATA_SPLIT[name], frames=s.frames, segments=s.segments,
-                      seed=s.seed, workers=workers, resume=True)
-    generate(job, progress=progress)
+    cmd = [sys.executable, '-m', 'simdata.cli', 'generate', s.scene_path, '--out', str(data), '--split',
+           SIMDATA_SPLIT[name], '--segments', str(s.segments), '--frames', str(s.frames), '--seed', str(s.seed),
+           '--workers', str(workers), '--resume']
+    if not progress:
+        cmd.append('--quiet')
+    quiet = None if progress else subprocess.PIPE  # with progress, simdata's bar and errors reach the terminal
+    proc = subprocess.run(cmd, check=False, stdout=quiet, stderr=quiet, text=True)
+    if proc.returncode != 0:
+        lines = [line for line in (proc.stderr or '').splitlines() if line.strip()]
+        why = lines[-1] if lines else f'exit status {proc.returncode}'
+        raise ProtocolError(f'experiment.splits.{name}: simdata generate failed: {why} '
+                            f'(command: simdata {" ".join(cmd[4:])})')
 
 
 def network_hashes(data: Path, split: str) -> dict:
