@@ -50,7 +50,7 @@ class UNet(nn.Module):
         self.register_buffer("std", torch.tensor(IMAGE_STD).view(1, 3, 1, 1), persistent=False)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return self.features(x)[0]
+        return self.features(x, level=len(self.down) - 1)[0]
 
     def features(self, x: torch.Tensor, level: int = 2, normalised: bool = False) -> tuple[torch.Tensor, torch.Tensor]:
         """Logits and the decoder's feature map at stride ``2 ** level``.
