@@ -1,7 +1,7 @@
 """Rendering throughput of the full per-frame pipeline against a bare ``mi.render``.
 
     .venv/bin/python benchmarks/render.py [--scene crossroad --width 640 --height 360 --spp 16
-                                           --threads 2 --runs 5]
+                                           --threads 2 --runs 5 --look randomised --variant cuda_ad_rgb]
 
 Builds the preset's first segment (SUMO), drives it, builds the seeded world and loads the scene
 once. Then, over ``--runs`` frames (after one warm-up frame that compiles the kernels), times
@@ -11,10 +11,15 @@ once. Then, over ``--runs`` frames (after one warm-up frame that compiles the ke
 * **bare**: ``mi.render(scene, seed, spp)`` of the same loaded scene (no update, no cast, no I/O);
 
 Writing runs on one background thread as ``SegmentRenderer.write_async`` does (``--sync-write``:
-in line); a frame's time includes waiting for the previous frame's files, the last one's own.
+in line); a frame's time includes writing its own files.
 
 and prints the medians, frames/s (full), the overhead ratio full / bare, and peak RSS.
 Targets: >= 0.5 frames/s and overhead <= 1.25x at 640x360, 16 spp, 6 cameras, 2 threads.
+
+``--look NAME`` (default ``randomised``) builds a second world of the same segment under that look
+(``scenes/looks/NAME.toml``, sampled for the segment) and times its full frames side by side
+with the plain ones (frame k under both, back to back), then prints the cost ratio look / plain
+(limit 1.3x). ``--variant cuda_ad_rgb`` renders on a GPU (``--threads`` is then unused).
 """
 
 from __future__ import annotations
@@ -44,6 +49,10 @@ def main() -> None:
     ap.add_argument("--max-depth", type=int, default=2, help="path length (default 2, as the default preset)")
     ap.add_argument("--runs", type=int, default=5)
     ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--look", default="randomised",
+                    help="a look of scenes/looks/ timed beside the plain one, frame by frame ('plain': plain only)")
+    ap.add_argument("--variant", default=None,
+                    help="Mitsuba variant (cuda_ad_rgb on a GPU; default: llvm_ad_rgb, else scalar_rgb)")
     ap.add_argument("--sync-write", action="store_true",
                     help="write in the frame's own thread (default: SegmentRenderer.write_async's "
                          "one background writer, flushed before the clock stops)")
@@ -51,24 +60,35 @@ def main() -> None:
 
     from concurrent.futures import ThreadPoolExecutor
 
+    from simdata.appearance import sample_look
     from simdata.render.io import write_camera_images
-    from simdata.render.renderer import CameraImages, Renderer, frame_seed, linear_to_srgb8
+    from simdata.render.renderer import Renderer, frame_seed
     from simdata.render.world import build_world
 
     cfg = config.load_scene(args.scene)
     params = config.sample_segment(cfg, np.random.default_rng(0))
+    rig = Rig.nuscenes(args.width, args.height)
+    looks = ["plain"] + ([args.look] if args.look != "plain" else [])
+    worlds, t_world = {}, {}
     with tempfile.TemporaryDirectory() as tmp:
         net = build_network(params, Path(tmp))
         roadmap = extract_roadmap(net)
         frames = drive(net, seed=params.seed, n_frames=args.runs + 1, hz=2.0,
                        n_vehicles=params.traffic.vehicles, workdir=Path(tmp))
+        for name in looks:
+            t = time.perf_counter()
+            look = None if name == "plain" else sample_look(config.load_look(name), params.seed,
+                                                            tuple(c.name for c in rig.cameras))
+            worlds[name] = build_world(net, roadmap, seed=params.seed, look=look)
+            t_world[name] = time.perf_counter() - t
+    renderers, t_load = {}, {}
+    threads = args.threads if (args.variant or "llvm").startswith("llvm") else None
+    for name in looks:
         t = time.perf_counter()
-        world = build_world(net, roadmap, seed=params.seed)
-        t_world = time.perf_counter() - t
-    rig = Rig.nuscenes(args.width, args.height)
-    t = time.perf_counter()
-    r = Renderer(world, rig, spp=args.spp, max_depth=args.max_depth, threads=args.threads)
-    t_load = time.perf_counter() - t
+        renderers[name] = Renderer(worlds[name], rig, spp=args.spp, max_depth=args.max_depth, threads=threads,
+                                   variant=args.variant)
+        t_load[name] = time.perf_counter() - t
+    r = renderers["plain"]
     mi = r.mi
     n = min(args.runs, len(frames) - 1)
     out = Path(tempfile.mkdtemp(prefix="hgeo-render-bench-"))
@@ -76,54 +96,56 @@ def main() -> None:
     writer = ThreadPoolExecutor(max_workers=1)
     pending = []
 
-    def full(ego):
+    def full(rr, ego):
         if pending:  # the previous frame's files must be out before this frame counts as done
             pending.pop().result()
-        r.update(ego)
-        linear = r.render_rgb(frame_seed(ego.timestamp))
-        sem, depth = r.cast(ego)
-        srgb = linear_to_srgb8(linear)
-        images = {c.name: CameraImages(srgb[i], sem[i], depth[i]) for i, c in enumerate(r.rig.cameras)}
+        images = rr.render(ego)  # update + RGB + seg/depth cast + post (sRGB, the look's camera effects)
         if args.sync_write:
             write_camera_images(out, ego.timestamp, images)
         else:
             pending.append(writer.submit(write_camera_images, out, ego.timestamp, images))
 
+    def flush():
+        if pending:
+            pending.pop().result()
+
     def bare(ego):
         np.asarray(mi.render(r.scene, seed=frame_seed(ego.timestamp), spp=args.spp))
 
-    full(frames[0])  # warm-up: compile the kernels
-    if pending:
-        pending.pop().result()
+    for name in looks:  # warm-up: compile the kernels
+        full(renderers[name], frames[0])
+        flush()
     bare(frames[0])
     t_bare = []
     for k in range(n):
         t = time.perf_counter()
         bare(frames[1 + k])
         t_bare.append(time.perf_counter() - t)
-    t_full, t0 = [], time.perf_counter()
-    for k in range(n):  # back to back, as in a segment; frame k ends when frame k+1 may start
-        t = time.perf_counter()
-        full(frames[1 + k])
-        t_full.append(time.perf_counter() - t)
-    t = time.perf_counter()
-    if pending:
-        pending.pop().result()
-    t_full[-1] += time.perf_counter() - t  # the last frame's writing
-    t_total = time.perf_counter() - t0
+    t_full = {name: [] for name in looks}
+    for k in range(n):  # side by side: frame k under every look, back to back
+        for name in looks:
+            t = time.perf_counter()
+            full(renderers[name], frames[1 + k])
+            flush()
+            t_full[name].append(time.perf_counter() - t)
     writer.shutdown()
-    m_full, m_bare = statistics.median(t_full), statistics.median(t_bare)
+    med = {name: statistics.median(v) for name, v in t_full.items()}
+    m_bare = statistics.median(t_bare)
     rss_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(f"variant            {r.variant}")
     print(f"setup              {args.scene}, {args.width}x{args.height} x {len(rig.cameras)} cameras, {args.spp} spp, "
-          f"max_depth {args.max_depth}, {args.threads} threads, {len(world.parts)} meshes, "
-          f"{sum(len(p.faces) for p in world.parts)} triangles, {n} runs")
-    print(f"world build        {t_world:.3f} s   scene load {t_load:.3f} s (once per segment)")
-    print(f"full frame         {m_full:.3f} s median  ({', '.join(f'{x:.2f}' for x in t_full)})")
-    print(f"bare mi.render     {m_bare:.3f} s median  ({', '.join(f'{x:.2f}' for x in t_bare)})")
-    print(f"frames/s (full)    {1.0 / m_full:.2f}   (target >= 0.5); {n / t_total:.2f} over all {n} frames")
+          f"max_depth {args.max_depth}, {args.threads if threads else '-'} threads, {n} runs")
+    for name in looks:
+        w = worlds[name]
+        print(f"[{name}] scene       {len(w.parts)} meshes, {sum(len(p.faces) for p in w.parts)} triangles; "
+              f"world build {t_world[name]:.2f} s, scene load {t_load[name]:.2f} s (once per segment)")
+        print(f"[{name}] full frame  {med[name]:.3f} s median  ({', '.join(f'{x:.2f}' for x in t_full[name])}); "
+              f"{1.0 / med[name]:.2f} frames/s")
+    print(f"bare mi.render     {m_bare:.3f} s median (plain)  ({', '.join(f'{x:.2f}' for x in t_bare)})")
+    print(f"overhead full/bare {med['plain'] / m_bare:.2f}x (plain; target <= 1.25x)")
+    if len(looks) > 1:
+        print(f"cost ratio         {args.look} / plain = {med[args.look] / med['plain']:.2f}x  (limit 1.3x)")
     print(f"writing            {'synchronous' if args.sync_write else 'one background thread (write_async)'}")
-    print(f"overhead full/bare {m_full / m_bare:.2f}x  (target <= 1.25x)")
     print(f"peak RSS           {rss_mb:.0f} MiB")
 
 

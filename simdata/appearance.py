@@ -96,6 +96,8 @@ class Appearance:
         ground_tone, foliage_tones, building_tones, sidewalk_tone, kerb_tone: scenery reflectances.
         texture_seed: seed of the procedural textures, vehicle shapes and roadside variety.
         cameras: ``((camera name, CameraEffects), ...)`` (empty: a clean camera).
+        auto_exposure: linear gain of every camera of the segment, as an auto-exposing camera
+            partly makes up for dim light (overcast, dusk): :func:`auto_exposure`.
     """
 
     sun_azimuth_deg: float = 135.0
@@ -125,6 +127,7 @@ class Appearance:
     kerb_tone: tuple = (0.4, 0.4, 0.38)
     texture_seed: int = 0
     cameras: tuple = ()
+    auto_exposure: float = 1.0
 
     @property
     def varied(self) -> bool:
@@ -185,6 +188,18 @@ def sun_position(hour: float, heading_deg: float) -> tuple[float, float]:
 
 def _tone(rng, base, spread) -> tuple[float, float, float]:
     return tuple(float(c * rng.uniform(1 - spread, 1 + spread)) for c in base)
+
+
+#: the light a camera is exposed for: a 50-degree sun of 3.1 and a clear sky of 0.7
+REFERENCE_LIGHT = 3.1 * math.sin(math.radians(50.0)) + math.pi * 0.7
+
+
+def auto_exposure(sun_irradiance, sun_elevation_deg: float, sky_radiance) -> float:
+    """Gain ``(REFERENCE_LIGHT / light) ** 0.7`` in [1, 4]: ``light`` = the mean sun irradiance on
+    the ground + pi x the mean sky radiance (a camera makes up part of a dim scene, not all)."""
+    light = float(np.mean(sun_irradiance)) * math.sin(math.radians(sun_elevation_deg)) \
+        + math.pi * float(np.mean(sky_radiance))
+    return float(np.clip((REFERENCE_LIGHT / max(light, 1e-3)) ** 0.7, 1.0, 4.0))
 
 
 def sample_look(cfg: AppearanceConfig, seed: int, cameras: tuple[str, ...] = ()) -> Appearance:
@@ -251,7 +266,9 @@ def sample_look(cfg: AppearanceConfig, seed: int, cameras: tuple[str, ...] = ())
         haze_colour=tuple(float(c) * 0.9 for c in sky), asphalt_texture=texture, dash_missing=missing,
         vehicle_classes=tuple(zip(cfg.vehicle_classes.options, cfg.vehicle_classes.weights)),
         parked_cars=parked, ground_tone=ground, foliage_tones=foliage, building_tones=buildings,
-        sidewalk_tone=sidewalk, kerb_tone=kerb, texture_seed=texture_seed, cameras=tuple(effects))
+        sidewalk_tone=sidewalk, kerb_tone=kerb, texture_seed=texture_seed, cameras=tuple(effects),
+        auto_exposure=auto_exposure(sun, elevation, sky))
 
 
-__all__ = ["LOOK_STREAM", "PALETTES", "Appearance", "CameraEffects", "appearance", "sample_look", "sun_position"]
+__all__ = ["LOOK_STREAM", "PALETTES", "Appearance", "CameraEffects", "appearance", "auto_exposure", "sample_look",
+           "sun_position"]

@@ -1,7 +1,7 @@
 """Mitsuba scene entries of the render world: a mesh part's PLY file and BSDF, the sky and the sun.
 
 A ``MeshPart`` is two-sided diffuse with its ``colour`` unless it carries a ``texture`` (a linear
-RGB reflectance image over the part's ``uv``, bilinear, repeating) or a ``gloss`` (a GGX
+RGB reflectance image over the part's ``uv``, nearest texel, repeating) or a ``gloss`` (a GGX
 ``roughplastic`` coat of that roughness over the diffuse base: the wet road). A plain part gives
 exactly the original dictionaries (same scene, same bytes).
 """
@@ -41,7 +41,7 @@ def reflectance(mi, part) -> dict:
     if part.texture is None:
         return {"type": "rgb", "value": list(part.colour)}
     return {"type": "bitmap", "bitmap": mi.Bitmap(np.ascontiguousarray(part.texture, dtype=np.float32)),
-            "raw": True, "filter_type": "bilinear", "wrap_mode": "repeat"}
+            "raw": True, "filter_type": "nearest", "wrap_mode": "repeat"}  # nearest: ~5 % cheaper per frame
 
 
 def bsdf(mi, part) -> dict:

@@ -1,11 +1,13 @@
 """From the path tracer's linear RGB to the 8-bit image a camera writes: depth haze and the
-camera effects of the varied look (exposure, white balance, vignetting, sensor noise).
+camera effects of the varied look (the segment's auto-exposure gain, each camera's exposure,
+white balance, vignetting and sensor noise).
 
 The plain look is :func:`linear_to_srgb8` alone. Labels and depth are never touched.
 """
 
 from __future__ import annotations
 
+import functools
 import zlib
 
 import numpy as np
@@ -40,12 +42,41 @@ def haze(linear: np.ndarray, depth: np.ndarray, extinction: float, colour) -> np
     return (linear * t + np.asarray(colour, np.float32) * (1.0 - t)).astype(np.float32)
 
 
+@functools.lru_cache(maxsize=32)
 def vignette(height: int, width: int, strength: float) -> np.ndarray:
-    """(H, W) gain ``1 - strength * r^2``, ``r`` = distance from the centre over the half diagonal."""
+    """(H, W) gain ``1 - strength * r^2``, ``r`` = distance from the centre over the half diagonal
+    (cached: one array per size and strength, never written to)."""
     v, u = np.mgrid[0:height, 0:width].astype(np.float32)
     cy, cx = height / 2.0, width / 2.0
     r2 = ((u + 0.5 - cx) ** 2 + (v + 0.5 - cy) ** 2) / (cx * cx + cy * cy)
     return 1.0 - float(strength) * r2
+
+
+#: linear -> sRGB 8-bit table of the varied look (12-bit input steps; the plain look computes it exactly)
+_LUT_STEPS = 4096
+_SRGB_LUT = linear_to_srgb8(np.arange(_LUT_STEPS, dtype=np.float32) / (_LUT_STEPS - 1))
+NOISE_MARGIN = 64  # pixels: the per-camera noise field is this much larger; frames pick an offset
+
+
+def srgb8_fast(x: np.ndarray) -> np.ndarray:
+    """:func:`linear_to_srgb8` through a 4096-entry table (within one level of it, ~4x faster)."""
+    idx = np.clip(np.asarray(x, np.float32) * np.float32(_LUT_STEPS - 1) + np.float32(0.5), 0, _LUT_STEPS - 1)
+    return _SRGB_LUT[idx.astype(np.int32)]
+
+
+@functools.lru_cache(maxsize=16)
+def _noise_field(camera: str, height: int, width: int, seed: int) -> np.ndarray:
+    rng = np.random.default_rng([int(seed) & 0xFFFFFFFF, zlib.crc32(camera.encode())])
+    return rng.standard_normal((height + NOISE_MARGIN, width + NOISE_MARGIN, 3), dtype=np.float32)
+
+
+def sensor_noise(camera: str, height: int, width: int, segment_seed: int, frame_seed: int) -> np.ndarray:
+    """(H, W, 3) unit Gaussian noise of one camera and frame: a window of the camera's field
+    (drawn once per segment) at an offset drawn from the frame seed, so it changes every frame."""
+    field = _noise_field(camera, height, width, segment_seed)
+    oy, ox = np.random.default_rng([int(frame_seed) & 0xFFFFFFFF, zlib.crc32(camera.encode())]).integers(
+        0, NOISE_MARGIN, 2)
+    return field[oy:oy + height, ox:ox + width]
 
 
 def finish(linear: np.ndarray, depth: np.ndarray, look, camera: str, seed: int) -> np.ndarray:
@@ -67,16 +98,16 @@ def finish(linear: np.ndarray, depth: np.ndarray, look, camera: str, seed: int) 
     if look.haze > 0:
         x = haze(x, depth, look.haze, look.haze_colour)
     fx = look.camera(camera)
-    gain = (2.0 ** fx.exposure_ev) * np.asarray(fx.white_balance, np.float32)
-    x = x * gain
+    gain = np.float32(look.auto_exposure * 2.0 ** fx.exposure_ev) * np.asarray(fx.white_balance, np.float32)
     if fx.vignetting > 0:
-        x = x * vignette(x.shape[0], x.shape[1], fx.vignetting)[..., None]
-    out = linear_to_srgb8(x)
-    if fx.noise > 0:
-        rng = np.random.default_rng([int(seed) & 0xFFFFFFFF, zlib.crc32(camera.encode())])
-        noisy = out.astype(np.float32) + rng.normal(0.0, fx.noise, size=out.shape).astype(np.float32)
-        out = np.clip(np.rint(noisy), 0, 255).astype(np.uint8)
-    return out
+        x = x * (vignette(x.shape[0], x.shape[1], float(fx.vignetting))[..., None] * gain)
+    else:
+        x = x * gain
+    if fx.noise > 0:  # in 8-bit sRGB levels, applied before the table: one rounding only
+        levels = srgb8_fast(x).astype(np.float32)
+        levels += np.float32(fx.noise) * sensor_noise(camera, x.shape[0], x.shape[1], look.texture_seed, seed)
+        return np.clip(np.rint(levels), 0, 255).astype(np.uint8)
+    return srgb8_fast(x)
 
 
-__all__ = ["SKY_DISTANCE", "finish", "haze", "linear_to_srgb8", "vignette"]
+__all__ = ["SKY_DISTANCE", "finish", "haze", "linear_to_srgb8", "sensor_noise", "srgb8_fast", "vignette"]

@@ -46,9 +46,9 @@ FAR_CLIP = 5000.0
 LAMP_SAMPLING_WEIGHT = 0.0  # lamps are seen, not sampled as light sources
 
 
-def mitsuba():
-    """``(mi, dr)`` with the variant :func:`simdata.render.llvm.select_variant` picked set."""
-    variant = llvm.select_variant()
+def mitsuba(variant: str | None = None):
+    """``(mi, dr)`` with ``variant`` set (None: the one :func:`simdata.render.llvm.select_variant` picks)."""
+    variant = variant or llvm.select_variant()
     import drjit as dr
     import mitsuba as mi
 
@@ -131,13 +131,16 @@ class Renderer:
         threads: ``dr.set_thread_count`` (llvm only); None leaves drjit's default.
         layout: ``"batch"`` (one batch sensor, default) or ``"separate"`` (one sensor per camera,
             rendered one after the other; for the benchmark).
+        variant: a Mitsuba variant to use (``cuda_ad_rgb`` on a GPU); None: ``llvm_ad_rgb`` when a
+            working libLLVM is found, else ``scalar_rgb``.
     """
 
     def __init__(self, world: World, rig: Rig, *, spp: int = 16, max_depth: int = 3,
-                 resolution_scale: float = 1.0, threads: int | None = None, layout: str = "batch"):
+                 resolution_scale: float = 1.0, threads: int | None = None, layout: str = "batch",
+                 variant: str | None = None):
         if layout not in ("batch", "separate"):
             raise ValueError(f"layout must be 'batch' or 'separate', got {layout!r}")
-        self.mi, self.dr = mitsuba()
+        self.mi, self.dr = mitsuba(variant)
         mi, dr = self.mi, self.dr
         self.variant = mi.variant()
         if threads is not None and self.variant.startswith("llvm"):

@@ -56,7 +56,8 @@ class SegmentRenderer:
         look = self.world.appearance
         if not look.varied:
             return {}
-        return {cam.name: look.camera(cam.name).to_dict() for cam in self.rig.cameras}
+        return {cam.name: {**look.camera(cam.name).to_dict(), "auto_exposure": round(look.auto_exposure, 4)}
+                for cam in self.rig.cameras}
 
     def render_frame(self, ego: EgoFrame) -> dict[str, CameraImages]:
         """``{CAM: CameraImages}`` of one frame, in rig order."""

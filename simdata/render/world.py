@@ -54,7 +54,7 @@ from simdata.render.roadside import (
     trees_varied,
     walls,
 )
-from simdata.render.textures import GRASS_TILE_M, SLAB_TILE_M
+from simdata.render.textures import SLAB_TILE_M
 from simdata.render.traffic_elements import (
     HOUSING_DEPTH,
     LAMP_RADIANCE,
@@ -188,7 +188,8 @@ def build_world(net_path, roadmap: RoadMap, *, vehicle_slots: int = 16, seed: in
                                   ("crosswalk", SemanticClass.PED_CROSSING, crosswalks(roadmap), COLOURS["crosswalk"])):
         if look.varied:  # worn paint, mapped by world x, y
             add(name, cls, (*mesh, xy_uv(mesh[0], POLYGON_PAINT_TILE_M)), base,
-                texture=textures.paint(trng, base, look.asphalt, look.marking_wear, size=(128, 128)))
+                texture=textures.paint(trng, base, look.asphalt, look.marking_wear, size=(128, 128)),
+                gloss=look.wet_roughness if look.wet else 0.0)
         else:
             add(name, cls, mesh, look.marking(base))
     boundaries = [shapely.LineString(a.points[:, :2]) for a in roadmap.areas
@@ -209,11 +210,8 @@ def build_world(net_path, roadmap: RoadMap, *, vehicle_slots: int = 16, seed: in
     if len(tops[0]):
         ref = np.vstack([ref, tops[0] - np.array([0, 0, SIDEWALK_KERB_HEIGHT])])
     terrain = ground(ref)
-    if look.varied:
-        add("terrain", SemanticClass.TERRAIN, (*terrain, xy_uv(terrain[0], GRASS_TILE_M)), look.ground_tone,
-            texture=textures.grass(trng, look.ground_tone))
-    else:
-        add("terrain", SemanticClass.TERRAIN, terrain, COLOURS["ground"])
+    # the varied look's terrain is one tone per segment: a grass texture there cost ~8 % per frame
+    add("terrain", SemanticClass.TERRAIN, terrain, look.ground_tone if look.varied else COLOURS["ground"])
     tree = cKDTree(ref[:, :2])
 
     def ground_z(p):
@@ -298,7 +296,7 @@ def _footprint(mesh):
 
 def _varied_road(add, roadmap: RoadMap, net, look: Appearance, trng):
     """Textured lanes and junctions (wet: glossy and darker), joints, worn paint with missing
-    dashes; returns the road mesh (the reference points of the terrain)."""
+    dashes (wet: glossy too); returns the road mesh (the reference points of the terrain)."""
     wet = 0.6 if look.wet else 1.0
     tone = tuple(c * wet for c in look.asphalt)
     gloss = look.wet_roughness if look.wet else 0.0
@@ -316,7 +314,7 @@ def _varied_road(add, roadmap: RoadMap, net, look: Appearance, trng):
             ("divider_dashed_gone", "dashed_gone", SemanticClass.LANE_DIVIDER_DASHED, white, 0.92),
             ("divider_solid", "solid", SemanticClass.LANE_DIVIDER_SOLID, white, look.marking_wear),
             ("divider_yellow", "yellow", SemanticClass.LANE_DIVIDER_SOLID, yellow, look.marking_wear)):
-        add(name, cls, paint[key], base, texture=textures.paint(trng, base, tone, wear))
+        add(name, cls, paint[key], base, texture=textures.paint(trng, base, tone, wear), gloss=gloss)
     return concat([lanes[:2], area])
 
 
