@@ -385,3 +385,14 @@ def test_two_subsets_side_by_side(release, tmp_path, capsys):
     capsys.readouterr()  # eval takes the run's subset, and scores against that subset's collection
     assert main(["eval", "--ckpt", str(tmp_path / "run" / "last.pt"), "--data", str(root)]) == 0
     assert "(1 frames, step 2)" in capsys.readouterr().out
+
+
+def test_the_oracle_prior_of_each_rig_on_the_synthetic_data(release):
+    """Where the labels exist (the synthetic set), the gt prior lands on the BEV raster in both rigs:
+    subset_A's portrait front camera is warped beside the landscape ones."""
+    from hgeo.data import DataConfig, PriorConfig
+    from hgeo.prior_cli import compute
+
+    res = compute(release.syn, DataConfig(prior=PriorConfig(source="gt")), write_cache=False, log=lambda *_: None)
+    assert res["frames"] == res["scored_frames"] == 3 and res["subset"] == release.subset
+    assert res["iou"]["divider"] > 0.3 and res["iou"]["road_boundary"] > 0.3  # ~0.55 for both rigs at 128 px
