@@ -85,41 +85,42 @@ def _gable(x, y, z0, yaw, lx, ly, wall_h, roof_h):
     return concat([wall, (v, f)])
 
 
-def buildings_varied(rng, ref, free, ground_z, tones: int) -> list[tuple[np.ndarray, np.ndarray]]:
+def buildings_varied(rng, trng, ref, free, ground_z, tones: int) -> list[tuple[np.ndarray, np.ndarray]]:
     """Set-back buildings of several shapes (``BUILDING_SHAPES``), spread over ``tones`` meshes
-    (one facade tone each). Same placement rule as :func:`buildings`."""
+    (one facade tone each). ``rng`` draws exactly what :func:`buildings` draws (the same spots,
+    footprints, heights and headings as the plain look); ``trng`` the shape and tone."""
     spots = _scatter(rng, ref, free, 40, BUILDING_SETBACK, (5.0, 11.0))
     groups: list[list] = [[] for _ in range(tones)]
     for x, y, r in spots:
-        kind = BUILDING_SHAPES[int(rng.integers(len(BUILDING_SHAPES)))]
-        lx, ly = r * 1.4, r * 1.4 * float(rng.uniform(0.6, 1.0))
+        lx, ly, h = r * 1.4, r * 1.4 * float(rng.uniform(0.6, 1.0)), float(rng.uniform(6.0, 28.0))
         z0 = ground_z((x, y)) - 0.2
         yaw = float(rng.uniform(0, math.pi))
+        kind = BUILDING_SHAPES[int(trng.integers(len(BUILDING_SHAPES)))]
         d = (math.cos(yaw), math.sin(yaw), 0.0)
         e = np.array([-math.sin(yaw), math.cos(yaw)])
         if kind == "block":
-            h = float(rng.uniform(6.0, 28.0))
             mesh = oriented_box((x, y, z0 + h / 2), d, (lx, ly, h))
         elif kind == "l_shape":
-            h = float(rng.uniform(6.0, 18.0))
-            wing = e * ly * 0.5
+            h = min(h, 18.0)
+            wing = e * ly * 0.25
             mesh = concat([oriented_box((x, y, z0 + h / 2), d, (lx, ly * 0.5, h)),
                            oriented_box((x - d[0] * lx * 0.3 + wing[0], y - d[1] * lx * 0.3 + wing[1], z0 + h * 0.4),
-                                        d, (lx * 0.4, ly * 0.6, h * 0.8))])
+                                        d, (lx * 0.4, ly * 0.5, h * 0.8))])
         elif kind == "tower":
-            h = float(rng.uniform(20.0, 45.0))
+            h = max(h * 1.5, 20.0)
             mesh = concat([oriented_box((x, y, z0 + 2.5), d, (lx, ly, 5.0)),
                            oriented_box((x, y, z0 + h / 2), d, (lx * 0.6, ly * 0.6, h))])
         else:
-            wall = float(rng.uniform(3.0, 7.0))
-            mesh = _gable(x, y, z0, yaw, lx * 0.8, ly * 0.8, wall, float(rng.uniform(2.0, 4.0)))
-        groups[int(rng.integers(tones))].append(mesh)
+            wall = 3.0 + 4.0 * (h - 6.0) / 22.0
+            mesh = _gable(x, y, z0, yaw, lx * 0.8, ly * 0.8, wall, float(trng.uniform(2.0, 4.0)))
+        groups[int(trng.integers(tones))].append(mesh)
     return [concat(g) for g in groups]
 
 
-def trees_varied(rng, ref, free, ground_z, tones: int) -> tuple[tuple, list]:
+def trees_varied(rng, trng, ref, free, ground_z, tones: int) -> tuple[tuple, list]:
     """Set-back vegetation of three kinds: round trees, conifers and bushes: ``(trunks, crowns per
-    tone)``. Same placement rule as :func:`trees`."""
+    tone)``. ``rng`` draws exactly what :func:`trees` draws (the same spots and sizes as the plain
+    look); ``trng`` the kind and tone."""
     spots = _scatter(rng, ref, free, 120, TREE_SETBACK, (1.2, 3.0))
     crown = trimesh.creation.icosphere(subdivisions=1, radius=1.0)
     cv, cf = np.asarray(crown.vertices), np.asarray(crown.faces)
@@ -128,20 +129,21 @@ def trees_varied(rng, ref, free, ground_z, tones: int) -> tuple[tuple, list]:
     trunks, crowns = [], [[] for _ in range(tones)]
     for x, y, r in spots:
         z0 = ground_z((x, y)) - 0.1
-        kind = float(rng.random())
-        tone = int(rng.integers(tones))
+        trunk_h = float(rng.uniform(1.8, 3.0))
+        stretch = float(rng.uniform(1.0, 1.6))
+        kind = float(trng.random())
+        tone = int(trng.integers(tones))
         if kind < 0.5:  # round
-            trunk_h = float(rng.uniform(1.8, 3.0))
             trunks.append(oriented_box((x, y, z0 + trunk_h / 2), (1, 0, 0), (0.35, 0.35, trunk_h)))
-            scale = np.array([r, r, r * float(rng.uniform(1.0, 1.6))])
+            scale = np.array([r, r, r * stretch])
             crowns[tone].append((cv * scale + np.array([x, y, z0 + trunk_h + scale[2] * 0.8]), cf))
         elif kind < 0.8:  # conifer
-            trunk_h = float(rng.uniform(0.8, 1.5))
+            trunk_h *= 0.45
             trunks.append(oriented_box((x, y, z0 + trunk_h / 2), (1, 0, 0), (0.3, 0.3, trunk_h)))
-            height = r * float(rng.uniform(3.0, 5.0))
+            height = r * (2.0 + 2.0 * stretch)
             crowns[tone].append((kv * np.array([r, r, height]) + np.array([x, y, z0 + trunk_h]), kf))
         else:  # bush
-            scale = np.array([r, r * float(rng.uniform(0.7, 1.0)), r * 0.5])
+            scale = np.array([r, r * (0.4 + 0.4 * stretch), r * 0.5])
             crowns[tone].append((cv * scale + np.array([x, y, z0 + scale[2] * 0.7]), cf))
     return concat(trunks), [concat(c) for c in crowns]
 

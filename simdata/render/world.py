@@ -319,10 +319,11 @@ def _varied_road(add, roadmap: RoadMap, net, look: Appearance, trng):
 
 
 def _varied_roadside(add, look: Appearance, rng, trng, ref, free, ground_z, boundary_pts, road_union) -> None:
-    """Buildings of several shapes and tones, three kinds of vegetation, street lights, walls."""
-    for k, mesh in enumerate(buildings_varied(rng, ref, free, ground_z, len(look.building_tones))):
+    """Buildings of several shapes and tones, three kinds of vegetation (at the plain look's spots:
+    ``rng`` draws what the plain look draws), street lights, walls."""
+    for k, mesh in enumerate(buildings_varied(rng, trng, ref, free, ground_z, len(look.building_tones))):
         add(f"building_{k}", SemanticClass.BUILDING, mesh, look.building_tones[k])
-    trunks, crowns = trees_varied(rng, ref, free, ground_z, len(look.foliage_tones))
+    trunks, crowns = trees_varied(rng, trng, ref, free, ground_z, len(look.foliage_tones))
     add("vegetation_trunks", SemanticClass.VEGETATION, trunks, (0.08, 0.06, 0.04))
     for k, mesh in enumerate(crowns):
         add(f"vegetation_{k}", SemanticClass.VEGETATION, mesh, look.foliage_tones[k])

@@ -1,9 +1,10 @@
 """Calibration through the written dataset: GT centerlines, projected with ONLY the K and extrinsic
-of each frame JSON, land on road-surface pixels of every camera's semantic image (several presets).
+of each frame JSON, land on road-surface pixels of every camera's semantic image (several presets,
+and the crossroad under every look).
 
 Counted per pixel (each pixel a projected point falls in, once), over the points the camera sees
-(the rendered depth reaches them); >= 95 % must be road, markings, crossings, stop lines or a
-vehicle on them."""
+(the rendered depth reaches them, and the pixel-centre ray lands near them); >= 95 % must be road,
+markings, crossings, stop lines or a vehicle on them."""
 
 import json
 import re
@@ -20,11 +21,13 @@ ROAD_NAMES = ("road", "lane_divider_dashed", "lane_divider_solid", "ped_crossing
 W, H = 192, 108
 
 
-def _rendered_preset(name: str, path) -> None:
-    """``name``'s preset with ``[rig]`` and ``[render]`` replaced: W x H, 1 spp, rendering on."""
+def _rendered_preset(name: str, path, look: str = "plain") -> None:
+    """``name``'s preset with ``[rig]`` and ``[render]`` replaced: W x H, 1 spp, rendering on; and
+    ``[appearance] look``."""
     text = (SCENES_DIR / f"{name}.toml").read_text()
-    text = re.sub(r"(?ms)^\[(rig|render)\][^\n]*\n.*?(?=^\[|\Z)", "", text)
+    text = re.sub(r"(?ms)^\[(rig|render|appearance)\][^\n]*\n.*?(?=^\[|\Z)", "", text)
     text += f"\n[rig]\nimage_size = [{W}, {H}]\n\n[render]\nenabled = true\nspp = 1\nmax_depth = 1\n"
+    text += f'\n[appearance]\nlook = "{look}"\n'
     path.write_text(text)
 
 
@@ -38,10 +41,14 @@ def _project(points, block):
     return uv, z
 
 
-@pytest.mark.parametrize("preset", ["crossroad", "roundabout", "highway_merge", "curve"])
-def test_centerlines_land_on_road_in_every_camera(preset, tmp_path):
+@pytest.mark.parametrize(("preset", "look"), [("crossroad", "plain"), ("roundabout", "plain"),
+                                             ("highway_merge", "plain"), ("curve", "plain"),
+                                             ("crossroad", "randomised"), ("crossroad", "heldout")])
+def test_centerlines_land_on_road_in_every_camera(preset, look, tmp_path):
+    """Under every look too: parked cars, walls and shaped vehicles hide points (not judged), the
+    labels of what is seen stay exact."""
     toml = tmp_path / f"{preset}_r.toml"
-    _rendered_preset(preset, toml)
+    _rendered_preset(preset, toml, look)
     out = tmp_path / "ds"
     generate(GenerateJob(scene=str(toml), out=out, split="train", frames=2, segments=1, seed=7, workers=1),
              progress=False)
@@ -69,7 +76,11 @@ def test_centerlines_land_on_road_in_every_camera(preset, tmp_path):
                                               cv2.IMREAD_UNCHANGED))
             iu = np.clip(uv[:, 0], 0, W - 1).astype(int)
             iv = np.clip(uv[:, 1], 0, H - 1).astype(int)
-            seen = depth[iv, iu] > z - (0.3 + 0.03 * z)
+            # and the pixel-centre ray must land near the point: at a grazing angle far away one
+            # pixel row spans metres of road, and its centre ray may meet the kerb beyond a lane
+            # that runs across the view while the point itself is on the lane
+            d = depth[iv, iu]
+            seen = (d > z - (0.3 + 0.03 * z)) & (d < z + 0.3 + 0.02 * z)
             inside &= seen | np.isin(sem[iv, iu], [classes["vehicle"]])  # a vehicle on the lane counts
             if inside.sum() < 20:  # too few points in view to judge
                 continue

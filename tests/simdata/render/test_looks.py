@@ -183,11 +183,16 @@ def test_same_seed_same_bytes_under_every_look(look_renders):
             assert first[cam].rgb.tobytes() == again[cam].rgb.tobytes(), (name, cam)
 
 
+def worlds_wet(renderer) -> bool:
+    return bool(renderer.world.appearance.wet)
+
+
 @pytest.mark.parametrize("name", LOOKS)
 def test_gt_lands_on_road_and_solid_lanelines_on_paint(look_renders, tiny_scene, name):
     """Under every look: centerline points ahead project onto road classes (>= 95 %), and points of
     the solid lanelines onto lane_divider_solid pixels (>= 80 %, a 0.15 m line is 1-4 px wide
-    here), whose RGB is brighter than the road beside them (the paint is seen, worn or not)."""
+    here), whose RGB is on average brighter than the road beside them (the paint is seen; on a
+    dry road at nearly every point; worn, wet paint at dusk is faint at about half of them)."""
     ego, out = look_renders
     r, images = out[name]
     im = images["CAM_FRONT"]
@@ -215,7 +220,17 @@ def test_gt_lands_on_road_and_solid_lanelines_on_paint(look_renders, tiny_scene,
     assert len(uv) > 30
     on = im.semantic[uv[:, 1], uv[:, 0]] == int(SemanticClass.LANE_DIVIDER_SOLID)
     assert on.mean() >= 0.8, on.mean()
+    # the paint is seen: brighter than the road pixels right beside it (same row, within 6 px;
+    # local, because a wet road's sky reflection brightens the far road more than the near)
     grey = im.rgb.astype(float).mean(axis=2)
     road = im.semantic == int(SemanticClass.ROAD)
-    rows = np.unique(uv[on, 1])
-    assert grey[uv[on, 1], uv[on, 0]].mean() > grey[rows][road[rows]].mean() + 5
+    gains = []
+    for u, v in uv[on]:
+        lo, hi = max(u - 6, 0), min(u + 7, cam.width)
+        beside = grey[v, lo:hi][road[v, lo:hi]]
+        if len(beside) >= 3:
+            gains.append(grey[v, u] - np.median(beside))
+    gains = np.asarray(gains)
+    assert len(gains) > 10 and gains.mean() > 3, (len(gains), gains.mean())  # on average, under every look
+    if not worlds_wet(r):  # dry: nearly every point is brighter (wet dusk paint, worn, is faint: ~half)
+        assert (gains > 0).mean() > 0.9, (gains > 0).mean()
