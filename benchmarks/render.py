@@ -85,8 +85,11 @@ def main() -> None:
     threads = args.threads if (args.variant or "llvm").startswith("llvm") else None
     for name in looks:
         t = time.perf_counter()
-        renderers[name] = Renderer(worlds[name], rig, spp=args.spp, max_depth=args.max_depth, threads=threads,
-                                   variant=args.variant)
+        try:
+            renderers[name] = Renderer(worlds[name], rig, spp=args.spp, max_depth=args.max_depth, threads=threads,
+                                       variant=args.variant)
+        except (ImportError, RuntimeError, ValueError) as exc:  # e.g. cuda_ad_rgb without a GPU
+            raise SystemExit(f"benchmarks/render.py: --variant {args.variant}: {str(exc).splitlines()[0]}") from None
         t_load[name] = time.perf_counter() - t
     r = renderers["plain"]
     mi = r.mi
