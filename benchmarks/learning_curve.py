@@ -41,7 +41,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-LOSS_KEYS = ('loss', 'lane_cls', 'lane_pts', 'topo_ll', 'topo_lt', 'te_cls', 'te_giou', 'gcl')
+LOSS_KEYS = ('loss', 'lane_cls', 'lane_pts', 'topo_ll', 'topo_lt', 'te_cls', 'te_giou', 'gcl', 'bev_seg')
 
 
 @dataclass(frozen=True)

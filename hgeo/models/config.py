@@ -112,7 +112,8 @@ class LossWeights:
     weighs the centre loss (loss key ``center``) and ``beta`` the group InfoNCE (loss key ``gcl``),
     named after the equation (its text calls the GCL weight alpha too). ``aux`` multiplies the
     ``lane_cls`` / ``lane_pts`` / ``topo_ll`` / ``topo_lt`` weights for the ``aux{k}_*`` losses of the
-    earlier decoder layers. TopoLogic weighs both topology losses 5 (``configs/base.toml``).
+    earlier decoder layers. TopoLogic weighs both topology losses 5 (``configs/base.toml``). ``bev_seg``
+weighs the auxiliary BEV centerline loss (only when ``ModelConfig.bev_seg`` is on).
     """
 
     lane_cls: float = 1.5
@@ -125,6 +126,7 @@ class LossWeights:
     alpha: float = 1.0
     beta: float = 0.1
     aux: float = 1.0
+    bev_seg: float = 1.0
 
 
 @dataclass(frozen=True)
@@ -186,6 +188,9 @@ class ModelConfig:
             offsets around the reference point and the lane's previous points, ``grid_sample``) or
             ``global`` (multi-head attention over every BEV cell).
         deform_points: sampling points per head and reference point of the deformable attention.
+        bev_seg: an auxiliary head on the BEV encoder's features predicts which BEV cells a GT
+            centerline crosses (loss ``bev_seg``, sigmoid focal; ``hgeo.models.bev_targets``): dense
+            supervision of the BEV encoder. Not in TopoLogic or the paper; off by default.
         backbone: where the image backbone comes from (``BackboneConfig``: random, or a trained
             perspective segmenter, optionally frozen with cached features).
         num_cams: camera views the model takes (one learned embedding each): 6 for subset_B, 7 for
@@ -206,6 +211,7 @@ class ModelConfig:
     sca_points: int = 2
     decoder_layers: int = 3
     cross_attention: str = "deformable"
+    bev_seg: bool = False
     deform_points: int = 4
     num_queries: int = 32
     num_points: int = 11

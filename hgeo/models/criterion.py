@@ -9,7 +9,8 @@ not the fused value; ``topology_ll`` when a model gives no similarity) / ``topo_
 logits, over all query pairs (targets from the matched GT pairs) / #positive pairs; ``center`` L_c =
 matched L1 between P_c and the GT centre point (point K // 2), normalised coordinates, / #GT lanes;
 ``gcl`` the paper's group InfoNCE (``hgeo.models.gcl.info_nce``: a sum over the contributing anchors
-of each frame, one positive term per anchor), averaged over the frames of the batch; and ``aux{k}_lane_cls``,
+of each frame, one positive term per anchor), averaged over the frames of the batch; ``bev_seg`` the
+sigmoid focal loss of the auxiliary BEV centerline map (``ModelConfig.bev_seg``) / #cells crossed; and ``aux{k}_lane_cls``,
 ``aux{k}_lane_pts``, ``aux{k}_topo_ll``, ``aux{k}_topo_lt`` for k = 0..L-2 (own Hungarian matching per
 layer: every decoder layer's similarity logits are supervised). Other normalisers are clamped to
 >= 1 and summed over the batch.
@@ -23,12 +24,13 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from .bev_targets import centerline_cells
 from .config import LossWeights, ModelConfig
 from .coords import to_normalized
 from .gcl import assign_by_geometry, group_lanes, info_nce
 from .matcher import HungarianMatcher, box_cxcywh_to_xyxy, generalized_box_iou, lane_point_l1
 
-BASE_KEYS = ("lane_cls", "lane_pts", "te_cls", "te_l1", "te_giou", "topo_ll", "topo_lt", "center", "gcl")
+BASE_KEYS = ("lane_cls", "lane_pts", "te_cls", "te_l1", "te_giou", "topo_ll", "topo_lt", "center", "gcl", "bev_seg")
 AUX_KEYS = ("lane_cls", "lane_pts", "topo_ll", "topo_lt")
 #: loss key -> LossWeights field (the paper's alpha and beta)
 WEIGHT_OF = {"center": "alpha", "gcl": "beta"}
@@ -140,6 +142,11 @@ class Criterion(nn.Module):
             center = center / n_lanes
         losses["center"] = center
         losses["gcl"] = self._gcl(outputs, lanes, lane_valid, lm) if cfg.gcl.contrastive and "gcl_embed" in outputs else zero
+
+        losses["bev_seg"] = zero
+        if cfg.bev_seg and "bev_seg" in outputs:
+            cells = centerline_cells(lanes, lane_valid, cfg).to(outputs["bev_seg"].dtype)
+            losses["bev_seg"] = sigmoid_focal(outputs["bev_seg"], cells, cfg.focal_alpha, cfg.focal_gamma) / cells.sum().clamp(min=1)
 
         for k, aux in enumerate(outputs.get("aux", [])):
             am = self.matcher.match_lanes(aux["lane_logits"], aux["lane_points"], lanes, lane_valid)

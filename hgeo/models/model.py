@@ -48,6 +48,7 @@ class TopoModel(nn.Module):
         self.decoder = LaneDecoder(cfg)
         self.te_head = TEHead(cfg)
         self.projection = ProjectionHead(cfg.embed_dim, cfg.gcl.proj_dim) if cfg.gcl.contrastive else None
+        self.bev_seg_head = nn.Linear(cfg.embed_dim, 1) if cfg.bev_seg else None
 
     def forward(self, batch: Any) -> Outputs:
         images = _field(batch, "images")
@@ -79,4 +80,6 @@ class TopoModel(nn.Module):
             out["center_points"] = to_meters(last["center"], self.cfg)
         if self.projection is not None:
             out["gcl_embed"] = self.projection(q)
+        if self.bev_seg_head is not None:
+            out["bev_seg"] = self.bev_seg_head(bev).view(B, self.cfg.bev_h, self.cfg.bev_w)
         return out
