@@ -234,3 +234,26 @@ def test_gt_lands_on_road_and_solid_lanelines_on_paint(look_renders, tiny_scene,
     assert len(gains) > 10 and gains.mean() > 3, (len(gains), gains.mean())  # on average, under every look
     if not worlds_wet(r):  # dry: nearly every point is brighter (wet dusk paint, worn, is faint: ~half)
         assert (gains > 0).mean() > 0.9, (gains > 0).mean()
+
+
+def test_a_randomised_dataset_is_the_same_whatever_the_worker_count(tmp_path):
+    """Same seed, same bytes, with 1 or 2 worker processes; the frame files carry each camera's
+    effects (a plain look writes none)."""
+    import json
+
+    from simdata.generate import GenerateJob, generate
+
+    scene = _preset(tmp_path, 'look = "randomised"\n')
+    sums = []
+    for workers in (1, 2):
+        out = tmp_path / f"w{workers}"
+        generate(GenerateJob(scene=str(scene), out=out, split="train", frames=1, segments=2, seed=5,
+                             workers=workers), progress=False)
+        manifest = json.loads((out / "manifest.json").read_text())
+        sums.append({r["segment_id"]: r["files"] for r in manifest["splits"]["train"]["segments"]})
+    assert sums[0] == sums[1]
+    frame = next(p for p in sorted((tmp_path / "w1" / "train").glob("*/info/*.json")) if "-ls" not in p.name)
+    sensor = json.loads(frame.read_text())["sensor"]
+    effects = [block["camera_effects"] for block in sensor.values()]
+    assert len(effects) == 6 and len({e["exposure_ev"] for e in effects}) == 6
+    assert all(70 <= e["jpeg_quality"] <= 95 and e["auto_exposure"] >= 1.0 for e in effects)
