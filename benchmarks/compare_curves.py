@@ -1,0 +1,77 @@
+"""Several learning curves (benchmarks/learning_curve.py outputs) in one figure and one table.
+
+    .venv/bin/python benchmarks/compare_curves.py --out docs/figures/cmp.png \
+        RUN_A/learning_curve.json:"label A" RUN_B/learning_curve.json:"label B" ...
+
+Draws train and held-out val DET_l against steps, one colour per run (train dashed, val solid), the
+best constant predictor of the first run as a grey line, and prints a Markdown table: DET_l (train /
+val), val TOP_ll and val OLS at every step the runs share, and each run's median s/step.
+"""
+
+from __future__ import annotations
+
+import argparse
+import io
+import json
+from pathlib import Path
+
+
+def _load(spec: str) -> tuple[str, dict]:
+    path, _, label = spec.partition(':')
+    data = json.loads(Path(path).read_text())
+    return label or data.get('title') or path, data
+
+
+def table(runs: list[tuple[str, dict]]) -> str:
+    """Markdown rows: one per run and step, DET_l train / val, val TOP_ll, val OLS, s/step."""
+    lines = ['| run | step | train DET_l | val DET_l | val TOP_ll | val OLS | median s/step |',
+             '|---|---:|---:|---:|---:|---:|---:|']
+    for label, d in runs:
+        for p in d['points']:
+            if p['step'] == 0:
+                continue
+            lines.append(f"| {label} | {p['step']} | {p['train']['DET_l']:.4f} | {p['val']['DET_l']:.4f} | "
+                         f"{p['val']['TOP_ll']:.4f} | {p['val']['OLS']:.3f} | {d.get('median_step_seconds', float('nan')):.2f} |")
+    return '\n'.join(lines)
+
+
+def figure(runs: list[tuple[str, dict]], out: Path) -> None:
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+
+    from simdata.files import atomic_write
+
+    fig, ax = plt.subplots(figsize=(7, 4), dpi=120)
+    for i, (label, d) in enumerate(runs):
+        steps = [p['step'] for p in d['points']]
+        c = f'C{i}'
+        ax.plot(steps, [p['val']['DET_l'] for p in d['points']], '-o', color=c, ms=3, label=f'{label}: val')
+        ax.plot(steps, [p['train']['DET_l'] for p in d['points']], '--', color=c, alpha=0.7, label=f'{label}: train')
+    const = runs[0][1].get('constant', {}).get('best', {}).get('DET_l')
+    if const is not None:
+        ax.axhline(const, color='0.5', lw=1, label=f'constant predictor (val) {const:.3f}')
+    ax.set_xlabel('step')
+    ax.set_ylabel('DET_l')
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=6, ncol=2)
+    fig.tight_layout()
+    buf = io.BytesIO()
+    fig.savefig(buf, format='png')
+    plt.close(fig)
+    atomic_write(out, buf.getvalue())
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.split('\n')[0])
+    p.add_argument('runs', nargs='+', help='learning_curve.json[:label]')
+    p.add_argument('--out', type=Path, required=True, help='PNG to write')
+    args = p.parse_args()
+    runs = [_load(s) for s in args.runs]
+    figure(runs, args.out)
+    print(table(runs))
+    print(f'wrote {args.out}')
+
+
+if __name__ == '__main__':
+    main()
