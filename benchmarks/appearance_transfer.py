@@ -1,7 +1,7 @@
 """Does appearance randomisation transfer? The perspective segmenter trained on the plain look and
 on the randomised look, scored on a held-out look neither saw.
 
-    .venv/bin/python benchmarks/appearance_transfer.py --out /tmp/transfer [--steps 300 --seeds 0 1 2
+    .venv/bin/python benchmarks/appearance_transfer.py --out /tmp/transfer [--steps 1000 --seeds 0 1 2
         --segments 6 --frames 6 --val-segments 2 --width 256 --height 144 --workers 2]
 
 1. Data (``simdata generate``, crossroads and T-junctions with crosswalks, ``--width x --height``,
@@ -19,7 +19,8 @@ on the randomised look, scored on a held-out look neither saw.
    s / sqrt(n)``). Verdict: randomised beats plain on held-out for divider and road_boundary
    (mean above; "separated" when the intervals do not overlap).
 
-Writes ``OUT/appearance_transfer.json`` and prints a Markdown table.
+Writes ``OUT/appearance_transfer.json`` and prints a Markdown table. The defaults took 25 min on
+a busy 2-core CPU (docs/results.md, "Appearance transfer").
 """
 
 from __future__ import annotations
@@ -117,7 +118,7 @@ def interval(values: list[float]) -> dict:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--out", type=Path, required=True)
-    ap.add_argument("--steps", type=int, default=300)
+    ap.add_argument("--steps", type=int, default=1000, help="segmenter steps per run (400 left the thin classes unlearnt)")
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     ap.add_argument("--segments", type=int, default=6, help="train segments per look")
     ap.add_argument("--val-segments", type=int, default=2)
