@@ -37,7 +37,7 @@ def looks() -> list[tuple[str, object]]:
         ("plain", None),
         ("randomised", base),
         ("randomised, overcast", dataclasses.replace(base, overcast=1.0, haze=Range(0.0, 0.0))),
-        ("randomised, wet, midday", dataclasses.replace(base, wet=1.0, overcast=0.0, time_of_day=Range(11.5, 12.5))),
+        ("randomised, wet, midday", dataclasses.replace(base, wet=1.0, overcast=0.0, hour=Range(11.5, 12.5))),
         ("randomised, haze 0.012/m", dataclasses.replace(base, overcast=1.0, haze=Range(0.012, 0.012))),
         ("held-out: dusk, wet, vivid", held),
     ]

@@ -217,7 +217,7 @@ def sample_look(cfg: AppearanceConfig, seed: int, cameras: tuple[str, ...] = ())
     if cfg.plain:
         return appearance(seed)
     rng = np.random.default_rng([int(seed) & 0xFFFFFFFF, LOOK_STREAM])
-    hour = float(cfg.time_of_day.sample(rng))
+    hour = float(cfg.hour.sample(rng))
     elevation, azimuth = sun_position(hour, float(cfg.sun_heading.sample(rng)))
     overcast = bool(rng.random() < cfg.overcast) if 0 < cfg.overcast < 1 else cfg.overcast >= 1
     wet = bool(rng.random() < cfg.wet) if 0 < cfg.wet < 1 else cfg.wet >= 1

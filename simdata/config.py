@@ -691,7 +691,8 @@ class AppearanceConfig:
 
     Attributes:
         look: ``plain`` or a look name.
-        time_of_day: hours (local solar time); the sun's elevation and azimuth follow (dusk below ~18.5 h).
+        hour: the time of day, hours (local solar time); the sun's elevation and azimuth follow
+            (dusk from ~18 h).
         sun_heading: degrees: the compass direction of world +x (turns the sun azimuth).
         overcast: probability of an overcast sky (dim diffuse light, no sun, no hard shadows).
         wet: probability of a wet road (glossy, darker asphalt).
@@ -711,7 +712,7 @@ class AppearanceConfig:
     """
 
     look: str = "plain"
-    time_of_day: Range = Range(9.0, 16.0)
+    hour: Range = Range(9.0, 16.0)
     sun_heading: Range = Range(0.0, 360.0)
     overcast: float = 0.0
     wet: float = 0.0
@@ -764,7 +765,7 @@ class AppearanceConfig:
             return t.get_range(name, d.get(name, default), lo, hi, integer)
 
         return {
-            "time_of_day": rng("time_of_day", [9.0, 16.0], 5.0, 20.0),
+            "hour": rng("hour", [9.0, 16.0], 5.0, 20.0),
             "sun_heading": rng("sun_heading", [0.0, 360.0], 0.0, 360.0),
             "overcast": t.get_probability("overcast", d.get("overcast", 0.0)),
             "wet": t.get_probability("wet", d.get("wet", 0.0)),

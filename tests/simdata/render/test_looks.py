@@ -40,7 +40,7 @@ def test_every_shipped_preset_is_plain_and_the_looks_load():
     rand, held = config.load_look("randomised"), config.load_look("heldout")
     assert not rand.plain and rand.look == "randomised"
     # the held-out look lies outside the training ranges where it matters
-    assert held.time_of_day.low > rand.time_of_day.high and held.wet == 1.0 and rand.wet == 0.0
+    assert held.hour.low > rand.hour.high and held.wet == 1.0 and rand.wet == 0.0
     assert held.vehicle_palette.options == ("vivid",) and rand.vehicle_palette.options == ("realistic",)
     assert held.haze.low > rand.haze.high and held.jpeg_quality.high < rand.jpeg_quality.low
 
@@ -48,7 +48,7 @@ def test_every_shipped_preset_is_plain_and_the_looks_load():
 def test_preset_keys_override_the_look_file(tmp_path):
     cfg = config.load_scene(_preset(tmp_path, 'look = "randomised"\nwet = 0.5\nhaze = [0.001, 0.002]\n'))
     assert cfg.appearance.wet == 0.5 and cfg.appearance.haze == config.Range(0.001, 0.002)
-    assert cfg.appearance.time_of_day == config.load_look("randomised").time_of_day
+    assert cfg.appearance.hour == config.load_look("randomised").hour
 
 
 @pytest.mark.parametrize(("body", "message"), [
@@ -81,12 +81,12 @@ def test_sample_look_is_seeded_per_segment_and_camera():
     assert any(lk.overcast for lk in looks) and not all(lk.overcast for lk in looks)
     assert all(lk.sun_irradiance == (0.0, 0.0, 0.0) for lk in looks if lk.overcast)
     for lk in looks:
-        assert rand.time_of_day.low <= lk.hour <= rand.time_of_day.high
+        assert rand.hour.low <= lk.hour <= rand.hour.high
         for f in dict(lk.cameras).values():
             assert rand.jpeg_quality.low <= f.jpeg_quality <= rand.jpeg_quality.high
 
 
-def test_sun_follows_the_time_of_day():
+def test_sun_follows_the_hour():
     el = [sun_position(h, 0.0)[0] for h in (7.0, 9.0, 12.5, 16.0, 18.5)]
     assert el[2] == pytest.approx(60.0) and el[0] < el[1] < el[2] > el[3] > el[4]
     assert el[4] < 10.0  # dusk
