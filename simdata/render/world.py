@@ -204,7 +204,7 @@ def build_world(net_path, roadmap: RoadMap, *, vehicle_slots: int = 16, seed: in
         kerb = COLOURS["kerb"]
     add("kerb", SemanticClass.ROAD_BOUNDARY, kerbs, kerb)
     add("kerb_outer", SemanticClass.SIDEWALK, outer_kerbs, kerb)
-    add("curb", SemanticClass.ROAD_BOUNDARY, boundary_bands(roadmap, road_union), kerb)
+    add("boundary_band", SemanticClass.ROAD_BOUNDARY, boundary_bands(roadmap, road_union), kerb)
 
     ref = road[0] if len(road[0]) else np.zeros((1, 3))
     if len(tops[0]):
