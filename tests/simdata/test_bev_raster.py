@@ -63,7 +63,7 @@ def test_crossing_is_filled_and_boundary_drawn():
     r = rasterize(_ann(area=[{"category": 1, "points": ring}, bound]))
     assert (r[2] > 0).sum() == pytest.approx(16 / R**2, rel=0.05)
     cols = np.nonzero(r[1].any(axis=0))[0]
-    assert cols.mean() == pytest.approx((25.6 + 8) / R - 0.5, abs=0.5) and len(cols) == 3  # 0.3 m curb: 3 centres
+    assert cols.mean() == pytest.approx((25.6 + 8) / R - 0.5, abs=0.5) and len(cols) == 3  # 0.3 m boundary band: 3 centres
 
 
 def test_resolution_and_range_are_parameters():

@@ -52,14 +52,14 @@ def test_boundaries_follow_a_constant_grade(maps):
 
 
 def test_grid_boundaries_stay_off_the_lanes(maps):
-    """Closed grid (no dead ends, whose end caps do cross a centerline): curbs run beside lanes."""
+    """Closed grid (no dead ends, whose end caps do cross a centerline): road boundaries run beside lanes."""
     rm = maps["grid"]
     boundaries = _boundaries(rm)
     assert boundaries
     centers = np.vstack([lane.centerline[:, :2] for lane in rm.lanes if not lane.is_intersection_or_connector])
     for area in boundaries:
         d = np.min(np.linalg.norm(area.points[:, None, :2] - centers[None], axis=2), axis=1)
-        assert np.all(d > 1.0), area.id  # a curb never runs down a lane's middle
+        assert np.all(d > 1.0), area.id  # a road boundary never runs down a lane's middle
 
 
 def _circle(radius: float) -> np.ndarray:
