@@ -11,31 +11,14 @@ import argparse
 import os
 import sys
 
+from hgeo.cli_errors import OneLineParser, fail, positive_int
+
 BENCHMARKS = ('centerline', 'lanesegment', 'vectormap')
 
 
-class OneLineParser(argparse.ArgumentParser):
-    """argparse whose usage errors are one line (`hgeo train: --steps: invalid int value: 'x'`), exit 2."""
-
-    def error(self, message):
-        self.exit(2, f'{self.prog}: {message} (see {self.prog} --help)\n')
-
-
 def _fail(command: str, message) -> int:
-    """Print `hgeo COMMAND: message` as one line on stderr; return the exit status 2."""
-    text = ' '.join(str(message).split()) or type(message).__name__
-    print(f'hgeo {command}: {text}', file=sys.stderr)
-    return 2
-
-
-def _positive(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'expected a positive integer, got {text!r}') from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f'expected a positive integer, got {value}')
-    return value
+    """`hgeo COMMAND: message` as one line on stderr; the exit status 2."""
+    return fail(f'hgeo {command}', message)
 
 
 def _non_negative(text: str) -> float:
@@ -128,7 +111,7 @@ def add_score(sub) -> None:
     p.add_argument('--gt', required=True, help='collected GT .pkl or dataset directory')
     p.add_argument('--pred', required=True, help='submission .pkl')
     p.add_argument('--benchmark', choices=BENCHMARKS, default='centerline')
-    p.add_argument('--point-interval', type=_positive, default=20,
+    p.add_argument('--point-interval', type=positive_int, default=20,
                    help='centerline subsampling when --gt is a directory (default 20, as val/test)')
     p.add_argument('--split', default='auto',
                    help="GT split to score: a name (val, train, test), 'all', or 'auto' (default): "
@@ -182,7 +165,7 @@ def add_train(sub) -> None:
     p.add_argument('--data', required=True, help='dataset root (the OpenLane-V2 DATA folder)')
     p.add_argument('--out', required=True, help='run directory (last.pt, metrics.jsonl, config.json)')
     p.add_argument('--resume', action='store_true', help='continue exactly from RUN/last.pt')
-    p.add_argument('--steps', type=_positive, help='override train.steps (a positive integer)')
+    p.add_argument('--steps', type=positive_int, help='override train.steps (a positive integer)')
     p.add_argument('--init-from', metavar='CKPT', help='start a new run from the weights of another run\'s '
                    'checkpoint (e.g. pretrained on synthetic data) where names and shapes match; the skipped '
                    'ones (another camera count, head size) are listed')
@@ -233,9 +216,9 @@ def add_eval(sub) -> None:
     p.add_argument('--drop-cams', default='', help='comma-separated cameras whose images are zeroed, '
                                                   'e.g. CAM_BACK_LEFT,CAM_BACK_RIGHT')
     p.add_argument('--score-threshold', type=float, default=0.0, help='drop predictions below this confidence')
-    p.add_argument('--point-interval', type=_positive, default=20,
+    p.add_argument('--point-interval', type=positive_int, default=20,
                    help='GT centerline subsampling of full-resolution collections (default 20: 11 points)')
-    p.add_argument('--batch-size', type=_positive, default=1)
+    p.add_argument('--batch-size', type=positive_int, default=1)
     p.add_argument('--subset', default='', help='the data_dict_{SUBSET} index to read (default: the run\'s '
                                                 'data.subset, else the one subset whose index the folder holds)')
     p.add_argument('--out', help='metrics JSON (the submission .pkl is written next to it)')
@@ -318,7 +301,7 @@ def add_oracle(sub) -> None:
                    help='move every lane, line and area M metres along the ego y axis (default 0: scores 1.0; '
                         'centerline DET_l falls to 2/3 for 1 < M < 2, 1/3 for 2 < M < 3, 0 above 3)')
     p.add_argument('--split', default=None, help='only this split (default: every split)')
-    p.add_argument('--point-interval', type=_positive, default=20,
+    p.add_argument('--point-interval', type=positive_int, default=20,
                    help='centerline subsampling when --data is a folder (default 20, as hgeo score)')
     p.set_defaults(func=oracle)
 

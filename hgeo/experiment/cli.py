@@ -13,26 +13,14 @@
 
 from __future__ import annotations
 
-import argparse
-import sys
 from pathlib import Path
+
+from hgeo.cli_errors import fail, positive_int
 
 
 def _fail(command: str, message) -> int:
     """`hgeo experiment COMMAND: message` as one line on stderr; the exit status 2."""
-    text = ' '.join(str(message).split()) or type(message).__name__
-    print(f'hgeo experiment {command}: {text}', file=sys.stderr)
-    return 2
-
-
-def _positive(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'expected a positive integer, got {text!r}') from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f'expected a positive integer, got {value}')
-    return value
+    return fail(f'hgeo experiment {command}', message)
 
 
 def _default(args, name: str) -> Path:
@@ -55,23 +43,23 @@ def add_experiment(sub) -> None:
     q = cmds.add_parser('prepare', help='generate the train / held-out val / OOD val splits through simdata')
     common(q, table=False)
     q.add_argument('--out', help='data folder (default experiments/<protocol>/data)')
-    q.add_argument('--workers', type=_positive, help='simdata generate --workers (default: the protocol\'s)')
+    q.add_argument('--workers', type=positive_int, help='simdata generate --workers (default: the protocol\'s)')
     q.set_defaults(func=prepare_cmd)
 
     q = cmds.add_parser('run', help='train and score every (row, seed) of a table; finished runs are reused')
     common(q)
     q.add_argument('--data', help='prepared data (default experiments/<protocol>/data)')
     q.add_argument('--runs', help='run folders (default experiments/<protocol>/runs)')
-    q.add_argument('--seeds', type=_positive, help='seeds per row (default: the protocol\'s [experiment] seeds)')
+    q.add_argument('--seeds', type=positive_int, help='seeds per row (default: the protocol\'s [experiment] seeds)')
     q.add_argument('--rows', help='comma-separated rows (default: all)')
-    q.add_argument('--workers', type=_positive, default=1, help='runs in parallel (threads split among them)')
+    q.add_argument('--workers', type=positive_int, default=1, help='runs in parallel (threads split among them)')
     q.set_defaults(func=run_cmd)
 
     q = cmds.add_parser('report', help='write RESULTS/<table>.json, .md and .png from the finished runs')
     common(q)
     q.add_argument('--runs', help='run folders (default experiments/<protocol>/runs)')
     q.add_argument('--results', help='output folder (default experiments/<protocol>/results)')
-    q.add_argument('--seeds', type=_positive, help='seeds per row (default: the protocol\'s)')
+    q.add_argument('--seeds', type=positive_int, help='seeds per row (default: the protocol\'s)')
     q.set_defaults(func=report_cmd)
 
     q = cmds.add_parser('check', help='fail when a row\'s mean moved outside the interval of a stored report')
@@ -79,7 +67,7 @@ def add_experiment(sub) -> None:
     q.add_argument('--against', required=True, help='a stored <table>.json')
     q.add_argument('--runs', help='run folders (default experiments/<protocol>/runs)')
     q.add_argument('--rows', help='comma-separated rows (default: every row of the stored report)')
-    q.add_argument('--seeds', type=_positive, help='seeds per row (default: the protocol\'s)')
+    q.add_argument('--seeds', type=positive_int, help='seeds per row (default: the protocol\'s)')
     q.set_defaults(func=check_cmd)
 
 

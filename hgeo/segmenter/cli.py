@@ -10,24 +10,14 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 from pathlib import Path
+
+from hgeo.cli_errors import fail, positive_int
 
 
 def _fail(command: str, message) -> int:
-    text = " ".join(str(message).split()) or type(message).__name__
-    print(f"hgeo segmenter {command}: {text}", file=sys.stderr)
-    return 2
-
-
-def _positive(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {value}")
-    return value
+    """`hgeo segmenter COMMAND: message` as one line on stderr; the exit status 2."""
+    return fail(f"hgeo segmenter {command}", message)
 
 
 def add_segmenter(sub) -> argparse.ArgumentParser:
@@ -38,7 +28,7 @@ def add_segmenter(sub) -> argparse.ArgumentParser:
     t.add_argument("--data", required=True, type=Path, help="dataset folder (rendered, with manifest.json)")
     t.add_argument("--out", required=True, type=Path, help="output folder (last.pt, log.jsonl, train.json)")
     t.add_argument("--config", type=Path, help="segmenter TOML (configs/segmenter.toml; default: its defaults)")
-    t.add_argument("--steps", type=_positive, help="override train.steps")
+    t.add_argument("--steps", type=positive_int, help="override train.steps")
     t.set_defaults(func=run_train)
     e = cmds.add_parser("eval", help="per-class IoU on a split, and a PNG of image / prediction / label")
     e.add_argument("--ckpt", required=True, type=Path, help="segmenter checkpoint (SEG/last.pt)")
