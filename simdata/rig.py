@@ -340,7 +340,7 @@ class Rig:
 def subset_rig_name(subset: str, preset_rig: str) -> str:
     """The rig a run renders: the subset's own (``subset_A``: ``"av2"``, ``subset_B``: ``"nuscenes"``),
     or ``preset_rig`` (the preset's ``[rig] cameras``) for any other subset name."""
-    for name, owner in RIG_SUBSETS.items():
-        if owner == subset:
+    for name, rig_subset in RIG_SUBSETS.items():
+        if rig_subset == subset:
             return name
     return preset_rig

@@ -211,13 +211,13 @@ def ref_centerline(gt, sub):
             'OLS': float(np.mean([det_l, det_t, np.sqrt(top_ll), np.sqrt(top_lt)]))}
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="module")
 def ref():
     return SimpleNamespace(frechet=ref_frechet, chamfer=ref_chamfer, lane_matrix=ref_lane_matrix,
                            centerline=ref_centerline, ap=ref_ap, top=ref_top)
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="module")
 def build():
     return SimpleNamespace(straight=straight, gt_frame=gt_frame, pred_frame=pred_frame,
                            copy_as_prediction=copy_as_prediction)
