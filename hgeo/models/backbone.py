@@ -46,7 +46,8 @@ class Backbone(nn.Module):
         self.lat3 = nn.Conv2d(c3, out_dim, 1)
         self.smooth = nn.Conv2d(out_dim, out_dim, 3, 1, 1)
 
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
+    def forward(self, x: torch.Tensor, keys: list | None = None) -> torch.Tensor:
+        """``keys`` (one per image, for backbones that cache) are not used: this one is trained."""
         x = self.layer1(self.stem(x))
         c2 = self.layer2(x)
         c3 = self.layer3(c2)

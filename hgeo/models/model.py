@@ -13,7 +13,6 @@ from .coords import to_meters
 from .decoder import LaneDecoder
 from .gcl import ProjectionHead
 from .heads import TEHead
-from .segmenter_backbone import SegmenterBackbone
 
 Outputs = dict[str, Any]
 
@@ -25,7 +24,7 @@ def _field(batch: Any, name: str):
 class TopoModel(nn.Module):
     """``forward(batch) -> Outputs`` (docs/hgeo_design.md). Reads only ``images (B, 6, 3, H, W)``,
     ``intrinsics (B, 6, 3, 3)``, ``ego_SE3_cam (B, 6, 4, 4)`` and ``prior_bev (B, C, Hp, Wp)`` (only when
-    GAL is on). Outputs:
+    GAL is on), and ``tokens`` when present (the keys of a caching backbone's memo). Outputs:
 
     - ``lane_logits (B, Q)``, ``lane_points (B, Q, 11, 3)`` metres (ego),
     - ``te_logits (B, Qt, 14)`` (no-object last), ``te_boxes (B, Qt, 4)`` normalised cxcywh,
@@ -53,12 +52,9 @@ class TopoModel(nn.Module):
     def forward(self, batch: Any) -> Outputs:
         images = _field(batch, "images")
         B, C, _, H, W = images.shape
-        if isinstance(self.backbone, SegmenterBackbone):
-            tokens = batch.get("tokens") if isinstance(batch, dict) else getattr(batch, "tokens", None)
-            keys = None if tokens is None else [(tuple(t), c) for t in tokens for c in range(C)]
-            feats = self.backbone(images.flatten(0, 1), keys)
-        else:
-            feats = self.backbone(images.flatten(0, 1))
+        tokens = batch.get("tokens") if isinstance(batch, dict) else getattr(batch, "tokens", None)
+        keys = None if tokens is None else [(tuple(t), c) for t in tokens for c in range(C)]
+        feats = self.backbone(images.flatten(0, 1), keys)
         feats = feats.view(B, C, *feats.shape[1:])
         bev = self.bev_encoder(feats, _field(batch, "intrinsics"), _field(batch, "ego_SE3_cam"), (H, W))
         prior = _field(batch, "prior_bev") if self.cfg.gal.enabled else None

@@ -30,17 +30,7 @@ DEVKIT_PYTHON = ROOT / ".venv-devkit" / "bin" / "python"
 FRONT = {"subset_B": "CAM_FRONT", "subset_A": "ring_front_center"}
 COUNT = {"subset_B": 6, "subset_A": 7}
 
-SEGMENTER = """
-[model]
-image_size = [64, 36]
-channels = [4, 8, 16]
-blocks = 1
-[train]
-steps = 3
-batch_size = 4
-crop = [32, 24]
-warmup_steps = 1
-"""
+SEGMENTER = ROOT / "configs" / "experiments" / "segmenter_smoke.toml"  # trains in seconds
 
 #: a model small enough for a few CPU steps; {prior} and {extra} are filled per run
 RUN = """
@@ -94,9 +84,7 @@ def release(request, tmp_path_factory):
     for split, frames, seed in (("train", 2, 3), ("val", 1, 4)):
         generate(GenerateJob(scene=str(SCENE), out=syn, split=split, frames=frames, segments=1, seed=seed,
                              render=True, subset=subset), progress=False)
-    seg_cfg = base / "segmenter.toml"
-    seg_cfg.write_text(SEGMENTER)
-    assert main(["segmenter", "train", "--data", str(syn), "--out", str(base / "seg"), "--config", str(seg_cfg)]) == 0
+    assert main(["segmenter", "train", "--data", str(syn), "--out", str(base / "seg"), "--config", str(SEGMENTER)]) == 0
     rel = release_copy(syn, base / "release", subset)
     return SimpleNamespace(subset=subset, syn=syn, rel=rel, seg=base / "seg" / "last.pt", base=base)
 

@@ -13,17 +13,7 @@ from hgeo.cli import main
 
 ROOT = Path(__file__).resolve().parents[3]
 SMOKE = ROOT / 'configs' / 'experiments' / 'smoke.toml'
-SEGMENTER = """
-[model]
-image_size = [64, 36]
-channels = [4, 8, 16]
-blocks = 1
-[train]
-steps = 3
-batch_size = 4
-crop = [32, 24]
-warmup_steps = 1
-"""
+SEGMENTER = ROOT / 'configs' / 'experiments' / 'segmenter_smoke.toml'  # trains in seconds
 LEARNED = """
 [experiment.tables.controls]
 baseline = "prior_learned"
@@ -33,8 +23,7 @@ prior_learned = { "data.prior.source" = "learned", "data.prior.segmenter" = "seg
 
 
 def _protocol(tmp: Path, rows: str = LEARNED) -> Path:
-    seg = tmp / 'segmenter.toml'
-    seg.write_text(SEGMENTER)
+    seg = SEGMENTER
     text = SMOKE.read_text().replace('"configs/experiments/scenes/', f'"{ROOT}/configs/experiments/scenes/')
     text = text.replace('[experiment]\n', f'[experiment]\nsegmenter_config = "{seg}"\n', 1)
     text = text.replace('\n[data]\n', rows + '\n[data]\n', 1)
