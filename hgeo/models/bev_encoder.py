@@ -7,6 +7,9 @@ points plus learned offsets with learned weights per head (the pure-PyTorch defo
 fallback, one feature level). Cameras a pillar does not hit contribute nothing; the sum over hit
 cameras is divided by their count (as BEVFormer). The temporal self-attention of BEVFormer is
 replaced by a 3x3 depthwise convolution over the BEV grid (no history here).
+
+``PriorEmbedding`` is the other BEV input (``ModelConfig.bev_input``): the road-structure prior
+raster embedded on the same grid.
 """
 
 from __future__ import annotations
@@ -126,3 +129,29 @@ class BEVEncoder(nn.Module):
         for layer in self.layers:
             q = layer(q, pos, feats, uv, valid)
         return q
+
+
+class PriorEmbedding(nn.Module):
+    """prior_bev (B, C, Hp, Wp) -> BEV features (B, bev_h * bev_w, D), row-major like ``BEVEncoder``.
+
+    The prior is resampled (area) to 4 x the BEV grid, so each BEV cell sees a 4 x 4 patch of it
+    (its sub-cell layout), and embedded by a stride-4 4x4 convolution, ReLU and a 3x3 convolution.
+    The grids share the BEV range (``data.bev_range``): row 0 front, column 0 left in both.
+    """
+
+    RATIO = 4
+
+    def __init__(self, cfg: ModelConfig) -> None:
+        super().__init__()
+        self.hw = (cfg.bev_h * self.RATIO, cfg.bev_w * self.RATIO)
+        C, D = cfg.num_prior_channels, cfg.embed_dim
+        self.net = nn.Sequential(nn.Conv2d(C, D, self.RATIO, self.RATIO), nn.ReLU(inplace=True),
+                                 nn.Conv2d(D, D, 3, 1, 1))
+
+    def forward(self, prior_bev: torch.Tensor) -> torch.Tensor:
+        if prior_bev.dim() != 4 or prior_bev.shape[1] != self.net[0].in_channels:
+            raise ValueError(f"prior_bev must be (B, {self.net[0].in_channels}, Hp, Wp), got {tuple(prior_bev.shape)}")
+        x = prior_bev.clamp(0.0, 1.0)  # a sum over cameras: overlapping views count once
+        if tuple(x.shape[-2:]) != self.hw:
+            x = F.interpolate(x, size=self.hw, mode="area")
+        return self.net(x).flatten(2).transpose(1, 2)

@@ -161,6 +161,10 @@ class BackboneConfig:
         return self.init[len("segmenter:"):] if self.init.startswith("segmenter:") else ""
 
 
+#: the values of ``ModelConfig.bev_input``
+BEV_INPUTS = ("cameras", "prior", "cameras+prior")
+
+
 def _grid_of(data: Any) -> tuple[tuple[float, float], tuple[float, float], int]:
     """((x_lo, x_hi), (y_lo, y_hi), C) of a ``DataConfig`` (``DataConfig()`` when None)."""
     if data is None:
@@ -193,6 +197,12 @@ class ModelConfig:
             supervision of the BEV encoder. Not in TopoLogic or the paper; off by default.
         backbone: where the image backbone comes from (``BackboneConfig``: random, or a trained
             perspective segmenter, optionally frozen with cached features).
+        bev_input: what the lane decoder reads. ``cameras`` (the default, the paper): the BEV encoder's
+            features of the camera images. ``prior``: an embedding of the road-structure prior
+            ``prior_bev`` alone (``hgeo.models.bev_encoder.PriorEmbedding``; the BEV encoder is not run):
+            with the oracle ``gt`` prior this is a perception upper bound that measures the decoder by
+            itself. ``cameras+prior``: their sum (early fusion of the prior, beside or instead of GAL).
+            Not in TopoLogic or the paper. The traffic-element head reads the front camera in every mode.
         num_cams: camera views the model takes (one learned embedding each): 6 for subset_B, 7 for
             subset_A. None (the default) follows ``len(data.cameras)`` (``resolved``), and 6
             (``views``) where no camera list is known.
@@ -212,6 +222,7 @@ class ModelConfig:
     decoder_layers: int = 3
     cross_attention: str = "deformable"
     bev_seg: bool = False
+    bev_input: str = "cameras"
     deform_points: int = 4
     num_queries: int = 32
     num_points: int = 11
@@ -244,6 +255,8 @@ class ModelConfig:
             raise ValueError(f"gal.layers must be in 1..{self.decoder_layers}, got {list(self.gal.layers)}")
         if self.cross_attention not in ("deformable", "global"):
             raise ValueError(f"cross_attention must be 'deformable' or 'global', got {self.cross_attention!r}")
+        if self.bev_input not in BEV_INPUTS:
+            raise ValueError(f"bev_input must be one of {', '.join(repr(v) for v in BEV_INPUTS)}, got {self.bev_input!r}")
         if self.num_points < 2 or self.decoder_layers < 1 or self.bev_layers < 0 or self.deform_points < 1:
             raise ValueError("num_points >= 2, decoder_layers >= 1, bev_layers >= 0, deform_points >= 1 required")
 

@@ -7,7 +7,7 @@ from typing import Any
 from torch import nn
 
 from .backbone import Backbone
-from .bev_encoder import BEVEncoder
+from .bev_encoder import BEVEncoder, PriorEmbedding
 from .config import ModelConfig
 from .coords import to_meters
 from .decoder import LaneDecoder
@@ -24,7 +24,7 @@ def _field(batch: Any, name: str):
 class TopoModel(nn.Module):
     """``forward(batch) -> Outputs`` (docs/hgeo_design.md). Reads only ``images (B, 6, 3, H, W)``,
     ``intrinsics (B, 6, 3, 3)``, ``ego_SE3_cam (B, 6, 4, 4)`` and ``prior_bev (B, C, Hp, Wp)`` (only when
-    GAL is on), and ``tokens`` when present (the keys of a caching backbone's memo). Outputs:
+    GAL is on or ``bev_input`` reads it), and ``tokens`` when present (the keys of a caching backbone's memo). Outputs:
 
     - ``lane_logits (B, Q)``, ``lane_points (B, Q, 11, 3)`` metres (ego),
     - ``te_logits (B, Qt, 14)`` (no-object last), ``te_boxes (B, Qt, 4)`` normalised cxcywh,
@@ -43,7 +43,8 @@ class TopoModel(nn.Module):
         super().__init__()
         self.cfg = cfg
         self.backbone = backbone if backbone is not None else Backbone(cfg.backbone_channels, cfg.embed_dim)
-        self.bev_encoder = BEVEncoder(cfg)
+        self.bev_encoder = BEVEncoder(cfg)  # its grid positions are the decoder's in every bev_input mode
+        self.prior_embed = PriorEmbedding(cfg) if cfg.bev_input != "cameras" else None
         self.decoder = LaneDecoder(cfg)
         self.te_head = TEHead(cfg)
         self.projection = ProjectionHead(cfg.embed_dim, cfg.gcl.proj_dim) if cfg.gcl.contrastive else None
@@ -56,7 +57,12 @@ class TopoModel(nn.Module):
         keys = None if tokens is None else [(tuple(t), c) for t in tokens for c in range(C)]
         feats = self.backbone(images.flatten(0, 1), keys)
         feats = feats.view(B, C, *feats.shape[1:])
-        bev = self.bev_encoder(feats, _field(batch, "intrinsics"), _field(batch, "ego_SE3_cam"), (H, W))
+        bev = None
+        if self.cfg.bev_input != "prior":
+            bev = self.bev_encoder(feats, _field(batch, "intrinsics"), _field(batch, "ego_SE3_cam"), (H, W))
+        if self.prior_embed is not None:
+            emb = self.prior_embed(_field(batch, "prior_bev"))
+            bev = emb if bev is None else bev + emb
         prior = _field(batch, "prior_bev") if self.cfg.gal.enabled else None
         te_logits, te_boxes, te_q = self.te_head(feats[:, 0])
         layers, q = self.decoder(bev, self.bev_encoder.pos[None], prior, te_q)
