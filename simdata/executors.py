@@ -8,6 +8,7 @@ nor a retried Ray task changes a byte.
 
 from __future__ import annotations
 
+import signal
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from multiprocessing import get_context
 
@@ -18,11 +19,35 @@ from simdata.segment import build_segment
 RAY_MAX_RETRIES = 3
 
 
+#: set in a worker process by its first SIGINT: the segments queued to it after that start no more
+_interrupted = False
+
+
+def _on_sigint(signum, frame) -> None:
+    global _interrupted
+    _interrupted = True
+    raise KeyboardInterrupt
+
+
+def _init_worker() -> None:
+    """Worker start: Ctrl-C stops the segment in progress (it cleans up after itself) and every segment
+    already queued to this worker, so that the pool shuts down at once. A worker whose SIGINT is
+    ignored (a run started in the background) keeps it ignored."""
+    if signal.getsignal(signal.SIGINT) is not signal.SIG_IGN:
+        signal.signal(signal.SIGINT, _on_sigint)
+
+
+def _build_segment(job: GenerateJob, index: int, prev):
+    if _interrupted:
+        raise KeyboardInterrupt
+    return build_segment(job, index, prev)
+
+
 def run_processes(job: GenerateJob, work: dict, on_done, on_fail) -> None:
     """Segments in ``job.workers`` local processes (spawned: one libsumo and one Mitsuba each)."""
     workers = min(job.workers, max(1, len(work)))
-    with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
-        futures = {pool.submit(build_segment, job, i, prev): i for i, prev in work.items()}
+    with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"), initializer=_init_worker) as pool:
+        futures = {pool.submit(_build_segment, job, i, prev): i for i, prev in work.items()}
         pending = set(futures)
         try:
             while pending:

@@ -3,6 +3,8 @@ to the parent as (index, ...), whatever the others do (real SUMO, no render, one
 
 import os
 
+import pytest
+
 from simdata.executors import EXECUTORS, run_processes
 from simdata.job import GenerateError, GenerateJob
 
@@ -22,3 +24,20 @@ def test_processes_report_every_segment_done_or_failed(tmp_path):
     assert isinstance(failed[1], GenerateError) and "segment 00001" in str(failed[1])
     assert "NotADirectoryError" in str(failed[1])
     assert EXECUTORS["process"] is run_processes and set(EXECUTORS) == {"process", "ray"}
+
+
+def test_an_interrupted_worker_starts_no_queued_segment(monkeypatch):
+    """After a worker's first Ctrl-C, the segments already queued to it raise at once (the pool shuts
+    down without building them) instead of running to the end."""
+    from simdata import executors
+
+    calls = []
+    monkeypatch.setattr(executors, "build_segment", lambda *a: calls.append(a) or ("record", {}))
+    assert executors._build_segment("job", 0, None) == ("record", {})
+    monkeypatch.setattr(executors, "_interrupted", False)
+    with pytest.raises(KeyboardInterrupt):
+        executors._on_sigint(2, None)
+    assert executors._interrupted
+    with pytest.raises(KeyboardInterrupt):
+        executors._build_segment("job", 1, None)
+    assert calls == [("job", 0, None)]
