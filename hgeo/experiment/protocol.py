@@ -30,6 +30,7 @@ The protocol hash is the sha256 of the protocol file and the scene files its spl
 from __future__ import annotations
 
 import copy
+import functools
 import hashlib
 import json
 from dataclasses import dataclass
@@ -281,8 +282,26 @@ def load_protocol(name_or_path) -> Protocol:
 
 
 def config_hash(config: dict) -> str:
-    """sha256 (hex, 16 digits) of a flat config: what makes two runs the same run."""
-    return hashlib.sha256(json.dumps(config, sort_keys=True, default=list).encode()).hexdigest()[:16]
+    """sha256 (hex, 16 digits) of a flat config: what makes two runs the same run.
+
+    Keys whose value is the code's default (``hgeo.config.Config().flat()``) are left out, so a new
+    switch whose default keeps the old behaviour leaves the finished runs valid. Changing a default is
+    a change of the code, like any other: it does not change the hash (run ``check`` on fresh runs)."""
+    defaults = _default_flat()
+    kept = {k: v for k, v in config.items() if k not in defaults or _plain(defaults[k]) != _plain(v)}
+    return hashlib.sha256(json.dumps(kept, sort_keys=True, default=list).encode()).hexdigest()[:16]
+
+
+def _plain(value):
+    """A JSON-comparable form of a flat config value (tuples as lists)."""
+    return json.loads(json.dumps(value, default=list))
+
+
+@functools.lru_cache(maxsize=1)
+def _default_flat() -> dict:
+    from hgeo.config import Config
+
+    return Config().flat()
 
 
 def data_hash(protocol: Protocol) -> str:

@@ -112,3 +112,23 @@ def test_cpu_tables_are_the_papers():
     assert betas == [0.001, 0.01, 0.1, 1.0]
     assert [r.config['model.gal.layers'] for n, r in p.tables['gal_position'].rows.items() if n != 'baseline'] \
         == [[1], [3], [5], [1, 3, 5]]
+
+
+class TestConfigHash:
+    def test_a_key_at_its_default_leaves_the_hash_alone(self):
+        """A new switch whose default keeps the old behaviour must not invalidate finished runs."""
+        from hgeo.config import Config
+
+        flat = Config().flat()
+        old = {k: v for k, v in flat.items() if k != 'model.bev_input'}
+        old['model.gal.enabled'] = False
+        assert config_hash({**old, 'model.bev_input': flat['model.bev_input']}) == config_hash(old)
+
+    def test_a_changed_value_changes_the_hash(self):
+        base = {'model.gal.enabled': False, 'data': 'abc'}
+        assert config_hash(base) != config_hash({**base, 'model.gal.enabled': True})
+        assert config_hash(base) != config_hash({**base, 'model.bev_input': 'prior'})
+        assert config_hash(base) != config_hash({**base, 'data': 'abd'})
+
+    def test_tuples_and_lists_hash_alike(self):
+        assert config_hash({'model.gal.layers': (1, 3)}) == config_hash({'model.gal.layers': [1, 3]})
