@@ -37,7 +37,7 @@ def rendered_tiny_preset(path: Path, render: str) -> Path:
     return path
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="package")
 def tiny_dataset(tmp_path_factory) -> Path:
     """A val split of the `tiny` preset: 2 segments x 4 frames."""
     return make_dataset(tmp_path_factory.mktemp("tiny") / "data")

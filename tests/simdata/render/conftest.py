@@ -24,7 +24,7 @@ class Scene:
     renderer: object
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="package")
 def tiny_scene(tmp_path_factory) -> Scene:
     from simdata.render.renderer import Renderer
     from simdata.render.world import build_world

@@ -76,7 +76,7 @@ def preset_network(name: str, workdir: Path, seed: int = 3, index: int = 0) -> P
     return build_network(sample_segment(load_scene(name), rng), workdir)
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="package")
 def nets(tmp_path_factory) -> dict[str, Path]:
     """Hand-made networks (``grid``, ``crossroad``, ``straight``, ``straight_graded``, ``t_priority``) and
     presets (``preset_<name>``)."""
@@ -97,12 +97,12 @@ def nets(tmp_path_factory) -> dict[str, Path]:
     return out
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="package")
 def maps(nets):
     return {name: extract_roadmap(path) for name, path in nets.items()}
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="package")
 def sumo_nets(nets):
     """The same networks read with ``read_net`` (internal lanes, TLS programmes)."""
     return {name: read_net(path) for name, path in nets.items()}
