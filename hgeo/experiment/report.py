@@ -27,6 +27,7 @@ METRICS = ('DET_l', 'TOP_ll', 'DET_t', 'TOP_lt', 'OLS')
 COSTS = ('params', 'train_s_per_step', 'eval_ms_per_frame')
 COST_TITLES = {'params': '#params', 'train_s_per_step': 'train s/step', 'eval_ms_per_frame': 'eval ms/frame'}
 VERDICT_METRICS = ('DET_l', 'OLS')
+MISSING_VIEW_TABLES = ('DET_l', 'OLS')  # the missing-view tables of the Markdown (the JSON has TOP_ll too)
 
 
 def load_runs(protocol: Protocol, table_name: str, runs, seeds: int | None = None) -> tuple[dict, list]:
@@ -182,17 +183,19 @@ def markdown(report: dict) -> str:
         lines.append('')
     if report['missing_views']:
         lines += ['## Missing views (held-out val)', '',
-                  ('DET_l with one camera dropped minus DET_l with all views (negative: worse), per camera and '
-                  'the mean over the six; rel. = mean drop / all-view DET_l; Δ and verdict compare the mean drop '
-                  f'with `{base}`\'s ("better": degrades less).'), '']
+                  ('A metric with one camera dropped minus the same metric with all views (negative: worse), per '
+                  'camera and the mean over the six; rel. = mean drop / all-view value; Δ and verdict compare the '
+                  f'mean drop with `{base}`\'s ("better": degrades less).'), '']
         head = ['row', *CAMERAS, 'mean', 'rel.', 'Δ mean drop', 'verdict']
-        lines += ['| ' + ' | '.join(head) + ' |', '|' + '---|' * len(head)]
-        for name, r in rows.items():
-            mv = r['missing_views']['DET_l']
-            cells = [f'`{name}`'] + [_cell(mv[c]) for c in CAMERAS] + [_cell(mv['mean']), _fmt(mv['mean']['relative'], 2)]
-            cells += _diff_cells(mv['mean'], name == base)
-            lines.append('| ' + ' | '.join(cells) + ' |')
-        lines.append('')
+        for metric in MISSING_VIEW_TABLES:
+            lines += [f'### {metric}', '', '| ' + ' | '.join(head) + ' |', '|' + '---|' * len(head)]
+            for name, r in rows.items():
+                mv = r['missing_views'][metric]
+                cells = [f'`{name}`'] + [_cell(mv[c]) for c in CAMERAS] + [_cell(mv['mean']),
+                                                                            _fmt(mv['mean']['relative'], 2)]
+                cells += _diff_cells(mv['mean'], name == base)
+                lines.append('| ' + ' | '.join(cells) + ' |')
+            lines.append('')
     return '\n'.join(lines)
 
 

@@ -64,6 +64,7 @@ def test_missing_view_report_from_known_runs(tmp_path):
     assert [p.name for p in paths] == ['missing_views.json', 'missing_views.md', 'missing_views.png']
     md = paths[1].read_text()
     assert '## Missing views' in md and '| `drop_views` | 3 |' in md and 'better' in md
+    assert '### DET_l' in md and '### OLS' in md
     assert paths[2].read_bytes()[:4] == b'\x89PNG'
     assert json.loads(paths[0].read_text())['rows']['baseline']['val']['DET_l']['n'] == 3
 
