@@ -150,6 +150,8 @@ def _cost_cell(s: dict, cost: str) -> str:
 def _diff_cells(s: dict, baseline: bool) -> list[str]:
     if baseline:
         return ['(baseline)', '']
+    if not s['n']:
+        return ['n/a', 'not measured']
     d = s['diff']
     return [_cell(d), s['verdict']]
 

@@ -87,3 +87,15 @@ def test_missing_runs_are_listed(tmp_path):
     report = build(protocol, 'missing_views', tmp_path / 'runs', seeds=3)
     assert report['missing_runs'] == [['drop_views', 2]]
     assert report['rows']['drop_views']['val']['DET_l']['n'] == 2 and report['rows']['drop_views']['seeds'] == [0, 1]
+
+
+def test_a_row_without_runs_reads_not_measured(tmp_path):
+    protocol = load_protocol('smoke')
+    _fake_runs(tmp_path / 'runs', protocol, 'missing_views')
+    for seed in range(3):
+        (run_dir(tmp_path / 'runs', 'missing_views', 'drop_views', seed) / 'metrics.json').unlink()
+    report = build(protocol, 'missing_views', tmp_path / 'runs', seeds=3)
+    assert report['rows']['drop_views']['val']['DET_l']['n'] == 0
+    md = write(report, tmp_path / 'results')[1].read_text()
+    row = next(line for line in md.splitlines() if line.startswith('| `drop_views` | 0 |'))
+    assert 'not measured' in row and 'no detectable difference' not in row
