@@ -27,7 +27,7 @@ METRICS = ('DET_l', 'TOP_ll', 'DET_t', 'TOP_lt', 'OLS')
 COSTS = ('params', 'train_s_per_step', 'eval_ms_per_frame')
 COST_TITLES = {'params': '#params', 'train_s_per_step': 'train s/step', 'eval_ms_per_frame': 'eval ms/frame'}
 VERDICT_METRICS = ('DET_l', 'OLS')
-MISSING_VIEW_TABLES = ('DET_l', 'OLS')  # the missing-view tables of the Markdown (the JSON has TOP_ll too)
+MISSING_VIEW_METRICS = ('DET_l', 'OLS')  # shown in the Markdown tables and the figure (the JSON has TOP_ll too)
 
 
 def load_runs(protocol: Protocol, table_name: str, runs, seeds: int | None = None) -> tuple[dict, list]:
@@ -189,7 +189,7 @@ def markdown(report: dict) -> str:
                   'camera and the mean over the six; rel. = mean drop / all-view value; Δ and verdict compare the '
                   f'mean drop with `{base}`\'s ("better": degrades less).'), '']
         head = ['row', *CAMERAS, 'mean', 'rel.', 'Δ mean drop', 'verdict']
-        for metric in MISSING_VIEW_TABLES:
+        for metric in MISSING_VIEW_METRICS:
             lines += [f'### {metric}', '', '| ' + ' | '.join(head) + ' |', '|' + '---|' * len(head)]
             for name, r in rows.items():
                 mv = r['missing_views'][metric]
@@ -230,7 +230,7 @@ def figure(report: dict, path) -> None:
         ax.set_title(f'{metric} (val)', fontsize=9)
         ax.set_ylim(bottom=0)
     if mv:
-        for ax, metric in zip(axes[1], ('DET_l', 'OLS'), strict=False):
+        for ax, metric in zip(axes[1], MISSING_VIEW_METRICS, strict=False):
             for i, name in enumerate(rows):
                 per = report['rows'][name]['missing_views'][metric]
                 ys = [per[c]['mean'] for c in CAMERAS]
