@@ -121,7 +121,6 @@ class TestConfigHash:
 
         flat = Config().flat()
         old = {k: v for k, v in flat.items() if k != 'model.bev_input'}
-        old['model.gal.enabled'] = False
         assert config_hash({**old, 'model.bev_input': flat['model.bev_input']}) == config_hash(old)
 
     def test_a_changed_value_changes_the_hash(self):
