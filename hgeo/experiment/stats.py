@@ -12,6 +12,8 @@ import math
 from dataclasses import dataclass
 
 BETTER, WORSE, NO_DIFFERENCE = 'better', 'worse', 'no detectable difference'
+#: the verdict of a row with no finished run
+NOT_MEASURED = 'not measured'
 
 
 @dataclass(frozen=True)

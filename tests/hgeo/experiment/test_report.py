@@ -96,6 +96,7 @@ def test_a_row_without_runs_reads_not_measured(tmp_path):
         (run_dir(tmp_path / 'runs', 'missing_views', 'drop_views', seed) / 'metrics.json').unlink()
     report = build(protocol, 'missing_views', tmp_path / 'runs', seeds=3)
     assert report['rows']['drop_views']['val']['DET_l']['n'] == 0
+    assert report['rows']['drop_views']['val']['DET_l']['verdict'] == 'not measured'
     md = write(report, tmp_path / 'results')[1].read_text()
     row = next(line for line in md.splitlines() if line.startswith('| `drop_views` | 0 |'))
     assert 'not measured' in row and 'no detectable difference' not in row
