@@ -20,7 +20,7 @@ from pathlib import Path
 
 from hgeo.experiment.protocol import Protocol
 from hgeo.experiment.run import CAMERAS, EVAL_SPLITS, run_dir, run_spec
-from hgeo.experiment.stats import NOT_MEASURED, paired_difference, t_interval, verdict
+from hgeo.experiment.stats import paired_difference, t_interval, verdict
 from simdata.files import atomic_write, atomic_write_json
 
 METRICS = ('DET_l', 'TOP_ll', 'DET_t', 'TOP_lt', 'OLS')
@@ -68,7 +68,7 @@ def _summary(values: dict, base: dict | None, higher_is_better: bool | None) -> 
         d = paired_difference(values, base)
         s['diff'] = d.to_dict()
         if higher_is_better is not None:
-            s['verdict'] = verdict(d, higher_is_better) if values else NOT_MEASURED
+            s['verdict'] = verdict(d, higher_is_better)
     return s
 
 
@@ -150,8 +150,6 @@ def _cost_cell(s: dict, cost: str) -> str:
 def _diff_cells(s: dict, baseline: bool) -> list[str]:
     if baseline:
         return ['(baseline)', '']
-    if not s['n']:
-        return ['n/a', s.get('verdict', NOT_MEASURED)]
     d = s['diff']
     return [_cell(d), s['verdict']]
 

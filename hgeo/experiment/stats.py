@@ -3,7 +3,8 @@
 Every row of a table is trained with the same seeds, so a row and the baseline are compared seed by
 seed: the difference d_s = row_s - baseline_s has its own mean and t-interval. The verdict is
 ``better`` only when that whole interval lies above 0, ``worse`` when it lies below, and
-``no detectable difference`` when it contains 0 (or fewer than two seeds are paired).
+``no detectable difference`` when it contains 0 (or only one seed is paired), and ``not measured``
+when no seed is paired (the row or the baseline has no finished run).
 """
 
 from __future__ import annotations
@@ -12,7 +13,7 @@ import math
 from dataclasses import dataclass
 
 BETTER, WORSE, NO_DIFFERENCE = 'better', 'worse', 'no detectable difference'
-#: the verdict of a row with no finished run
+#: the verdict when no seed pairs up (the row or the baseline has no finished run)
 NOT_MEASURED = 'not measured'
 
 
@@ -82,11 +83,13 @@ def paired_difference(row: dict, baseline: dict, confidence: float = 0.95) -> In
 
 
 def verdict(diff: Interval, higher_is_better: bool = True) -> str:
-    """better / worse / no detectable difference for a paired difference (row - baseline).
+    """better / worse / no detectable difference / not measured for a paired difference (row - baseline).
 
-    Never better when the interval includes 0; with fewer than two pairs there is no interval and
-    so no detectable difference.
+    Never better when the interval includes 0; with one pair there is no interval and so no
+    detectable difference; with none there is nothing to compare: not measured.
     """
+    if diff.n == 0:
+        return NOT_MEASURED
     if diff.n < 2 or math.isnan(diff.low):
         return NO_DIFFERENCE
     if diff.low > 0:

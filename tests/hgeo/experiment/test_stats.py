@@ -5,7 +5,7 @@ import math
 import pytest
 from scipy import stats
 
-from hgeo.experiment.stats import BETTER, NO_DIFFERENCE, WORSE, paired_difference, t_interval, verdict
+from hgeo.experiment.stats import BETTER, NO_DIFFERENCE, NOT_MEASURED, WORSE, paired_difference, t_interval, verdict
 
 
 def test_t_interval_matches_the_t_distribution():
@@ -48,4 +48,5 @@ def test_verdicts_never_better_when_the_interval_includes_zero():
     noisy = paired_difference({0: 0.6, 1: 0.2, 2: 0.7}, {0: 0.3, 1: 0.4, 2: 0.5})
     assert noisy.mean > 0 and noisy.low < 0 < noisy.high and verdict(noisy) == NO_DIFFERENCE
     assert verdict(paired_difference({0: 0.9}, {0: 0.1})) == NO_DIFFERENCE  # one pair: no interval
+    assert verdict(paired_difference({0: 0.9}, {})) == NOT_MEASURED  # no pair: nothing to compare
     assert verdict(paired_difference({0: 0.3, 1: 0.3}, {0: 0.3, 1: 0.3})) == NO_DIFFERENCE  # [0, 0]
