@@ -113,7 +113,8 @@ class LossWeights:
     named after the equation (its text calls the GCL weight alpha too). ``aux`` multiplies the
     ``lane_cls`` / ``lane_pts`` / ``topo_ll`` / ``topo_lt`` weights for the ``aux{k}_*`` losses of the
     earlier decoder layers. TopoLogic weighs both topology losses 5 (``configs/base.toml``). ``bev_seg``
-weighs the auxiliary BEV centerline loss (only when ``ModelConfig.bev_seg`` is on).
+weighs the auxiliary BEV centerline loss (only when ``ModelConfig.bev_seg`` is on). ``o2m`` multiplies
+    the ``lane_cls`` / ``lane_pts`` weights for the one-to-many branch's ``o2m_*`` losses.
     """
 
     lane_cls: float = 1.5
@@ -127,6 +128,26 @@ weighs the auxiliary BEV centerline loss (only when ``ModelConfig.bev_seg`` is o
     beta: float = 0.1
     aux: float = 1.0
     bev_seg: float = 1.0
+    o2m: float = 1.0
+
+
+@dataclass(frozen=True)
+class OneToManyConfig:
+    """The one-to-many branch (MapTRv2, H-DETR): extra lane queries, training only.
+
+    Attributes:
+        queries: extra queries (0: off). They share the decoder layers with the one-to-one queries,
+            cannot attend to them (block-diagonal self-attention) and are dropped at inference.
+        repeats: each GT lane is repeated this many times for their Hungarian matching, so up to
+            ``repeats`` queries learn every lane (dense positive supervision).
+    """
+
+    queries: int = 0
+    repeats: int = 4
+
+    def __post_init__(self) -> None:
+        if self.queries < 0 or self.repeats < 1:
+            raise ValueError(f"one_to_many.queries must be >= 0 and repeats >= 1, got {self.queries}, {self.repeats}")
 
 
 @dataclass(frozen=True)
@@ -163,6 +184,9 @@ class BackboneConfig:
 
 #: the values of ``ModelConfig.bev_input``
 BEV_INPUTS = ("cameras", "prior", "cameras+prior")
+#: the values of ``ModelConfig.decoder`` and ``ModelConfig.query_init``
+DECODERS = ("topologic", "refine")
+QUERY_INITS = ("learned", "bev_topk")
 
 
 def _grid_of(data: Any) -> tuple[tuple[float, float], tuple[float, float], int]:
@@ -203,6 +227,19 @@ class ModelConfig:
             with the oracle ``gt`` prior this is a perception upper bound that measures the decoder by
             itself. ``cameras+prior``: their sum (early fusion of the prior, beside or instead of GAL).
             Not in TopoLogic or the paper. The traffic-element head reads the front camera in every mode.
+        decoder: the lane decoder's reference scheme. ``topologic`` (TopoLogic, the paper's baseline):
+            one reference point per query, every point an offset around it, deformable attention around
+            it and the previous layer's first, middle and last points. ``refine`` (LaneSegNet, MapTR,
+            StreamMapNet): every one of the K points is a reference, the deformable attention samples
+            around all of them, and each layer predicts offsets (in inverse-sigmoid space) to the
+            previous layer's detached points; the query position embeds the reference points.
+            At layer 1 every point sits on the query's one learned reference (identical init).
+        query_init: where the first references come from. ``learned``: one learned point per query.
+            ``bev_topk`` (Deformable DETR two-stage, DINO mixed query selection): the top-k cells of
+            the dense BEV centerline heatmap (needs ``bev_seg = true``, which trains it), after a 3x3
+            max-pool suppression; the content queries stay learned, plus a projection of the BEV
+            feature at the seed cell.
+        one_to_many: the training-only one-to-many branch (``OneToManyConfig``).
         num_cams: camera views the model takes (one learned embedding each): 6 for subset_B, 7 for
             subset_A. None (the default) follows ``len(data.cameras)`` (``resolved``), and 6
             (``views``) where no camera list is known.
@@ -220,6 +257,9 @@ class ModelConfig:
     pillar_heights: tuple[float, ...] = (-1.5, -0.5, 0.5, 1.5)
     sca_points: int = 2
     decoder_layers: int = 3
+    decoder: str = "topologic"
+    query_init: str = "learned"
+    one_to_many: OneToManyConfig = field(default_factory=OneToManyConfig)
     cross_attention: str = "deformable"
     bev_seg: bool = False
     bev_input: str = "cameras"
@@ -255,6 +295,15 @@ class ModelConfig:
             raise ValueError(f"gal.layers must be in 1..{self.decoder_layers}, got {list(self.gal.layers)}")
         if self.cross_attention not in ("deformable", "global"):
             raise ValueError(f"cross_attention must be 'deformable' or 'global', got {self.cross_attention!r}")
+        if self.decoder not in DECODERS:
+            raise ValueError(f"decoder must be one of {', '.join(repr(v) for v in DECODERS)}, got {self.decoder!r}")
+        if self.query_init not in QUERY_INITS:
+            raise ValueError(f"query_init must be one of {', '.join(repr(v) for v in QUERY_INITS)}, got {self.query_init!r}")
+        if self.query_init == "bev_topk" and not self.bev_seg:
+            raise ValueError("query_init = 'bev_topk' seeds the queries from the BEV centerline heatmap: set bev_seg = true")
+        if self.query_init == "bev_topk" and self.num_queries > self.bev_h * self.bev_w:
+            raise ValueError(f"query_init = 'bev_topk' needs num_queries <= bev_h * bev_w, got {self.num_queries} > "
+                             f"{self.bev_h * self.bev_w}")
         if self.bev_input not in BEV_INPUTS:
             raise ValueError(f"bev_input must be one of {', '.join(repr(v) for v in BEV_INPUTS)}, got {self.bev_input!r}")
         if self.num_points < 2 or self.decoder_layers < 1 or self.bev_layers < 0 or self.deform_points < 1:

@@ -12,7 +12,9 @@ matched L1 between P_c and the GT centre point (point K // 2), normalised coordi
 of each frame, one positive term per anchor), averaged over the frames of the batch; ``bev_seg`` the
 sigmoid focal loss of the auxiliary BEV centerline map (``ModelConfig.bev_seg``) / #cells crossed; and ``aux{k}_lane_cls``,
 ``aux{k}_lane_pts``, ``aux{k}_topo_ll``, ``aux{k}_topo_lt`` for k = 0..L-2 (own Hungarian matching per
-layer: every decoder layer's similarity logits are supervised). Other normalisers are clamped to
+layer: every decoder layer's similarity logits are supervised); ``o2m_lane_cls`` / ``o2m_lane_pts`` (and
+their ``aux{k}_`` copies) the one-to-many branch's lane losses, matched to the GT repeated
+``one_to_many.repeats`` times, normalised by the repeated count (zero without the branch). Other normalisers are clamped to
 >= 1 and summed over the batch.
 """
 
@@ -30,8 +32,9 @@ from .coords import to_normalized
 from .gcl import assign_by_geometry, group_lanes, info_nce
 from .matcher import HungarianMatcher, box_cxcywh_to_xyxy, generalized_box_iou, lane_point_l1
 
-BASE_KEYS = ("lane_cls", "lane_pts", "te_cls", "te_l1", "te_giou", "topo_ll", "topo_lt", "center", "gcl", "bev_seg")
-AUX_KEYS = ("lane_cls", "lane_pts", "topo_ll", "topo_lt")
+BASE_KEYS = ("lane_cls", "lane_pts", "te_cls", "te_l1", "te_giou", "topo_ll", "topo_lt", "center", "gcl", "bev_seg",
+             "o2m_lane_cls", "o2m_lane_pts")
+AUX_KEYS = ("lane_cls", "lane_pts", "topo_ll", "topo_lt", "o2m_lane_cls", "o2m_lane_pts")
 #: loss key -> LossWeights field (the paper's alpha and beta)
 WEIGHT_OF = {"center": "alpha", "gcl": "beta"}
 
@@ -148,6 +151,7 @@ class Criterion(nn.Module):
             cells = centerline_cells(lanes, lane_valid, cfg).to(outputs["bev_seg"].dtype)
             losses["bev_seg"] = sigmoid_focal(outputs["bev_seg"], cells, cfg.focal_alpha, cfg.focal_gamma) / cells.sum().clamp(min=1)
 
+        losses["o2m_lane_cls"], losses["o2m_lane_pts"] = self._one_to_many(outputs, lanes, lane_valid, zero)
         for k, aux in enumerate(outputs.get("aux", [])):
             am = self.matcher.match_lanes(aux["lane_logits"], aux["lane_points"], lanes, lane_valid)
             losses[f"aux{k}_lane_cls"], losses[f"aux{k}_lane_pts"] = self._lane_losses(
@@ -157,7 +161,18 @@ class Criterion(nn.Module):
                     aux["topology_ll_sim"], aux["topology_lt"], batch, am, tm)
             else:
                 losses[f"aux{k}_topo_ll"] = losses[f"aux{k}_topo_lt"] = zero
+            losses[f"aux{k}_o2m_lane_cls"], losses[f"aux{k}_o2m_lane_pts"] = self._one_to_many(aux, lanes, lane_valid, zero)
         return losses
+
+    def _one_to_many(self, out: dict, lanes, lane_valid, zero) -> tuple[torch.Tensor, torch.Tensor]:
+        """Lane losses of the one-to-many queries against every GT lane repeated ``one_to_many.repeats``
+        times (one Hungarian matching on the repeated GT); (zero, zero) without the branch."""
+        if "o2m_logits" not in out:
+            return zero, zero
+        r = self.cfg.one_to_many.repeats
+        gt, valid = lanes.repeat(1, r, 1, 1), lane_valid.repeat(1, r)
+        m = self.matcher.match_lanes(out["o2m_logits"], out["o2m_points"], gt, valid)
+        return self._lane_losses(out["o2m_logits"], out["o2m_points"], gt, m, valid.sum().clamp(min=1).to(zero.dtype))
 
     def _topology(self, topo_ll, topo_lt, batch, lm, tm) -> tuple[torch.Tensor, torch.Tensor]:
         """Focal losses of lane-lane and lane-TE logits against the GT pairs of the matched queries."""
@@ -208,18 +223,19 @@ class Criterion(nn.Module):
 def total_loss(losses: dict[str, torch.Tensor], weights: LossWeights) -> torch.Tensor:
     """sum_k w_k * losses[k]: base keys use the field of the same name, except ``center`` (``alpha``) and
     ``gcl`` (``beta``), the paper's names; ``aux{k}_<name>`` (``AUX_KEYS``) use ``<name>`` times
-    ``weights.aux``. Unknown keys raise ``KeyError``."""
+    ``weights.aux``; ``o2m_<name>`` uses ``<name>`` times ``weights.o2m``. Unknown keys raise ``KeyError``."""
     total = None
     for name, value in losses.items():
+        base, w = name, 1.0
         if name.startswith("aux"):
-            base = name.split("_", 1)[1]
+            base, w = name.split("_", 1)[1], weights.aux
             if base not in AUX_KEYS:
                 raise KeyError(f"no weight for loss {name!r}")
-            w = getattr(weights, base) * weights.aux
-        elif name in BASE_KEYS:
-            w = getattr(weights, WEIGHT_OF.get(name, name))
-        else:
+        elif name not in BASE_KEYS:
             raise KeyError(f"no weight for loss {name!r}")
+        if base.startswith("o2m_"):
+            base, w = base[len("o2m_"):], w * weights.o2m
+        w = w * getattr(weights, WEIGHT_OF.get(base, base))
         term = w * value
         total = term if total is None else total + term
     if total is None:

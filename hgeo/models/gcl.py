@@ -45,10 +45,12 @@ class GADHeads(nn.Module):
         """q (B, Q, D), p_r (B, Q, 3) normalised -> P_c (B, Q, 3)."""
         return torch.sigmoid(self.cen(q) + inverse_sigmoid(p_r))
 
-    def instance(self, q: torch.Tensor, p_c: torch.Tensor) -> torch.Tensor:
-        """-> P_I (B, Q, K, 3) = InsRegHead(q) + P_c."""
+    def instance(self, q: torch.Tensor, p_c: torch.Tensor, shape: torch.Tensor | None = None) -> torch.Tensor:
+        """-> P_I (B, Q, K, 3) = InsRegHead(q) + P_c (+ ``shape (B, Q, K, 3)``: the refining decoder's
+        previous points relative to their mean, so the head predicts a residual of the last shape)."""
         B, Q, _ = q.shape
-        return self.ins(q).view(B, Q, self.num_points, 3) * 0.5 + p_c[:, :, None, :]
+        p = self.ins(q).view(B, Q, self.num_points, 3) * 0.5 + p_c[:, :, None, :]
+        return p if shape is None else p + shape
 
 
 class ProjectionHead(nn.Module):

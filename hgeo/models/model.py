@@ -10,7 +10,7 @@ from .backbone import Backbone
 from .bev_encoder import BEVEncoder, PriorEmbedding
 from .config import ModelConfig
 from .coords import to_meters
-from .decoder import LaneDecoder
+from .decoder import LaneDecoder, topk_seeds
 from .gcl import ProjectionHead
 from .heads import TEHead
 
@@ -34,7 +34,10 @@ class TopoModel(nn.Module):
     - ``aux``: list (L - 1) of ``{"lane_logits", "lane_points", "topology_ll_sim", "topology_lt"}`` of
       the earlier layers (metres),
     - ``center_points (B, Q, 3)`` metres (P_c of the last layer) when ``gcl.gad``,
-    - ``gcl_embed (B, Q, proj_dim)`` L2-normalised when ``gcl.contrastive``.
+    - ``gcl_embed (B, Q, proj_dim)`` L2-normalised when ``gcl.contrastive``,
+    - ``bev_seg (B, bev_h, bev_w)`` logits of the BEV centerline map when ``bev_seg``,
+    - ``o2m_logits (B, Qo)``, ``o2m_points (B, Qo, 11, 3)`` metres (also in each ``aux`` entry): the
+      one-to-many branch, in training mode only.
     """
 
     def __init__(self, cfg: ModelConfig, backbone: nn.Module | None = None) -> None:
@@ -65,7 +68,9 @@ class TopoModel(nn.Module):
             bev = emb if bev is None else bev + emb
         prior = _field(batch, "prior_bev") if self.cfg.gal.enabled else None
         te_logits, te_boxes, te_q = self.te_head(feats[:, 0])
-        layers, q = self.decoder(bev, self.bev_encoder.pos[None], prior, te_q)
+        bev_seg = self.bev_seg_head(bev).view(B, self.cfg.bev_h, self.cfg.bev_w) if self.bev_seg_head is not None else None
+        seeds = topk_seeds(bev_seg, self.cfg.num_queries) if self.cfg.query_init == "bev_topk" else None
+        layers, q = self.decoder(bev, self.bev_encoder.pos[None], prior, te_q, seeds)
         last = layers[-1]
         out: Outputs = {
             "lane_logits": last["logits"],
@@ -82,6 +87,10 @@ class TopoModel(nn.Module):
             out["center_points"] = to_meters(last["center"], self.cfg)
         if self.projection is not None:
             out["gcl_embed"] = self.projection(q)
-        if self.bev_seg_head is not None:
-            out["bev_seg"] = self.bev_seg_head(bev).view(B, self.cfg.bev_h, self.cfg.bev_w)
+        if bev_seg is not None:
+            out["bev_seg"] = bev_seg
+        if "o2m_logits" in last and self.training:  # the one-to-many branch is training only
+            out["o2m_logits"], out["o2m_points"] = last["o2m_logits"], to_meters(last["o2m_points"], self.cfg)
+            for a, d in zip(out["aux"], layers[:-1]):
+                a["o2m_logits"], a["o2m_points"] = d["o2m_logits"], to_meters(d["o2m_points"], self.cfg)
         return out
