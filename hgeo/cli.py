@@ -253,6 +253,68 @@ def eval_(args) -> int:
     return 0
 
 
+def _fraction(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'expected a confidence in [0, 1], got {text!r}') from None
+    if not 0 <= value <= 1:
+        raise argparse.ArgumentTypeError(f'expected a confidence in [0, 1], got {text}')
+    return value
+
+
+def add_diagnose(sub) -> None:
+    p = sub.add_parser('diagnose', help='where centerline DET_l is lost: localisation, scoring, duplicates, '
+                                        'decoder layers (a diagnostic, not an OpenLane-V2 metric)')
+    p.add_argument('--ckpt', required=True, help='checkpoint (RUN/last.pt)')
+    p.add_argument('--data', required=True, help='dataset root')
+    p.add_argument('--split', default=None, help='split to run (default: val, or the one split the dataset has)')
+    p.add_argument('--compare-ckpt', metavar='CKPT', help='a second checkpoint: report how many queries change '
+                                                          'the GT lane they are matched to')
+    p.add_argument('--score-threshold', type=_fraction, default=0.3,
+                   help='duplicates count only predictions scored above this confidence (default 0.3)')
+    p.add_argument('--batch-size', type=positive_int, default=1)
+    p.add_argument('--subset', default='', help='the data_dict_{SUBSET} index to read (default: the run\'s '
+                                                'data.subset, else the one subset whose index the folder holds)')
+    p.add_argument('--out', required=True, help='folder for diagnostic.json and diagnostic.png')
+    p.set_defaults(func=diagnose)
+
+
+def diagnose(args) -> int:
+    from hgeo import diagnostics
+    from hgeo.config import ConfigError
+    from hgeo.metrics import GroundTruthError, SubmissionError
+    from hgeo.train.evaluate import EvaluationError
+
+    try:
+        subset = args.subset or _checkpoint_subset(args.ckpt)
+        split = choose_split(args.data, args.split, subset)
+        read_checkpoint(args.ckpt)
+        if args.compare_ckpt:
+            read_checkpoint(args.compare_ckpt, '--compare-ckpt')
+        problem = _rendered_problem(args.data, split, subset)
+        if problem:
+            return _fail('diagnose', problem)
+        report = diagnostics.diagnose(args.ckpt, args.data, split, compare_ckpt=args.compare_ckpt,
+                                      score_threshold=args.score_threshold, batch_size=args.batch_size,
+                                      subset=subset, progress=True)
+        json_path, png_path = diagnostics.write(report, args.out)
+    except (EvaluationError, ConfigError, GroundTruthError, SubmissionError, OSError, ValueError) as e:
+        return _fail('diagnose', e)
+    loc, sc, dup = report['localisation'], report['scoring'], report['duplicates']
+    lines = {f'recall@{k}': v for k, v in loc['recall'].items()}
+    lines |= {'median min Frechet (m)': loc['median_min_frechet_m'], 'DET_l': sc['DET_l'],
+              'DET_l oracle scores': sc['DET_l_oracle_scores'], 'loss from scoring': sc['loss_from_scoring'],
+              'duplicates / frame': dup['per_frame_mean']}
+    lines |= {f'layer {r["layer"]} point error (m)': r['mean_point_error_m'] for r in report['layers']}
+    if report['match_stability']:
+        lines['queries changing GT'] = report['match_stability']['fraction_changed']
+    print(_table(lines, f'diagnostic, {split} ({report["frames"]} frames, step {report["step"]}); '
+                        'not an OpenLane-V2 metric'))
+    print(f'hgeo diagnose: -> {json_path}, {png_path}')
+    return 0
+
+
 def _checkpoint_subset(path: str) -> str:
     """The `data.subset` a run was trained on ('' when unset or the checkpoint is unreadable: the
     checkpoint's own errors come later, after the dataset's)."""
@@ -358,7 +420,8 @@ def add_experiment(sub) -> None:
     add(sub)
 
 
-SUBCOMMANDS = (add_score, add_train, add_eval, add_summary, add_prior, add_oracle, add_segmenter, add_experiment)
+SUBCOMMANDS = (add_score, add_train, add_eval, add_diagnose, add_summary, add_prior, add_oracle, add_segmenter,
+               add_experiment)
 
 
 def build_parser() -> argparse.ArgumentParser:

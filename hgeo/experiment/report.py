@@ -9,7 +9,10 @@
 
 Columns: DET_l, TOP_ll, DET_t, TOP_lt, OLS (OpenLane-V2 centerline metrics on the held-out split),
 #params, train s/step (median logged step time), eval ms/frame (`hgeo eval` wall time per frame, data
-loading and scoring included).
+loading and scoring included). Held-out val also shows two continuous diagnostics beside them
+(`hgeo.diagnostics.summary_columns`, not OpenLane-V2 metrics): the median over GT lanes of the
+Fréchet distance to the nearest prediction, and the fraction of GT lanes with a prediction within
+3 m; runs scored before they existed show "–" (NaN in the JSON).
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ import json
 import math
 from pathlib import Path
 
+from hgeo.diagnostics import SUMMARY_COLUMNS
 from hgeo.experiment.protocol import Protocol
 from hgeo.experiment.run import CAMERAS, EVAL_SPLITS, run_dir, run_spec
 from hgeo.experiment.stats import paired_difference, t_interval, verdict
@@ -27,6 +31,9 @@ METRICS = ('DET_l', 'TOP_ll', 'DET_t', 'TOP_lt', 'OLS')
 COSTS = ('params', 'train_s_per_step', 'eval_ms_per_frame')
 COST_TITLES = {'params': '#params', 'train_s_per_step': 'train s/step', 'eval_ms_per_frame': 'eval ms/frame'}
 VERDICT_METRICS = ('DET_l', 'OLS')
+#: the continuous diagnostics of held-out val, each with whether higher is better
+DIAGNOSTICS = dict(zip(SUMMARY_COLUMNS, (False, True), strict=True))
+DIAGNOSTIC_TITLES = {'median_matched_frechet_m': 'median Fréchet m', 'recall_3m': 'recall@3m'}
 MISSING_VIEW_METRICS = ('DET_l', 'OLS')  # shown in the Markdown tables and the figure (the JSON has TOP_ll too)
 
 
@@ -86,10 +93,11 @@ def build(protocol: Protocol, table_name: str, runs, seeds: int | None = None) -
                  'runs': {str(s): m for s, m in sorted(r.items())}}
         for split in EVAL_SPLITS:
             entry[split] = {}
-            for metric in METRICS:
+            columns = {m: True for m in METRICS} | (DIAGNOSTICS if split == 'val' else {})
+            for metric, higher_is_better in columns.items():
                 def get(m, split=split, metric=metric):
                     return m['scores'][split]['all'][metric]
-                entry[split][metric] = _summary(_values(r, get), _values(base_runs, get), True)
+                entry[split][metric] = _summary(_values(r, get), _values(base_runs, get), higher_is_better)
         for cost in COSTS:
             entry[cost] = _summary(_values(r, lambda m, c=cost: m[c]), _values(base_runs, lambda m, c=cost: m[c]), None)
         if table.missing_views:
@@ -169,13 +177,14 @@ def markdown(report: dict) -> str:
     for split, title in (('val', 'Held-out val'), ('ood', 'Out-of-distribution val')):
         head = ['row', 'seeds', *METRICS]
         if split == 'val':
-            head += [COST_TITLES[c] for c in COSTS]
+            head += [DIAGNOSTIC_TITLES[c] for c in DIAGNOSTICS] + [COST_TITLES[c] for c in COSTS]
         for m in VERDICT_METRICS:
             head += [f'Δ {m}', f'verdict {m}']
         lines += [f'## {title}', '', '| ' + ' | '.join(head) + ' |', '|' + '---|' * len(head)]
         for name, r in rows.items():
             cells = [f'`{name}`', str(len(r['seeds']))] + [_cell(r[split][m]) for m in METRICS]
             if split == 'val':
+                cells += [_cell(r[split][c]) if r[split].get(c, {}).get('n') else '–' for c in DIAGNOSTICS]
                 cells += [_cost_cell(r[c], c) for c in COSTS]
             for m in VERDICT_METRICS:
                 cells += _diff_cells(r[split][m], name == base)

@@ -6,7 +6,8 @@
 row is untrained and the evaluations to make. The worker trains into `RUN_DIR/train/` (the
 `hgeo train` run folder: `last.pt`, `metrics.jsonl`, `config.json`; a partly trained run resumes
 exactly), scores each evaluation into `RUN_DIR/eval/<split>-<condition>.json` (kept: a killed run
-does not score again what it has scored), and writes `RUN_DIR/metrics.json` last, atomically: a run
+does not score again what it has scored; val with all views also gets the continuous
+`hgeo.diagnostics.SUMMARY_COLUMNS`), and writes `RUN_DIR/metrics.json` last, atomically: a run
 is finished when that file exists. Exit status 0 on success, 1 with one line on stderr otherwise.
 """
 
@@ -20,6 +21,7 @@ import sys
 import time
 from pathlib import Path
 
+from hgeo.diagnostics import SUMMARY_COLUMNS
 from simdata.files import atomic_write, atomic_write_json
 
 METRICS = ('DET_l', 'TOP_ll', 'DET_t', 'TOP_lt', 'OLS')
@@ -53,6 +55,15 @@ def _params(ckpt: Path) -> int:
     return int(sum(v.numel() for v in load_checkpoint(ckpt)['model'].values() if hasattr(v, 'numel')))
 
 
+def _summary_columns(ckpt: Path, data: str, split: str, submission: Path, subset: str) -> dict:
+    """`hgeo.diagnostics.summary_columns` of the run's evaluation: from the submission `hgeo eval`
+    wrote beside its metrics, or (when it is gone) from running the checkpoint again."""
+    from hgeo.diagnostics import summary_columns
+
+    return summary_columns(ckpt, data, split, submission=submission if submission.exists() else None,
+                           subset=subset)
+
+
 def data_segmenter(cfg, data):
     """`cfg` with a learned prior's relative `data.prior.segmenter` taken inside the prepared `data`
     (where `hgeo experiment prepare` trains it)."""
@@ -81,15 +92,21 @@ def run_one(run_dir: Path, data: str) -> dict:
     eval_ms = []
     for ev in spec['evaluations']:
         out = run_dir / 'eval' / f'{ev["split"]}-{ev["condition"]}.json'
-        if out.exists():
-            m = json.loads(out.read_text())
-        else:
+        fresh = not out.exists()
+        if fresh:
             t = time.perf_counter()
             m = evaluate(ckpt, data, split=ev['simdata_split'], drop_cams=tuple(ev['drop']), out=out,
                          progress=False)
             m['ms_per_frame'] = 1000 * (time.perf_counter() - t) / max(1, m['frames'])
+        else:
+            m = json.loads(out.read_text())
+        if (ev['split'], ev['condition']) == ('val', 'all') and not set(SUMMARY_COLUMNS) <= m.keys():
+            m |= _summary_columns(ckpt, data, ev['simdata_split'], out.with_suffix('.pkl'), cfg.data.subset)
+            fresh = True
+        if fresh:
             atomic_write_json(out, m, indent=2, allow_nan=True)
-        scores.setdefault(ev['split'], {})[ev['condition']] = {k: m[k] for k in METRICS} | {'frames': m['frames']}
+        scores.setdefault(ev['split'], {})[ev['condition']] = (
+            {k: m[k] for k in METRICS} | {k: m[k] for k in SUMMARY_COLUMNS if k in m} | {'frames': m['frames']})
         if ev['condition'] == 'all':
             eval_ms.append(m['ms_per_frame'])
     metrics = {

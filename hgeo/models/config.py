@@ -114,7 +114,8 @@ class LossWeights:
     ``lane_cls`` / ``lane_pts`` / ``topo_ll`` / ``topo_lt`` weights for the ``aux{k}_*`` losses of the
     earlier decoder layers. TopoLogic weighs both topology losses 5 (``configs/base.toml``). ``bev_seg``
 weighs the auxiliary BEV centerline loss (only when ``ModelConfig.bev_seg`` is on). ``o2m`` multiplies
-    the ``lane_cls`` / ``lane_pts`` weights for the one-to-many branch's ``o2m_*`` losses.
+    the ``lane_cls`` / ``lane_pts`` weights for the one-to-many branch's ``o2m_*`` losses, ``dn`` for the
+    denoising queries' ``dn_*`` losses.
     """
 
     lane_cls: float = 1.5
@@ -129,6 +130,7 @@ weighs the auxiliary BEV centerline loss (only when ``ModelConfig.bev_seg`` is o
     aux: float = 1.0
     bev_seg: float = 1.0
     o2m: float = 1.0
+    dn: float = 1.0
 
 
 @dataclass(frozen=True)
@@ -148,6 +150,30 @@ class OneToManyConfig:
     def __post_init__(self) -> None:
         if self.queries < 0 or self.repeats < 1:
             raise ValueError(f"one_to_many.queries must be >= 0 and repeats >= 1, got {self.queries}, {self.repeats}")
+
+
+@dataclass(frozen=True)
+class DenoiseConfig:
+    """Polyline denoising queries (``hgeo.models.denoising``), training only; needs ``decoder = "refine"``.
+
+    Attributes:
+        groups: noised copies of every GT lane per step (0: off); each copy is a query group of its own.
+        shift: uniform shift of a copy, metres in x and y, in ``[-shift, shift]``.
+        scale: uniform scale of a copy about its centre, ``1 +- scale``.
+        jitter: Gaussian per-point noise, metres (standard deviation).
+        flip: fraction of copies labelled "no lane" (class target background, no point loss).
+    """
+
+    groups: int = 0
+    shift: float = 2.0
+    scale: float = 0.2
+    jitter: float = 0.3
+    flip: float = 0.25
+
+    def __post_init__(self) -> None:
+        if self.groups < 0 or self.shift < 0 or not 0 <= self.scale < 1 or self.jitter < 0 or not 0 <= self.flip < 1:
+            raise ValueError(f"denoise: groups >= 0, shift >= 0, 0 <= scale < 1, jitter >= 0, 0 <= flip < 1 required, "
+                             f"got {self.groups}, {self.shift}, {self.scale}, {self.jitter}, {self.flip}")
 
 
 @dataclass(frozen=True)
@@ -240,6 +266,7 @@ class ModelConfig:
             max-pool suppression; the content queries stay learned, plus a projection of the BEV
             feature at the seed cell.
         one_to_many: the training-only one-to-many branch (``OneToManyConfig``).
+        denoise: the training-only polyline denoising queries (``DenoiseConfig``).
         num_cams: camera views the model takes (one learned embedding each): 6 for subset_B, 7 for
             subset_A. None (the default) follows ``len(data.cameras)`` (``resolved``), and 6
             (``views``) where no camera list is known.
@@ -260,6 +287,7 @@ class ModelConfig:
     decoder: str = "topologic"
     query_init: str = "learned"
     one_to_many: OneToManyConfig = field(default_factory=OneToManyConfig)
+    denoise: DenoiseConfig = field(default_factory=DenoiseConfig)
     cross_attention: str = "deformable"
     bev_seg: bool = False
     bev_input: str = "cameras"
@@ -304,6 +332,8 @@ class ModelConfig:
         if self.query_init == "bev_topk" and self.num_queries > self.bev_h * self.bev_w:
             raise ValueError(f"query_init = 'bev_topk' needs num_queries <= bev_h * bev_w, got {self.num_queries} > "
                              f"{self.bev_h * self.bev_w}")
+        if self.denoise.groups and self.decoder != "refine":
+            raise ValueError("denoise.groups > 0 needs decoder = 'refine' (the noised lanes are per-point references)")
         if self.bev_input not in BEV_INPUTS:
             raise ValueError(f"bev_input must be one of {', '.join(repr(v) for v in BEV_INPUTS)}, got {self.bev_input!r}")
         if self.num_points < 2 or self.decoder_layers < 1 or self.bev_layers < 0 or self.deform_points < 1:

@@ -14,7 +14,9 @@ sigmoid focal loss of the auxiliary BEV centerline map (``ModelConfig.bev_seg``)
 ``aux{k}_lane_pts``, ``aux{k}_topo_ll``, ``aux{k}_topo_lt`` for k = 0..L-2 (own Hungarian matching per
 layer: every decoder layer's similarity logits are supervised); ``o2m_lane_cls`` / ``o2m_lane_pts`` (and
 their ``aux{k}_`` copies) the one-to-many branch's lane losses, matched to the GT repeated
-``one_to_many.repeats`` times, normalised by the repeated count (zero without the branch). Other normalisers are clamped to
+``one_to_many.repeats`` times, normalised by the repeated count (zero without the branch); ``dn_lane_cls``
+/ ``dn_lane_pts`` the denoising queries' (fixed targets: each copy its own GT lane, flipped copies
+background; / #positive copies; zero without them). Other normalisers are clamped to
 >= 1 and summed over the batch.
 """
 
@@ -33,8 +35,8 @@ from .gcl import assign_by_geometry, group_lanes, info_nce
 from .matcher import HungarianMatcher, box_cxcywh_to_xyxy, generalized_box_iou, lane_point_l1
 
 BASE_KEYS = ("lane_cls", "lane_pts", "te_cls", "te_l1", "te_giou", "topo_ll", "topo_lt", "center", "gcl", "bev_seg",
-             "o2m_lane_cls", "o2m_lane_pts")
-AUX_KEYS = ("lane_cls", "lane_pts", "topo_ll", "topo_lt", "o2m_lane_cls", "o2m_lane_pts")
+             "o2m_lane_cls", "o2m_lane_pts", "dn_lane_cls", "dn_lane_pts")
+AUX_KEYS = ("lane_cls", "lane_pts", "topo_ll", "topo_lt", "o2m_lane_cls", "o2m_lane_pts", "dn_lane_cls", "dn_lane_pts")
 #: loss key -> LossWeights field (the paper's alpha and beta)
 WEIGHT_OF = {"center": "alpha", "gcl": "beta"}
 
@@ -152,6 +154,8 @@ class Criterion(nn.Module):
             losses["bev_seg"] = sigmoid_focal(outputs["bev_seg"], cells, cfg.focal_alpha, cfg.focal_gamma) / cells.sum().clamp(min=1)
 
         losses["o2m_lane_cls"], losses["o2m_lane_pts"] = self._one_to_many(outputs, lanes, lane_valid, zero)
+        dn = outputs.get("denoise")
+        losses["dn_lane_cls"], losses["dn_lane_pts"] = self._denoising(outputs, lanes, dn, zero)
         for k, aux in enumerate(outputs.get("aux", [])):
             am = self.matcher.match_lanes(aux["lane_logits"], aux["lane_points"], lanes, lane_valid)
             losses[f"aux{k}_lane_cls"], losses[f"aux{k}_lane_pts"] = self._lane_losses(
@@ -162,6 +166,7 @@ class Criterion(nn.Module):
             else:
                 losses[f"aux{k}_topo_ll"] = losses[f"aux{k}_topo_lt"] = zero
             losses[f"aux{k}_o2m_lane_cls"], losses[f"aux{k}_o2m_lane_pts"] = self._one_to_many(aux, lanes, lane_valid, zero)
+            losses[f"aux{k}_dn_lane_cls"], losses[f"aux{k}_dn_lane_pts"] = self._denoising(aux, lanes, dn, zero)
         return losses
 
     def _one_to_many(self, out: dict, lanes, lane_valid, zero) -> tuple[torch.Tensor, torch.Tensor]:
@@ -173,6 +178,19 @@ class Criterion(nn.Module):
         gt, valid = lanes.repeat(1, r, 1, 1), lane_valid.repeat(1, r)
         m = self.matcher.match_lanes(out["o2m_logits"], out["o2m_points"], gt, valid)
         return self._lane_losses(out["o2m_logits"], out["o2m_points"], gt, m, valid.sum().clamp(min=1).to(zero.dtype))
+
+    def _denoising(self, out: dict, lanes, dn, zero) -> tuple[torch.Tensor, torch.Tensor]:
+        """Lane losses of the denoising queries against their own GT lanes (no matching); (zero, zero)
+        without them. Padding slots count for neither loss."""
+        if dn is None or "dn_logits" not in out:
+            return zero, zero
+        logits, valid, pos = out["dn_logits"], dn.valid, dn.positive
+        n = pos.sum().clamp(min=1).to(zero.dtype)
+        a, g = self.cfg.focal_alpha, self.cfg.focal_gamma
+        cls = sigmoid_focal(logits[valid], pos[valid].to(logits.dtype), a, g) / n
+        p = to_normalized(out["dn_points"], self.cfg)[pos]
+        t = to_normalized(lanes[:, dn.gt_index], self.cfg)[pos]
+        return cls, (p - t).abs().sum(-1).mean(-1).sum() / n
 
     def _topology(self, topo_ll, topo_lt, batch, lm, tm) -> tuple[torch.Tensor, torch.Tensor]:
         """Focal losses of lane-lane and lane-TE logits against the GT pairs of the matched queries."""
@@ -223,7 +241,7 @@ class Criterion(nn.Module):
 def total_loss(losses: dict[str, torch.Tensor], weights: LossWeights) -> torch.Tensor:
     """sum_k w_k * losses[k]: base keys use the field of the same name, except ``center`` (``alpha``) and
     ``gcl`` (``beta``), the paper's names; ``aux{k}_<name>`` (``AUX_KEYS``) use ``<name>`` times
-    ``weights.aux``; ``o2m_<name>`` uses ``<name>`` times ``weights.o2m``. Unknown keys raise ``KeyError``."""
+    ``weights.aux``; ``o2m_<name>`` / ``dn_<name>`` use ``<name>`` times ``weights.o2m`` / ``weights.dn``. Unknown keys raise ``KeyError``."""
     total = None
     for name, value in losses.items():
         base, w = name, 1.0
@@ -233,8 +251,9 @@ def total_loss(losses: dict[str, torch.Tensor], weights: LossWeights) -> torch.T
                 raise KeyError(f"no weight for loss {name!r}")
         elif name not in BASE_KEYS:
             raise KeyError(f"no weight for loss {name!r}")
-        if base.startswith("o2m_"):
-            base, w = base[len("o2m_"):], w * weights.o2m
+        for branch in ("o2m", "dn"):
+            if base.startswith(branch + "_"):
+                base, w = base[len(branch) + 1:], w * getattr(weights, branch)
         w = w * getattr(weights, WEIGHT_OF.get(base, base))
         term = w * value
         total = term if total is None else total + term

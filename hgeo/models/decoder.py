@@ -6,7 +6,9 @@ layer, detached, are the references of the deformable attention and of the next 
 ``points_l = sigmoid(delta_l + logit(points_{l-1}))``; the query position embeds those points).
 Extra query groups ride along: the one-to-many queries (``one_to_many.queries``, training only) sit
 after the Q one-to-one queries, and a block-diagonal self-attention mask keeps the groups apart;
-topology (similarity, GCNs, lane-TE) runs on the one-to-one queries only.
+the denoising queries (``denoise.groups``, training only: noised GT lanes as first references,
+``hgeo.models.denoising``) come last, one group per noised copy. Topology (similarity, GCNs,
+lane-TE) runs on the one-to-one queries only.
 
 Per layer l (1..L): [lane GCN with the previous layer's fused adjacency, and lane-TE GCN with its
 lane-TE topology] -> [GAD: P_c from the query, query position Sinpos(P_c); otherwise a learned
@@ -26,6 +28,7 @@ from torch import nn
 from .config import ModelConfig
 from .coords import bev_cell_uv, inverse_sigmoid, to_meters
 from .deformable import BEVDeformableAttention
+from .denoising import DenoisingQueries
 from .gal import GAL
 from .gcl import GADHeads
 from .positional import SinePosEmbed
@@ -104,6 +107,8 @@ class LaneDecoder(nn.Module):
             self.reg = nn.ModuleList(
                 nn.Sequential(nn.Linear(D, D), nn.ReLU(inplace=True), nn.Linear(D, K * 3)) for _ in range(L)
             )
+        if cfg.denoise.groups:
+            self.dn_label = nn.Embedding(2, D)  # content of a denoising query: 0 lane, 1 flipped to "no lane"
         if cfg.query_init == "bev_topk":
             self.seed_content = nn.Linear(D, D)  # BEV feature at the seed cell -> added to the content query
         self.similarity = nn.ModuleList(LaneSimilarity(D) for _ in range(L))
@@ -136,7 +141,8 @@ class LaneDecoder(nn.Module):
         return torch.cat([p_r[:, :, None, :2], prev[:, :, [0, K // 2, K - 1], :2]], dim=2)
 
     def forward(self, bev: torch.Tensor, bev_pos: torch.Tensor, prior_bev: torch.Tensor | None,
-                te_q: torch.Tensor, seeds: torch.Tensor | None = None) -> tuple[list[dict], torch.Tensor]:
+                te_q: torch.Tensor, seeds: torch.Tensor | None = None,
+                denoise: DenoisingQueries | None = None) -> tuple[list[dict], torch.Tensor]:
         """bev (B, N, D), bev_pos (1, N, D), prior_bev (B, C, H, W), te_q (B, Qt, D), seeds (B, Q, 2)
         normalised (u, v) of the one-to-one queries' first references or None (``query_init``) ->
         (per-layer dicts, final one-to-one queries (B, Q, D)).
@@ -144,7 +150,8 @@ class LaneDecoder(nn.Module):
         Each dict: ``logits (B, Q)``, ``points (B, Q, K, 3)`` normalised, ``sim (B, Q, Q)`` similarity
         logits, ``topology (B, Q, Q)`` fused logits, ``lt (B, Q, Qt)`` lane-TE logits, and
         ``center (B, Q, 3)`` normalised when GAD is on; with the one-to-many branch also
-        ``o2m_logits (B, Qo, )`` and ``o2m_points (B, Qo, K, 3)``."""
+        ``o2m_logits (B, Qo)`` and ``o2m_points (B, Qo, K, 3)``, and with ``denoise`` (B, Nd queries)
+        ``dn_logits (B, Nd)`` and ``dn_points (B, Nd, K, 3)``."""
         B = bev.shape[0]
         Q, K = self.groups[0], self.cfg.num_points
         q = self.query[None].expand(B, -1, -1)
@@ -156,7 +163,16 @@ class LaneDecoder(nn.Module):
             seeded = torch.cat([seeds.detach(), torch.full_like(seeds[..., :1], 0.5)], -1)
             p_r = torch.cat([seeded, p_r[:, Q:]], 1)
         refs = p_r[:, :, None, :].expand(-1, -1, K, -1) if self.refine else None  # identical init
-        mask = group_mask(self.groups, bev.device)
+        groups = self.groups
+        if denoise is not None:
+            n = denoise.refs.shape[1] // self.cfg.denoise.groups  # the padded GT slots: one group per noised copy
+            groups = groups + (n,) * self.cfg.denoise.groups
+            q = torch.cat([q, self.dn_label((~denoise.positive).long())], 1)
+            dn_refs = denoise.refs.to(refs.dtype)
+            refs = torch.cat([refs, dn_refs], 1)
+            p_r = torch.cat([p_r, dn_refs.mean(2)], 1)
+        mask = group_mask(groups, bev.device)
+        Qm = sum(self.groups)  # the one-to-one and one-to-many queries
         outs: list[dict] = []
         A = lt = prev = None
         for l, layer in enumerate(self.layers):
@@ -185,9 +201,13 @@ class LaneDecoder(nn.Module):
             p_r = (p_c if p_c is not None else pred["points"].mean(2)).detach().clamp(1e-3, 1 - 1e-3)
             if self.refine:
                 refs = prev.clamp(1e-3, 1 - 1e-3)
-            if len(self.groups) > 1:  # the one-to-one queries first, then the one-to-many group
-                pred = {k: v[:, :Q] for k, v in pred.items()} | {
-                    "o2m_logits": pred["logits"][:, Q:], "o2m_points": pred["points"][:, Q:]}
+            if len(groups) > 1:  # the one-to-one queries first, then the one-to-many group, then denoising
+                extra = {}
+                if len(self.groups) > 1:
+                    extra |= {"o2m_logits": pred["logits"][:, Q:Qm], "o2m_points": pred["points"][:, Q:Qm]}
+                if denoise is not None:
+                    extra |= {"dn_logits": pred["logits"][:, Qm:], "dn_points": pred["points"][:, Qm:]}
+                pred = {k: v[:, :Q] for k, v in pred.items()} | extra
             qm = q[:, :Q]
             pred["sim"] = self.similarity[l](qm)
             pred["topology"], A = self.fusion(pred["sim"], to_meters(pred["points"], self.cfg))
@@ -219,7 +239,7 @@ def topk_seeds(heatmap: torch.Tensor, k: int) -> torch.Tensor:
     """
     if heatmap.dim() != 3 or k > heatmap.shape[1] * heatmap.shape[2]:
         raise ValueError(f"heatmap must be (B, h, w) with h * w >= k = {k}, got {tuple(heatmap.shape)}")
-    B, h, w = heatmap.shape
+    _B, h, w = heatmap.shape
     x = heatmap.detach().float()
     peak = torch.nn.functional.max_pool2d(x[:, None], 3, 1, 1)[:, 0]
     score = torch.where(x >= peak, x, x - 1e4)  # non-maxima rank after every maximum

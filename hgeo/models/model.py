@@ -11,6 +11,7 @@ from .bev_encoder import BEVEncoder, PriorEmbedding
 from .config import ModelConfig
 from .coords import to_meters
 from .decoder import LaneDecoder, topk_seeds
+from .denoising import DenoisingQueries
 from .gcl import ProjectionHead
 from .heads import TEHead
 
@@ -37,7 +38,9 @@ class TopoModel(nn.Module):
     - ``gcl_embed (B, Q, proj_dim)`` L2-normalised when ``gcl.contrastive``,
     - ``bev_seg (B, bev_h, bev_w)`` logits of the BEV centerline map when ``bev_seg``,
     - ``o2m_logits (B, Qo)``, ``o2m_points (B, Qo, 11, 3)`` metres (also in each ``aux`` entry): the
-      one-to-many branch, in training mode only.
+      one-to-many branch, in training mode only,
+    - ``dn_logits (B, Nd)``, ``dn_points (B, Nd, 11, 3)`` metres (also in ``aux``) and ``denoise`` (the
+      queries given): the denoising queries' reconstructions, when ``denoise`` is given.
     """
 
     def __init__(self, cfg: ModelConfig, backbone: nn.Module | None = None) -> None:
@@ -53,7 +56,9 @@ class TopoModel(nn.Module):
         self.projection = ProjectionHead(cfg.embed_dim, cfg.gcl.proj_dim) if cfg.gcl.contrastive else None
         self.bev_seg_head = nn.Linear(cfg.embed_dim, 1) if cfg.bev_seg else None
 
-    def forward(self, batch: Any) -> Outputs:
+    def forward(self, batch: Any, denoise: DenoisingQueries | None = None) -> Outputs:
+        """``denoise``: the training step's noised GT lanes (``hgeo.models.denoising.noised_lanes``) or None;
+        the forward never reads targets itself."""
         images = _field(batch, "images")
         B, C, _, H, W = images.shape
         tokens = batch.get("tokens") if isinstance(batch, dict) else getattr(batch, "tokens", None)
@@ -70,7 +75,7 @@ class TopoModel(nn.Module):
         te_logits, te_boxes, te_q = self.te_head(feats[:, 0])
         bev_seg = self.bev_seg_head(bev).view(B, self.cfg.bev_h, self.cfg.bev_w) if self.bev_seg_head is not None else None
         seeds = topk_seeds(bev_seg, self.cfg.num_queries) if self.cfg.query_init == "bev_topk" else None
-        layers, q = self.decoder(bev, self.bev_encoder.pos[None], prior, te_q, seeds)
+        layers, q = self.decoder(bev, self.bev_encoder.pos[None], prior, te_q, seeds, denoise)
         last = layers[-1]
         out: Outputs = {
             "lane_logits": last["logits"],
@@ -93,4 +98,9 @@ class TopoModel(nn.Module):
             out["o2m_logits"], out["o2m_points"] = last["o2m_logits"], to_meters(last["o2m_points"], self.cfg)
             for a, d in zip(out["aux"], layers[:-1]):
                 a["o2m_logits"], a["o2m_points"] = d["o2m_logits"], to_meters(d["o2m_points"], self.cfg)
+        if denoise is not None:
+            out["dn_logits"], out["dn_points"] = last["dn_logits"], to_meters(last["dn_points"], self.cfg)
+            out["denoise"] = denoise
+            for a, d in zip(out["aux"], layers[:-1]):
+                a["dn_logits"], a["dn_points"] = d["dn_logits"], to_meters(d["dn_points"], self.cfg)
         return out

@@ -68,28 +68,32 @@ def gt_collection(data_root, split: str, point_interval: int = 20, subset: str =
 
 @torch.no_grad()
 def predict(model, loader, device, drop_cams=(), score_threshold: float = 0.0, progress: bool = True,
-            cameras=CAMERAS) -> dict:
+            cameras=CAMERAS, on_outputs=None) -> dict:
+    """Per-frame submission results `{token: {'predictions': ...}}` of `model` over `loader`;
+    `on_outputs(outputs, batch)`, when given, sees every batch's raw model outputs."""
     results = {}
     from tqdm import tqdm
     for batch in tqdm(loader, desc='eval', disable=not progress, leave=False):
         batch = drop_cameras(batch, drop_cams, cameras).to(device)
         outputs = model(batch)
+        if on_outputs is not None:
+            on_outputs(outputs, batch)
         results.update(to_submission(outputs, batch, score_threshold))
     return results
 
 
-def evaluate(ckpt, data_root, *, split: str = 'val', drop_cams=(), out=None, batch_size: int = 1,
-             score_threshold: float = 0.0, point_interval: int = 20, progress: bool = True,
-             device: str | None = None, model_factory=None, subset: str = '') -> dict:
-    """Score checkpoint `ckpt` on `data_root`'s `split`.
-
-    Writes `<out stem>.pkl` (the submission) next to `out` (metrics JSON) when `out` is given.
+def open_split(ckpt, data_root, split: str = 'val', *, batch_size: int = 1, point_interval: int = 20,
+               device: str | None = None, model_factory=None, subset: str = ''):
+    """What scoring checkpoint `ckpt` on `data_root`'s `split` needs.
 
     Returns:
-        {'DET_l', 'DET_t', 'TOP_ll', 'TOP_lt', 'OLS', 'frames', 'step', 'split', 'drop_cams'}.
+        (model in eval mode on `device`, Config, checkpoint dict, GT `{token: frame}` (`gt_collection`),
+        the `OpenLaneDataset`, its DataLoader in file order, the device).
+
+    Raises:
+        EvaluationError: no checkpoint, an unreadable split, or frames with another camera count.
     """
     from hgeo.data import OpenLaneDataset, collate
-    from hgeo.metrics import SubmissionError, evaluate_centerline
     from hgeo.train.checkpoint import load_model
 
     if not Path(ckpt).exists():
@@ -104,9 +108,27 @@ def evaluate(ckpt, data_root, *, split: str = 'val', drop_cams=(), out=None, bat
     if len(ds.cameras) != cfg.model.views:  # a run's config lists its cameras; older ones give only the count
         raise EvaluationError(f'{ckpt}: the model takes {cfg.model.views} cameras (model.num_cams), the frames '
                               f'of {data_root} have {len(ds.cameras)} ({", ".join(ds.cameras)})')
+    loader = torch.utils.data.DataLoader(ds, batch_size=batch_size, shuffle=False, collate_fn=collate)
+    return model, cfg, state, gt, ds, loader, device
+
+
+def evaluate(ckpt, data_root, *, split: str = 'val', drop_cams=(), out=None, batch_size: int = 1,
+             score_threshold: float = 0.0, point_interval: int = 20, progress: bool = True,
+             device: str | None = None, model_factory=None, subset: str = '') -> dict:
+    """Score checkpoint `ckpt` on `data_root`'s `split`.
+
+    Writes `<out stem>.pkl` (the submission) next to `out` (metrics JSON) when `out` is given.
+
+    Returns:
+        {'DET_l', 'DET_t', 'TOP_ll', 'TOP_lt', 'OLS', 'frames', 'step', 'split', 'drop_cams'}.
+    """
+    from hgeo.metrics import SubmissionError, evaluate_centerline
+
+    model, _cfg, state, gt, ds, loader, device = open_split(
+        ckpt, data_root, split, batch_size=batch_size, point_interval=point_interval, device=device,
+        model_factory=model_factory, subset=subset)
     drop_cams = parse_cams(drop_cams, ds.cameras) if isinstance(drop_cams, str) else tuple(drop_cams)
     parse_cams(','.join(drop_cams), ds.cameras)
-    loader = torch.utils.data.DataLoader(ds, batch_size=batch_size, shuffle=False, collate_fn=collate)
     results = predict(model, loader, device, drop_cams, score_threshold, progress, ds.cameras)
     results = {t: r for t, r in results.items() if t in gt}
     sub = submission(results)

@@ -304,8 +304,9 @@ def step(state: TrainState, batch, tc, ckpt_path: Path) -> StepResult:
     if tc.drop_views > 0:
         batch = _drop_random_views(batch, tc, state.step)
     batch = batch.to(state.device, non_blocking=cuda)
+    dn = _denoising_queries(state, batch, tc)
     with torch.autocast(state.device.type, dtype=state.amp_dtype, enabled=state.use_amp):
-        outputs = state.train_model(batch)
+        outputs = state.train_model(batch) if dn is None else state.train_model(batch, denoise=dn)
     losses = state.criterion(outputs, batch)
     loss = weighted_total(losses, state.weights)
     if not _finite_everywhere(loss, dist):  # collective: every rank stops together
@@ -327,6 +328,18 @@ def step(state: TrainState, batch, tc, ckpt_path: Path) -> StepResult:
     state.scheduler.step()
     state.step += 1
     return StepResult(loss, losses, grad_norm, lr)
+
+
+def _denoising_queries(state: TrainState, batch, tc):
+    """The step's noised GT lanes when the model has denoising queries (``model.denoise.groups``), else
+    None; seeded by the run's seed and the step, so a resumed run draws the same noise."""
+    cfg = getattr(state.model, 'cfg', None)
+    dn = getattr(cfg, 'denoise', None)
+    if dn is None or not dn.groups:
+        return None
+    from hgeo.models.denoising import noised_lanes
+    gen = torch.Generator().manual_seed(tc.seed * 1_000_003 + state.step)
+    return noised_lanes(batch.lanes, batch.lane_valid, dn, cfg, gen)
 
 
 def _good_step(ckpt_path: Path):

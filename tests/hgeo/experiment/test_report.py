@@ -100,3 +100,35 @@ def test_a_row_without_runs_reads_not_measured(tmp_path):
     md = write(report, tmp_path / 'results')[1].read_text()
     row = next(line for line in md.splitlines() if line.startswith('| `drop_views` | 0 |'))
     assert 'not measured' in row and 'no detectable difference' not in row
+
+
+def test_summary_columns_beside_the_metrics_and_dashes_without_them(tmp_path):
+    from hgeo.diagnostics import SUMMARY_COLUMNS
+    from hgeo.experiment.report import markdown
+
+    protocol = load_protocol('smoke')
+    _fake_runs(tmp_path / 'runs', protocol, 'missing_views')
+    for seed in range(3):  # the baseline's runs have the columns, drop_views' (older runs) do not
+        path = run_dir(tmp_path / 'runs', 'missing_views', 'baseline', seed) / 'metrics.json'
+        m = json.loads(path.read_text())
+        m['scores']['val']['all'] |= {'median_matched_frechet_m': 1.0 + seed, 'recall_3m': 0.5}
+        atomic_write_json(path, m)
+    report = build(protocol, 'missing_views', tmp_path / 'runs', seeds=3)
+    base, old = report['rows']['baseline']['val'], report['rows']['drop_views']['val']
+    assert base['median_matched_frechet_m']['mean'] == pytest.approx(2.0) and base['recall_3m']['n'] == 3
+    assert old['recall_3m']['n'] == 0 and math.isnan(old['recall_3m']['mean'])
+    assert all(c not in report['rows']['baseline']['ood'] for c in SUMMARY_COLUMNS)
+    md = write(report, tmp_path / 'results')[1].read_text()
+    head = next(line for line in md.splitlines() if line.startswith('| row |'))
+    assert head.index('OLS') < head.index('median Fréchet m') < head.index('recall@3m') < head.index('#params')
+    cells = next(line for line in md.splitlines() if line.startswith('| `drop_views` |')).split(' | ')
+    assert cells[7:9] == ['–', '–']
+    assert '| 2.000 [' in md and '| 0.500 |' not in md  # three equal seeds: a zero-width interval
+    # a report stored before the columns existed: check compares what it has, markdown shows dashes
+    stored = json.loads((tmp_path / 'results' / 'missing_views.json').read_text())
+    for row in stored['rows'].values():
+        for c in SUMMARY_COLUMNS:
+            del row['val'][c]
+    moved, checked = compare(report, stored)
+    assert moved == [] and checked == 2 * 11
+    assert '| `baseline` | 3 |' in markdown(stored)

@@ -5,7 +5,15 @@ import math
 import pytest
 from scipy import stats
 
-from hgeo.experiment.stats import BETTER, NO_DIFFERENCE, NOT_MEASURED, WORSE, paired_difference, t_interval, verdict
+from hgeo.experiment.stats import (
+    BETTER,
+    NO_DIFFERENCE,
+    NOT_MEASURED,
+    WORSE,
+    paired_difference,
+    t_interval,
+    verdict,
+)
 
 
 def test_t_interval_matches_the_t_distribution():

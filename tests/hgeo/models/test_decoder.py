@@ -3,7 +3,16 @@
 import pytest
 import torch
 
-from hgeo.models import Criterion, GALConfig, GCLConfig, HungarianMatcher, TopoModel, loss_names, tiny_config, total_loss
+from hgeo.models import (
+    Criterion,
+    GALConfig,
+    GCLConfig,
+    HungarianMatcher,
+    TopoModel,
+    loss_names,
+    tiny_config,
+    total_loss,
+)
 from hgeo.models.config import OneToManyConfig
 from hgeo.models.decoder import group_mask, seeds_to_cells, topk_seeds
 
@@ -91,7 +100,7 @@ def test_group_mask_is_block_diagonal():
 
 def test_one_to_many_branch_is_training_only_and_kept_apart():
     torch.manual_seed(0)
-    base = dict(decoder="refine", gal=GALConfig(enabled=False), gcl=GCLConfig(gad=False, contrastive=False))
+    base = {"decoder": "refine", "gal": GALConfig(enabled=False), "gcl": GCLConfig(gad=False, contrastive=False)}
     cfg = tiny_config(one_to_many=OneToManyConfig(queries=12, repeats=3), **base)
     model = TopoModel(cfg)
     batch = fake_batch()
@@ -113,3 +122,37 @@ def test_one_to_many_branch_is_training_only_and_kept_apart():
     out = TopoModel(plain)(batch)
     losses = Criterion(HungarianMatcher(plain), plain)(out, batch)
     assert float(losses["o2m_lane_cls"]) == 0 and float(losses["o2m_lane_pts"]) == 0
+
+
+def test_denoising_queries_reconstruct_their_own_lanes():
+    from hgeo.models.config import DenoiseConfig
+    from hgeo.models.denoising import noised_lanes
+
+    with pytest.raises(ValueError, match="refine"):
+        tiny_config(denoise=DenoiseConfig(groups=2))
+    torch.manual_seed(0)
+    cfg = tiny_config(decoder="refine", denoise=DenoiseConfig(groups=2, flip=0.3), gal=GALConfig(enabled=False),
+                      gcl=GCLConfig(gad=False, contrastive=False))
+    batch = fake_batch()
+    B, N = batch.lanes.shape[:2]
+    dn = noised_lanes(batch.lanes, batch.lane_valid, cfg.denoise, cfg, torch.Generator().manual_seed(0))
+    assert dn.refs.shape == (B, 2 * N, 11, 3) and dn.gt_index.tolist() == list(range(N)) * 2
+    assert not (dn.positive & ~dn.valid).any()
+    noiseless = noised_lanes(batch.lanes, batch.lane_valid, DenoiseConfig(groups=1, shift=0, scale=0, jitter=0, flip=0),
+                             cfg)
+    from hgeo.models.coords import to_meters
+    v = batch.lane_valid
+    torch.testing.assert_close(to_meters(noiseless.refs, cfg)[v], batch.lanes[v].float(), atol=1e-3, rtol=0)
+    model = TopoModel(cfg)
+    out = model(batch, denoise=dn)
+    assert out["dn_points"].shape == (B, 2 * N, 11, 3) and out["lane_logits"].shape == (B, cfg.num_queries)
+    losses = Criterion(HungarianMatcher(cfg), cfg)(out, batch)
+    assert set(losses) == set(loss_names(cfg)) and float(losses["dn_lane_pts"]) > 0
+    total_loss(losses, cfg.loss_weights).backward()
+    assert model.decoder.dn_label.weight.grad.abs().sum() > 0
+    # the matched queries never see the denoising ones
+    model.eval()
+    with torch.no_grad():
+        a = model(batch)["lane_points"]
+        b = model(batch, denoise=dn)["lane_points"]
+    torch.testing.assert_close(a, b)

@@ -68,15 +68,16 @@ def test_criterion_keys_and_total_loss_weights(batch):
     cfg = tiny_config(decoder_layers=3)
     out = TopoModel(cfg)(batch)
     losses = Criterion(HungarianMatcher(cfg), cfg)(out, batch)
-    aux = {f"aux{k}_{n}" for k in (0, 1) for n in ("lane_cls", "lane_pts", "topo_ll", "topo_lt", "o2m_lane_cls",
-                                                  "o2m_lane_pts")}
+    branches = ("o2m_lane_cls", "o2m_lane_pts", "dn_lane_cls", "dn_lane_pts")
+    aux = {f"aux{k}_{n}" for k in (0, 1) for n in ("lane_cls", "lane_pts", "topo_ll", "topo_lt", *branches)}
     assert set(losses) == {"lane_cls", "lane_pts", "te_cls", "te_l1", "te_giou", "topo_ll", "topo_lt", "center",
-                           "gcl", "bev_seg", "o2m_lane_cls", "o2m_lane_pts"} | aux
+                           "gcl", "bev_seg", *branches} | aux
     fake = {k: torch.tensor(float(i + 1)) for i, k in enumerate(losses)}
     w = LossWeights(lane_cls=2.0, lane_pts=3.0, te_cls=0.0, te_l1=0.5, te_giou=1.0, topo_ll=4.0, topo_lt=0.25,
-                    alpha=1.5, beta=0.1, aux=0.5, bev_seg=0.75, o2m=2.0)
+                    alpha=1.5, beta=0.1, aux=0.5, bev_seg=0.75, o2m=2.0, dn=0.5)
     per = {"lane_cls": 2.0, "lane_pts": 3.0, "te_cls": 0.0, "te_l1": 0.5, "te_giou": 1.0, "topo_ll": 4.0,
-           "topo_lt": 0.25, "center": 1.5, "gcl": 0.1, "bev_seg": 0.75, "o2m_lane_cls": 4.0, "o2m_lane_pts": 6.0}
+           "topo_lt": 0.25, "center": 1.5, "gcl": 0.1, "bev_seg": 0.75, "o2m_lane_cls": 4.0, "o2m_lane_pts": 6.0,
+           "dn_lane_cls": 1.0, "dn_lane_pts": 1.5}
     expect = sum(float(v) * per[k] for k, v in fake.items() if not k.startswith("aux"))
     expect += sum(float(v) * per[k.split("_", 1)[1]] * 0.5 for k, v in fake.items() if k.startswith("aux"))
     assert math.isclose(float(total_loss(fake, w)), float(expect), rel_tol=1e-6)

@@ -1,0 +1,241 @@
+"""`hgeo.diagnostics` on hand-built GT and submissions with known answers, and `hgeo diagnose` end to end
+on an untrained tiny model (real SUMO + Mitsuba frames)."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+import torch
+
+from hgeo import diagnostics as dg
+from hgeo.metrics import evaluate_centerline
+from hgeo.metrics.prefilter import centerline_matrix
+
+ROOT = Path(__file__).resolve().parents[2]
+OFFSETS = (-3.5, 0.0, 3.5)  # three parallel lanes, 3.5 m apart
+TOKENS = (('val', 's', '1'), ('val', 's', '2'))
+
+
+def lane(y: float, x0: float = 5.0, x1: float = 45.0) -> np.ndarray:
+    """A straight 11-point centerline along x at lateral offset y (metres, ego), float32."""
+    xs = np.linspace(x0, x1, 11)
+    return np.stack([xs, np.full(11, y), np.zeros(11)], axis=1).astype(np.float32)
+
+
+def ground_truth() -> dict:
+    """Two frames of the three lanes of `OFFSETS`, no traffic element, no topology."""
+    n = len(OFFSETS)
+    ann = {'lane_centerline': [{'id': str(i), 'points': lane(y)} for i, y in enumerate(OFFSETS)],
+           'traffic_element': [], 'topology_lclc': np.zeros((n, n), np.int8),
+           'topology_lcte': np.zeros((n, 0), np.int8)}
+    return {t: {'annotation': ann} for t in TOKENS}
+
+
+def submission(lanes: list, conf: list) -> dict:
+    """Every frame predicts `lanes` with confidences `conf`."""
+    n = len(lanes)
+    preds = {'lane_centerline': [{'id': i, 'points': p, 'confidence': c} for i, (p, c) in enumerate(zip(lanes, conf))],
+             'traffic_element': [], 'topology_lclc': np.zeros((n, n)), 'topology_lcte': np.zeros((n, 0))}
+    return {'method': 'test', 'results': {t: {'predictions': preds} for t in TOKENS}}
+
+
+def diagnosed(lanes: list, conf: list, score_threshold: float = dg.SCORE_THRESHOLD):
+    gt, sub = ground_truth(), submission(lanes, conf)
+    frames = dg.lane_frames(gt, sub)
+    return (dg.localisation(dg.min_frechet(frames)), dg.scoring(frames), dg.duplicates(frames, score_threshold),
+            evaluate_centerline(gt, sub)['DET_l'])
+
+
+def test_perfect_predictions_recall_everything_and_score_one():
+    loc, sc, dup, official = diagnosed([lane(y) for y in OFFSETS], [0.9, 0.8, 0.7])
+    assert loc['gt_lanes'] == 6
+    assert loc['recall'] == {'1m': 1.0, '2m': 1.0, '3m': 1.0, '5m': 1.0}
+    assert loc['median_min_frechet_m'] == 0.0
+    assert sc['DET_l_oracle_scores'] == pytest.approx(1.0)
+    assert sc['DET_l'] == pytest.approx(official) and official == pytest.approx(1.0)
+    assert sc['loss_from_scoring'] == pytest.approx(0.0)
+    assert dup['count'] == 0
+
+
+def test_a_sideways_shift_of_1_5_m_is_found_between_1_and_2_m():
+    loc, sc, _, official = diagnosed([lane(y + 1.5) for y in OFFSETS], [0.9, 0.8, 0.7])
+    assert loc['recall']['1m'] == 0.0 and loc['recall']['2m'] == 1.0 and loc['recall']['5m'] == 1.0
+    # the devkit's relaxation: 1.5 m times 1 - 5e-3 * (distance of the GT's nearest point); the outer lanes
+    # (4 of the 6) start hypot(5, 3.5) m away
+    assert loc['median_min_frechet_m'] == pytest.approx(1.5 * (1 - 5e-3 * np.hypot(5.0, 3.5)), rel=1e-6)
+    assert sc['DET_l'] == pytest.approx(official) and official == pytest.approx(2 / 3)  # matches at 2, 3 m, not 1 m
+    curve = dict(zip(loc['recall_curve']['thresholds_m'], loc['recall_curve']['recall'], strict=True))
+    assert curve[1.4] == 0.0 and curve[1.5] == 1.0
+    assert sum(loc['histogram']['counts']) == 6 and loc['histogram']['counts'][5] == 6  # the [1.25, 1.5) bin
+
+
+def test_a_second_prediction_on_a_matched_lane_is_a_duplicate():
+    lanes = [lane(y) for y in OFFSETS] + [lane(0.2), lane(-3.3)]
+    conf = [0.9, 0.9, 0.5, 0.8, 0.1]  # one duplicate above the threshold (and above a true lane), one below it
+    loc, sc, dup, official = diagnosed(lanes, conf)
+    assert dup['count'] == 2 and dup['per_frame_mean'] == 1.0  # one per frame: the 0.1 one does not count
+    assert diagnosed(lanes, conf, score_threshold=0.85)[2]['count'] == 0
+    assert diagnosed(lanes, conf, score_threshold=0.0)[2]['count'] == 4
+    assert loc['recall']['1m'] == 1.0
+    assert sc['DET_l'] == pytest.approx(official) and official < 0.95  # DET_l pays for it ...
+    assert sc['DET_l_oracle_scores'] == pytest.approx(1.0)  # ... and oracle scores put it last
+
+
+def test_oracle_scores_recover_true_predictions_scored_low():
+    lanes = [lane(y) for y in OFFSETS] + [lane(y) for y in (20.0, 30.0, -20.0)]
+    conf = [0.1, 0.1, 0.1, 0.9, 0.9, 0.9]  # the true lanes below three false positives
+    _, sc, dup, official = diagnosed(lanes, conf)
+    assert sc['DET_l'] == pytest.approx(official) and sc['DET_l'] < 0.9
+    assert sc['DET_l_oracle_scores'] == pytest.approx(1.0) and sc['DET_l_oracle_scores'] >= sc['DET_l']
+    assert sc['loss_from_scoring'] == pytest.approx(sc['DET_l_oracle_scores'] - sc['DET_l']) and sc['loss_from_scoring'] > 0
+    assert dup['count'] == 0  # false positives far from every lane are no duplicates
+
+
+def test_oracle_confidences_are_one_to_one_within_3_m():
+    d = np.array([[0.5, 0.6, 9.0],
+                  [4.0, 0.7, 3.5]])
+    assert dg.oracle_confidences(d).tolist() == [1.0, 1.0, 0.0]  # Hungarian: 0 -> 0, 1 -> 1
+    assert dg.oracle_confidences(np.array([[3.2, 0.1]])).tolist() == [0.0, 1.0]
+    assert dg.oracle_confidences(np.zeros((0, 2))).tolist() == [0.0, 0.0]
+
+
+def test_frechet_matrix_is_the_devkit_distance_below_3_m():
+    gts = [lane(y) for y in OFFSETS]
+    preds = [lane(0.4), lane(3.0), lane(-2.0), lane(1.0, 6.0, 44.0), lane(10.0)]
+    ours, devkit = dg.frechet_matrix(gts, preds), centerline_matrix(gts, preds)
+    near = devkit < 3.0
+    assert near.sum() >= 6 and np.allclose(ours[near], devkit[near], rtol=0, atol=1e-9)
+    assert (ours[~near] >= 3.0).all()
+    assert np.isinf(dg.min_frechet([{'gts': gts, 'frechet': np.zeros((3, 0))}])).all()
+
+
+def test_summary_is_the_median_and_recall_at_3_m():
+    gt = ground_truth()
+    frames = dg.lane_frames(gt, submission([lane(0.0), lane(3.5 + 2.5)], [0.9, 0.9]))
+    s = dg.summary(frames)
+    assert set(s) == set(dg.SUMMARY_COLUMNS)
+    # per frame: lane 0 at 0 m, lane 3.5 at ~2.4 m (2.5 m relaxed), lane -3.5 at 3.5 m from lane 0
+    assert s['recall_3m'] == pytest.approx(2 / 3)
+    assert s['median_matched_frechet_m'] == pytest.approx(2.5 * (1 - 5e-3 * np.hypot(5.0, 3.5)), rel=1e-6)
+
+
+def test_layer_point_errors_and_query_assignments_follow_the_hungarian_matching():
+    from hgeo.models.config import ModelConfig
+    from hgeo.models.matcher import HungarianMatcher
+
+    gt = torch.stack([torch.from_numpy(lane(y)) for y in OFFSETS])[None]  # (1, 3, 11, 3)
+    batch = SimpleNamespace(lanes=gt, lane_valid=torch.ones(1, 3, dtype=torch.bool), tokens=[TOKENS[0]])
+    # queries: GT lane 2 off by 0.3 m, lane 0 exact, a far query, lane 1 off by 0.6 m (in x)
+    early = torch.stack([gt[0, 2] + torch.tensor([0, 0.3, 0]), gt[0, 0], gt[0, 0] + 40, gt[0, 1] + torch.tensor([0.6, 0, 0])])
+    final = torch.stack([gt[0, 2], gt[0, 0], gt[0, 0] + 40, gt[0, 1]])
+    logits = torch.tensor([[2.0, 2.0, -3.0, 2.0]])
+    outputs = {'lane_logits': logits, 'lane_points': final[None],
+               'aux': [{'lane_logits': logits, 'lane_points': early[None]}]}
+    matcher = HungarianMatcher(ModelConfig())
+    errors = dg.layer_point_errors(matcher, outputs, batch)
+    assert [len(e) for e in errors] == [3, 3]
+    assert sorted(errors[0].tolist()) == pytest.approx([0.0, 0.3, 0.6], abs=1e-5)
+    assert errors[1].tolist() == pytest.approx([0.0, 0.0, 0.0], abs=1e-6)
+    layers = dg.layer_summary(errors)
+    assert [r['layer'] for r in layers] == [1, 2] and layers[0]['mean_point_error_m'] == pytest.approx(0.3, abs=1e-5)
+    assigned = dg.query_assignments(matcher, outputs, batch)
+    assert assigned[TOKENS[0]].tolist() == [2, 0, -1, 1]
+
+
+def test_match_stability_counts_queries_matched_in_either():
+    a = {'f1': np.array([0, 1, -1, -1]), 'f2': np.array([2, -1]), 'only_a': np.array([0])}
+    b = {'f1': np.array([0, 2, 1, -1]), 'f2': np.array([2, -1])}
+    s = dg.match_stability(a, b)
+    assert s == {'frames': 2, 'queries': 4, 'changed': 2, 'fraction_changed': 0.5}
+    with pytest.raises(ValueError, match='lane queries'):
+        dg.match_stability({'f': np.zeros(3)}, {'f': np.zeros(4)})
+
+
+# --------------------------------------------------------------------------- end to end
+
+
+@pytest.fixture(scope='module')
+def tiny_run(tmp_path_factory):
+    """Two rendered val frames of configs/overfit_scene.toml and two untrained configs/tiny.toml checkpoints."""
+    pytest.importorskip('mitsuba')
+    pytest.importorskip('libsumo')
+    from hgeo.config import Config
+    from simdata.generate import GenerateJob, generate
+
+    sys.path.insert(0, str(ROOT / 'benchmarks'))
+    try:
+        from overfit import SCENE, untrained_checkpoint
+    finally:
+        sys.path.remove(str(ROOT / 'benchmarks'))
+    root = tmp_path_factory.mktemp('diagnose')
+    generate(GenerateJob(scene=str(SCENE), out=root / 'data', split='val', frames=2, segments=1, seed=3, render=True),
+             progress=False)
+    cfg = Config.load(ROOT / 'configs' / 'tiny.toml')
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    a = untrained_checkpoint(cfg, root / 'a.pt')
+    b = untrained_checkpoint(cfg.replace_train(seed=1), root / 'b.pt')
+    yield SimpleNamespace(data=root / 'data', a=a, b=b, cfg=cfg)
+    torch.set_num_threads(threads)
+
+
+def test_diagnose_cli_writes_json_and_png(tiny_run, tmp_path, capsys):
+    from hgeo.cli import main
+    from hgeo.train.evaluate import evaluate
+
+    out = tmp_path / 'diag'
+    assert main(['diagnose', '--ckpt', str(tiny_run.a), '--data', str(tiny_run.data), '--compare-ckpt',
+                 str(tiny_run.b), '--out', str(out)]) == 0
+    assert 'loss from scoring' in capsys.readouterr().out
+    report = json.loads((out / 'diagnostic.json').read_text())
+    assert (out / 'diagnostic.png').read_bytes()[:4] == b'\x89PNG'
+    assert sorted(p.name for p in out.iterdir()) == ['diagnostic.json', 'diagnostic.png']  # no temporary file left
+    assert report['frames'] == 2 and report['split'] == 'val' and report['step'] == 0
+    loc = report['localisation']
+    recalls = [loc['recall'][k] for k in ('1m', '2m', '3m', '5m')]
+    assert recalls == sorted(recalls) and all(0 <= r <= 1 for r in recalls) and loc['gt_lanes'] > 0
+    assert sum(loc['histogram']['counts']) + loc['histogram']['beyond'] == loc['gt_lanes']
+    layers = report['layers']
+    assert [r['layer'] for r in layers] == list(range(1, tiny_run.cfg.model.decoder_layers + 1))
+    assert all(r['matched'] > 0 and r['mean_point_error_m'] > 0 for r in layers)
+    stability = report['match_stability']
+    assert stability['frames'] == 2 and 0 <= stability['fraction_changed'] <= 1 and stability['queries'] > 0
+    # the real DET_l is the one hgeo eval reports
+    metrics = evaluate(tiny_run.a, tiny_run.data, split='val', out=tmp_path / 'eval.json', progress=False)
+    assert report['scoring']['DET_l'] == pytest.approx(metrics['DET_l'], abs=1e-7)
+    # the experiment columns, from the eval submission and from running the model, agree with the report
+    cols = dg.summary_columns(tiny_run.a, tiny_run.data, 'val', submission=tmp_path / 'eval.pkl')
+    assert cols == dg.summary_columns(tiny_run.a, tiny_run.data, 'val')
+    assert cols == {'median_matched_frechet_m': loc['median_min_frechet_m'], 'recall_3m': loc['recall']['3m']}
+    # a user error is one line
+    assert main(['diagnose', '--ckpt', str(tmp_path / 'none.pt'), '--data', str(tiny_run.data), '--out', str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count('\n') == 1 and 'no checkpoint at' in err
+
+
+def test_experiment_worker_stores_the_summary_columns(tiny_run, tmp_path):
+    import shutil
+
+    from hgeo.experiment.worker import run_one
+
+    run = tmp_path / 'run'
+    (run / 'train').mkdir(parents=True)
+    shutil.copy(tiny_run.a, run / 'train' / 'last.pt')  # an untrained row: nothing to train
+    spec = {'row': 'r', 'seed': 0, 'config_hash': 'h', 'config': tiny_run.cfg.flat(), 'untrained': True,
+            'evaluations': [{'split': 'val', 'simdata_split': 'val', 'condition': 'all', 'drop': []}]}
+    (run / 'run.json').write_text(json.dumps(spec))
+    scores = run_one(run, str(tiny_run.data))['scores']['val']['all']
+    assert {'DET_l', 'OLS', 'frames', *dg.SUMMARY_COLUMNS} <= set(scores)
+    stored = json.loads((run / 'eval' / 'val-all.json').read_text())
+    assert {k: stored[k] for k in dg.SUMMARY_COLUMNS} == {k: scores[k] for k in dg.SUMMARY_COLUMNS}
+    # an evaluation scored before the columns existed gets them from its submission
+    for k in dg.SUMMARY_COLUMNS:
+        del stored[k]
+    (run / 'eval' / 'val-all.json').write_text(json.dumps(stored))
+    again = run_one(run, str(tiny_run.data))['scores']['val']['all']
+    assert again == scores
