@@ -15,11 +15,11 @@ Training is `hgeo.train.loop.train` run in chunks (`stop_after`, then `resume`: 
 `hgeo.train.evaluate.evaluate` of `OUT/run/last.pt` on the `train` and `val` splits (the OpenLane-V2
 centerline metrics: DET_l, TOP_ll, DET_t, OLS). The training losses come from `OUT/run/metrics.jsonl`.
 
-Beside the curve, the constant predictor: one training frame's centerlines and lane-lane topology,
-copied with confidence 1 into every held-out frame (no traffic elements). It is scored for
-`--const-frames` training frames spread over the split; the best and the median are reported. A
-model whose val DET_l does not clearly beat the best constant guess has learnt a fixed layout, not
-to see lanes.
+Beside the curve, the constant predictor (`hgeo.experiment.references.constant_predictor`): one
+training frame's centerlines and lane-lane topology, copied with confidence 1 into every held-out
+frame (no traffic elements). It is scored for `--const-frames` training frames spread over the
+split; the best and the median are reported. A model whose val DET_l does not clearly beat the best
+constant guess has learnt a fixed layout, not to see lanes.
 
 `--set model.num_queries=48` (repeatable) overrides any key of the flat config (`Config.flat()`);
 values are parsed as TOML (`true`, `3e-3`, `"global"`, `[1]`).
@@ -158,39 +158,6 @@ def with_overrides(cfg, overrides: list[str], steps: int | None):
     return Config.from_flat(flat, source=f'{cfg.source} + --set')
 
 
-def constant_predictor(data_root, frames: int = 8) -> dict:
-    """Val DET_l / TOP_ll / OLS of copying one training frame's lanes into every val frame.
-
-    Returns:
-        {'best': metrics of the best source frame, 'median_DET_l', 'median_TOP_ll', 'frames': k}.
-    """
-    import numpy as np
-
-    from hgeo.metrics import evaluate_centerline
-    from hgeo.train.evaluate import gt_collection
-    from hgeo.train.submission import submission
-
-    train_gt = gt_collection(data_root, 'train')
-    val_gt = gt_collection(data_root, 'val')
-    tokens = sorted(train_gt)
-    picks = [tokens[i] for i in np.linspace(0, len(tokens) - 1, min(frames, len(tokens))).round().astype(int)]
-    rows = []
-    for src in picks:
-        ann = train_gt[src]['annotation']
-        lanes = [{'id': i, 'points': np.asarray(lane['points'], dtype=np.float32), 'confidence': 1.0}
-                 for i, lane in enumerate(ann['lane_centerline'])]
-        n = len(lanes)
-        topo = np.asarray(ann['topology_lclc'], dtype=np.float32).reshape(n, n)
-        pred = {'lane_centerline': lanes, 'traffic_element': [], 'topology_lclc': topo,
-                'topology_lcte': np.zeros((n, 0), dtype=np.float32)}
-        results = {t: {'predictions': pred} for t in val_gt}
-        m = {k: float(v) for k, v in evaluate_centerline(val_gt, submission(results, 'constant'), split='val').items()}
-        rows.append({'source': list(map(str, src)), **m})
-    best = max(rows, key=lambda r: r['DET_l'])
-    return {'best': best, 'median_DET_l': statistics.median(r['DET_l'] for r in rows),
-            'median_TOP_ll': statistics.median(r['TOP_ll'] for r in rows), 'frames': len(rows)}
-
-
 class Split:
     """One split's frames, loaded once and kept in memory, and its GT collection.
 
@@ -311,6 +278,7 @@ def main(argv=None) -> int:
     import torch
 
     from hgeo.config import Config, ConfigError
+    from hgeo.experiment.references import constant_predictor
     from hgeo.train.evaluate import EvaluationError
     from hgeo.train.loop import TrainingError, train
 

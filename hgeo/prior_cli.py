@@ -3,7 +3,8 @@
 For every frame of every split (or ``--split``) the BEV prior (``OpenLaneDataset.compute_prior``)
 is written atomically to ``DIR/{split}/{seg}/prior/{ts}.npz`` (``prior_cams`` the per-camera warps
 and ``prior_bev`` their sum, float16, ``key`` the config hash; ``OpenLaneDataset`` reads it back when
-the key matches). The cells inside the IPM
+the key matches; ``cache_priors`` writes the keyed ``prior/{key}/{ts}.npz`` instead, one file per prior
+config, for ``hgeo experiment prepare``). The cells inside the IPM
 range that some camera images (``hgeo.ipm.camera_coverage``: the blind area around the car is
 not scored) are compared with the reference BEV raster: ``hgeo.dataformat.read_bev`` of
 ``bev/{ts}.png`` when it exists (resampled to the BEV grid: a cell is occupied when a raster
@@ -167,6 +168,45 @@ def _atomic_npz(path: Path, **arrays) -> None:
     atomic_write(path, buf.getvalue())
 
 
+def write_prior_cache(path: Path, cams: np.ndarray, cfg: DataConfig) -> None:
+    """One frame's cache file, atomically: ``prior_cams`` (N, C, H, W) and ``prior_bev`` (their sum) as
+    float16, and ``key`` (``prior_cache_key(cfg)``)."""
+    from hgeo.data.dataset import prior_cache_key
+
+    _atomic_npz(path, prior_bev=cams.sum(0).astype(np.float16), prior_cams=cams.astype(np.float16),
+                key=np.array(prior_cache_key(cfg)))
+
+
+def cache_priors(root: Path, cfg: DataConfig, splits: list[str] | None = None, *, progress: bool = False,
+                 desc: str = "prior") -> dict:
+    """Write the keyed cache ``{split}/{seg}/prior/{key}/{ts}.npz`` (``key = prior_cache_key(cfg)``) of
+    every frame of ``splits`` (default: all of the index) whose cache is missing, unreadable or stale;
+    frames whose cache is valid are kept as they are (same bytes). No scoring.
+
+    Args:
+        progress: a tqdm bar over the frames to write, labelled ``desc``.
+
+    Returns:
+        ``{"key", "written", "kept"}``: the cache key and the frame counts.
+    """
+    from tqdm import tqdm
+
+    from hgeo.data.dataset import OpenLaneDataset, prior_cache_key, prior_cache_path, prior_cache_valid
+    from hgeo.dataformat import read_index
+
+    index = read_index(root, cfg.subset)
+    key = prior_cache_key(cfg)
+    todo, total = [], 0
+    for split in splits or sorted(index.splits):
+        ds = OpenLaneDataset(root, split, cfg, subset=index.subset, with_images=False)
+        total += len(ds)
+        todo += [(ds, i) for i, token in enumerate(ds.tokens)
+                 if not prior_cache_valid(prior_cache_path(root, *token, key), key)]
+    for ds, i in tqdm(todo, desc=desc, disable=not progress, leave=False):
+        write_prior_cache(prior_cache_path(root, *ds.tokens[i], key), ds.compute_prior_cams(i).numpy(), cfg)
+    return {"key": key, "written": len(todo), "kept": total - len(todo)}
+
+
 def compare_png(path: Path, prior: np.ndarray, ref: np.ndarray, mask: np.ndarray, classes, cfg: DataConfig,
                 title: str) -> None:
     """IPM evidence (top row) and reference raster (bottom row) per class; the cyan contour is
@@ -201,7 +241,7 @@ def compute(root: Path, cfg: DataConfig, splits: list[str] | None = None, out: P
 
     The IoU is pooled over the frames that have a reference (``reference_bev``); ``None`` per class
     where none has (``scored_frames`` 0: the official subset_B release)."""
-    from hgeo.data.dataset import OpenLaneDataset, prior_cache_key, prior_cache_path
+    from hgeo.data.dataset import OpenLaneDataset, prior_cache_path
     from hgeo.dataformat import read_index
     from hgeo.ipm import camera_coverage, ipm_range_mask
 
@@ -219,8 +259,7 @@ def compute(root: Path, cfg: DataConfig, splits: list[str] | None = None, out: P
             cams = ds.compute_prior_cams(i, meta).numpy()
             prior = cams.sum(0)
             if write_cache:
-                _atomic_npz(prior_cache_path(root, *token), prior_bev=prior.astype(np.float16),
-                            prior_cams=cams.astype(np.float16), key=np.array(prior_cache_key(cfg)))
+                write_prior_cache(prior_cache_path(root, *token), cams, cfg)
             ref = reference_bev(root, token, cfg)
             n += 1
             if ref is None:
@@ -292,7 +331,7 @@ def run_prior(args: argparse.Namespace) -> int:
     except (ValueError, OSError) as e:
         print(f"hgeo prior: {' '.join(str(e).split())}", file=sys.stderr)
         return 2
-    problem = _unrendered(args.dir, args.split, cfg.prior.source, cfg.subset)
+    problem = unrendered(args.dir, args.split, cfg.prior.source, cfg.subset)
     if problem:
         print(f"hgeo prior: {problem}", file=sys.stderr)
         return 2
@@ -311,7 +350,7 @@ def run_prior(args: argparse.Namespace) -> int:
     return 0
 
 
-def _unrendered(root: Path, splits: list[str] | None, source: str, subset: str = "") -> str | None:
+def unrendered(root: Path, splits: list[str] | None, source: str, subset: str = "") -> str | None:
     """Why ``root`` cannot give ``source`` priors (no index, a split missing, a segment without the
     images, no semantic class table), or None."""
     from hgeo.dataformat import read_index

@@ -9,6 +9,8 @@ Layout (``DATA`` is ``--out``)::
     DATA/{split}/{segment}/depth/{CAM}/{ts}.png    camera z in millimetres (uint16)
     DATA/{split}/{segment}/bev/{ts}.png            BEV road-structure raster (`simdata.bev_raster`)
     DATA/{split}/{segment}/prior/{ts}.npz          IPM prior cache (written by `hgeo prior`)
+    DATA/{split}/{segment}/prior/{key}/{ts}.npz    IPM prior cache of one prior config (`hgeo experiment
+                                                   prepare`); `prior/` is not part of the segment's record
     DATA/{split}/{segment}/sumo/                   the SUMO network and routes of the segment
     DATA/{split}/{segment}/segment.json            the segment's inputs (seed, sampled parameters)
     DATA/{split}/{segment}/sdmap.json              SD map: road / cross_walk / side_walk polylines (`simdata.sdmap`)
@@ -33,6 +35,9 @@ MANIFEST = "manifest.json"
 SEGMENT_RECORD = "segment.json"
 #: the SD map of a segment, where the OpenLane-V2 release keeps it
 SDMAP = "sdmap.json"
+#: the folder of a segment where hgeo caches its IPM priors: derived data, left out of the segment's
+#: checksums (`simdata.manifest.file_checksums`), so a cache never invalidates a finished segment
+PRIOR_DIR = "prior"
 #: the rendered camera products: (folder, file extension)
 CAMERA_PRODUCTS = {"rgb": ("image", ".jpg"), "semantic": ("semantic", ".png"), "depth": ("depth", ".png")}
 
@@ -78,9 +83,11 @@ def bev_path(seg_dir: Path | str, timestamp: int | str) -> Path:
     return Path(seg_dir) / "bev" / f"{timestamp}.png"
 
 
-def prior_path(seg_dir: Path | str, timestamp: int | str) -> Path:
-    """The IPM prior cache ``prior/{ts}.npz``."""
-    return Path(seg_dir) / "prior" / f"{timestamp}.npz"
+def prior_path(seg_dir: Path | str, timestamp: int | str, key: str = "") -> Path:
+    """The IPM prior cache ``prior/{ts}.npz``, or with ``key`` (a prior config's cache key)
+    ``prior/{key}/{ts}.npz``: one file per prior config, so that several coexist."""
+    folder = Path(seg_dir) / PRIOR_DIR
+    return (folder / key if key else folder) / f"{timestamp}.npz"
 
 
 def sumo_dir(seg_dir: Path | str) -> Path:

@@ -30,10 +30,15 @@ log = logging.getLogger("simdata.generate")
 
 
 def file_checksums(seg_dir: Path) -> dict[str, str]:
-    """{path relative to the segment folder: sha256} of every (non-hidden) file, sorted, streamed."""
+    """{path relative to the segment folder: sha256} of every (non-hidden) file, sorted, streamed.
+
+    The prior cache (``layout.PRIOR_DIR``, which hgeo writes beside the frames) is not the segment's:
+    it is left out, so caching priors keeps a finished segment valid for ``--resume``."""
     out = {}
     for path in sorted(Path(seg_dir).rglob("*")):
         rel = path.relative_to(seg_dir)
+        if rel.parts[0] == layout.PRIOR_DIR:
+            continue
         if path.is_file() and not any(part.startswith(".") for part in rel.parts):
             out[rel.as_posix()] = sha256_file(path)
     return out

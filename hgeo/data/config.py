@@ -40,8 +40,9 @@ class PriorConfig:
             mean IoU against ``gt`` lands near this value (1.0 = no degradation).
         seed: ``noisy`` only: base seed; each frame/camera derives its own from it and the token,
             so a frame's noisy prior is the same in every epoch and every worker.
-        cache: read ``{split}/{seg}/prior/{ts}.npz`` (written by ``hgeo prior``) when it exists
-            and matches this config; otherwise compute on the fly.
+        cache: read ``{split}/{seg}/prior/{key}/{ts}.npz`` (written by ``hgeo experiment prepare``) or
+            ``{split}/{seg}/prior/{ts}.npz`` (written by ``hgeo prior``) when it exists and matches this
+            config; otherwise compute on the fly.
         control: the prior-control ablation: ``none`` (the frame's own prior), ``zero`` (an all-zero
             prior, GAL still on) or ``shuffle`` (another frame's prior: ``OpenLaneDataset.control_index``).
         segmenter: ``learned`` only: path of the segmenter checkpoint (``hgeo segmenter train``'s

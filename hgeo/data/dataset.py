@@ -14,7 +14,8 @@ subset_B, seven for subset_A. A sample is a dict (``hgeo.data.collate`` turns a 
   camera (masked beyond the IPM range), and ``prior_bev (C, Hb, Wb)`` their sum over the cameras
   (``hgeo.ipm.fuse_cameras``): a dropped view (``hgeo.data.batch.drop_views``) takes its share of
   the prior with it. Cached in ``{split}/{seg}/prior/{ts}.npz`` by ``hgeo prior`` and read back when
-  the cache key matches. ``cfg.prior.control`` replaces them (``zero``) or takes another frame's
+  the cache key matches (``prior/{key}/{ts}.npz``, which ``hgeo experiment prepare`` writes per prior
+  config, before ``prior/{ts}.npz``). ``cfg.prior.control`` replaces them (``zero``) or takes another frame's
   (``shuffle``: a seeded derangement of the split's frames) for the prior-control ablation;
 - ``lanes (n, 11, 3)`` (201-point JSON centerlines ``[::20]``), ``te_boxes (t, 4)`` normalised
   cxcywh of the original CAM_FRONT image, ``te_labels (t,)`` attributes, ``topology_ll (n, n)``,
@@ -39,7 +40,7 @@ from torch.utils.data import Dataset
 
 from hgeo.data.config import DataConfig
 from hgeo.data.priors import perspective_maps
-from hgeo.dataformat import DatasetError, frame_cameras, read_index, semantic_classes
+from hgeo.dataformat import DatasetError, frame_cameras, prior_path, read_index, segment_dir, semantic_classes
 from simdata.safe_paths import inside
 
 IMAGENET_MEAN = np.array([0.485, 0.456, 0.406], np.float32)
@@ -115,8 +116,33 @@ def _common_size(sems: list[np.ndarray], Ks: list[np.ndarray]) -> tuple[list[np.
     return out_s, out_k
 
 
-def prior_cache_path(root: Path, split: str, seg: str, ts: str) -> Path:
-    return Path(root) / split / seg / "prior" / f"{ts}.npz"
+def prior_cache_path(root: Path, split: str, seg: str, ts: str, key: str = "") -> Path:
+    """``{split}/{seg}/prior/{ts}.npz`` (``hgeo prior``'s one file per frame) or, with ``key``
+    (``prior_cache_key``), ``{split}/{seg}/prior/{key}/{ts}.npz`` (``hgeo experiment prepare``: one file
+    per frame and prior config, so that the priors of several configs coexist)."""
+    return prior_path(segment_dir(root, split, seg), ts, key)
+
+
+def _from_cache(path: Path, key: str, read):
+    """``read(npz)`` of the cache file ``path`` when it exists, reads and was written for ``key``; else None."""
+    if not path.exists():
+        return None
+    try:
+        with np.load(path) as z:
+            return read(z) if str(z["key"]) == key and "prior_cams" in z else None
+    except (OSError, KeyError, ValueError, EOFError):
+        return None
+
+
+def read_prior_cache(path: Path, key: str) -> np.ndarray | None:
+    """``prior_cams`` (float32) of the cache file ``path`` when it exists, reads and holds ``key``; else None."""
+    return _from_cache(path, key, lambda z: z["prior_cams"].astype(np.float32))
+
+
+def prior_cache_valid(path: Path, key: str) -> bool:
+    """Whether the cache file ``path`` exists, reads and was written for the cache key ``key``
+    (without decompressing the maps)."""
+    return _from_cache(path, key, lambda z: True) is not None
 
 
 def ego_SE3_cam_of(cam: dict) -> np.ndarray:
@@ -239,16 +265,15 @@ class OpenLaneDataset(Dataset):
         return fuse_cameras(self.compute_prior_cams(idx, meta))
 
     def prior_views(self, idx: int, meta: dict | None = None) -> torch.Tensor:
-        """``prior_cams (N, C, Hb, Wb)``, from the cache when it exists and its key matches, else computed."""
+        """``prior_cams (N, C, Hb, Wb)``, from the cache when it exists and its key matches (the keyed file
+        ``prior/{key}/{ts}.npz`` first, then ``prior/{ts}.npz``), else computed."""
         if self.cfg.prior.cache and self.cfg.prior.source != "none":
-            p = prior_cache_path(self.root, *self.tokens[idx])
-            if p.exists():
-                try:
-                    with np.load(p) as z:
-                        if str(z["key"]) == prior_cache_key(self.cfg) and "prior_cams" in z:
-                            return torch.from_numpy(z["prior_cams"].astype(np.float32))
-                except (OSError, KeyError, ValueError):
-                    pass
+            key = prior_cache_key(self.cfg)
+            token = self.tokens[idx]
+            for p in (prior_cache_path(self.root, *token, key), prior_cache_path(self.root, *token)):
+                cams = read_prior_cache(p, key)
+                if cams is not None:
+                    return torch.from_numpy(cams)
         return self.compute_prior_cams(idx, meta)
 
     def prior(self, idx: int, meta: dict | None = None) -> torch.Tensor:
@@ -336,4 +361,4 @@ class OpenLaneDataset(Dataset):
 
 
 __all__ = ["IMAGENET_MEAN", "IMAGENET_STD", "OpenLaneDataset", "prior_cache_key", "prior_cache_path",
-           "with_dataset_cameras"]
+           "prior_cache_valid", "read_prior_cache", "with_dataset_cameras"]

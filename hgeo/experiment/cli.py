@@ -1,14 +1,17 @@
-"""`hgeo experiment prepare|run|report|check`.
+"""`hgeo experiment prepare|run|report|check|references`.
 
     hgeo experiment prepare --protocol cpu [--out DATA] [--workers W]
     hgeo experiment run     --protocol cpu --table core [--data DATA] [--runs RUNS] [--seeds N] [--rows a,b] [--workers W]
     hgeo experiment report  --protocol cpu --table core [--runs RUNS] [--results DIR]
     hgeo experiment check   --protocol cpu --table core --against docs/results/core.json [--runs RUNS] [--rows a,b]
+    hgeo experiment references --protocol cpu [--data DATA] [--split val|ood] [--const-frames K] [--max-shift M]
 
 `--protocol` is a name under configs/experiments/ or a TOML path. DATA defaults to
 `experiments/<protocol>/data`, RUNS to `experiments/<protocol>/runs`, RESULTS to
 `experiments/<protocol>/results`. `run` exits 1 when a run failed (after the others finished),
 `check` exits 1 when a value moved outside its stored interval; user errors are one line, exit 2.
+`references` scores the constant and the nearest-prior predictors (`hgeo.experiment.references`) on
+a prepared split into `DATA/references/<split>.json`, reused while its inputs are unchanged.
 """
 
 from __future__ import annotations
@@ -40,7 +43,8 @@ def add_experiment(sub) -> None:
         if table:
             q.add_argument('--table', required=True, help='a table of the protocol ([experiment.tables.NAME])')
 
-    q = cmds.add_parser('prepare', help='generate the train / held-out val / OOD val splits through simdata')
+    q = cmds.add_parser('prepare', help='generate the train / held-out val / OOD val splits through simdata '
+                                       'and cache their priors')
     common(q, table=False)
     q.add_argument('--out', help='data folder (default experiments/<protocol>/data)')
     q.add_argument('--workers', type=positive_int, help='simdata generate --workers (default: the protocol\'s)')
@@ -69,6 +73,17 @@ def add_experiment(sub) -> None:
     q.add_argument('--rows', help='comma-separated rows (default: every row of the stored report)')
     q.add_argument('--seeds', type=positive_int, help='seeds per row (default: the protocol\'s)')
     q.set_defaults(func=check_cmd)
+
+    q = cmds.add_parser('references', help='score the constant and nearest-prior reference predictors on a '
+                                           'prepared split: DATA/references/<split>.json')
+    common(q, table=False)
+    q.add_argument('--data', help='prepared data (default experiments/<protocol>/data)')
+    q.add_argument('--split', default='val', help='the protocol split scored: val (default) or ood')
+    q.add_argument('--const-frames', type=positive_int, default=8,
+                   help='training frames the constant predictor tries (default 8)')
+    q.add_argument('--max-shift', type=float, default=3.0,
+                   help='largest shift in x and y, metres, of the nearest-prior search (default 3)')
+    q.set_defaults(func=references_cmd)
 
 
 def _load(args, command: str):
@@ -158,3 +173,26 @@ def check_cmd(args) -> int:
           f'of {args.against}')
     return 1 if moved else 0
 
+
+
+def references_cmd(args) -> int:
+    import time
+
+    from hgeo.experiment.protocol import ProtocolError
+    from hgeo.experiment.references import references_path, summary_line, write_references
+
+    if not 0 <= args.max_shift <= 20:
+        return _fail('references', f'--max-shift: expected metres in [0, 20], got {args.max_shift}')
+    t = time.perf_counter()
+    try:
+        protocol = _load(args, 'references')
+        data = Path(args.data) if args.data else _default(args, 'data')
+        record, reused = write_references(protocol, data, args.split, args.const_frames, args.max_shift,
+                                          progress=True)
+    except (ProtocolError, ValueError, OSError) as e:
+        return _fail('references', e)
+    for name, ref in record['references'].items():
+        print(summary_line(name, ref))
+    how = 'reused' if reused else f'computed in {time.perf_counter() - t:.1f} s'
+    print(f'hgeo experiment references: {protocol.name} {args.split}: {how} -> {references_path(data, args.split)}')
+    return 0

@@ -16,6 +16,12 @@ labels (``hgeo segmenter train`` with ``[experiment] segmenter_config``, default
 ``configs/segmenter.toml``) when it is not there yet, and the runs read it from DATA
 (``hgeo.experiment.worker``).
 
+Then ``prepare`` caches the IPM prior of every frame of every split (``cache_priors``), once per
+distinct prior config the runs read (the baseline's ``[data]`` and each row's: ``prior_configs``), in
+``{split}/{seg}/prior/{key}/{ts}.npz``, which ``OpenLaneDataset`` reads instead of rebuilding the
+prior for every run; preparing again keeps the frames whose cache is valid. The cache is not part of
+simdata's segment checksums, so it never makes ``--resume`` rebuild a segment.
+
 The group statistics are those of GCL's grouping (`hgeo.models.gcl.group_lanes`, with the
 protocol's `[model.gcl]`) applied to each frame's GT centerlines as the model sees them (11 points,
 the first `data.max_lanes`): curved, G_l1, G_l2, and the frames where the contrastive term has
@@ -157,6 +163,59 @@ def train_segmenters(protocol: Protocol, data: Path, echo=print) -> None:
         train(SegmenterConfig.load(config), Path(data), ckpt.parent, log=echo)
 
 
+def prior_configs(protocol: Protocol, data) -> list:
+    """The distinct prior configs whose priors the protocol's runs read: the baseline's `[data]` and
+    every table row's, as `(what, DataConfig)`, one per prior cache key, in protocol order.
+
+    Left out: the rows that read no prior (`data.prior.source = "none"`, `data.prior.control = "zero"`,
+    `data.prior.cache = false`) and a learned prior whose segmenter is not there (its runs report it).
+    A learned prior's relative segmenter is the one `prepare` trains inside `data`.
+    """
+    from hgeo.config import Config
+    from hgeo.data.dataset import prior_cache_key
+    from hgeo.experiment.worker import data_segmenter
+
+    candidates = [('the baseline', row_config(protocol.run, {}, str(protocol.path), 'the run config'))]
+    for table in protocol.tables.values():
+        for row in table.rows.values():
+            candidates.append((f'{table.name}.{row.name}', Config.from_flat(row.config, str(protocol.path))))
+    seen, out = set(), []
+    for what, cfg in candidates:
+        d = data_segmenter(cfg, data).data
+        if d.prior.source == 'none' or d.prior.control == 'zero' or not d.prior.cache:
+            continue
+        try:
+            key = prior_cache_key(d)
+        except (OSError, ValueError):  # a learned prior's missing segmenter
+            continue
+        if key not in seen:
+            seen.add(key)
+            out.append((what, d))
+    return out
+
+
+def cache_priors(protocol: Protocol, data: Path, echo=print, progress: bool = False) -> list[dict]:
+    """Write the prior cache (`hgeo.prior_cli.cache_priors`: `{split}/{seg}/prior/{key}/{ts}.npz`) of
+    every split for each of `prior_configs`; frames whose cache is valid are kept. A config whose
+    prior the data cannot give (`hgeo.prior_cli.unrendered`: no rendered `semantic/` for `gt`) is
+    left out with a line saying why."""
+    from hgeo.prior_cli import cache_priors as write_cache
+    from hgeo.prior_cli import unrendered
+
+    splits = [SIMDATA_SPLIT[name] for name in SPLITS]
+    done = []
+    for what, cfg in prior_configs(protocol, data):
+        problem = unrendered(data, splits, cfg.prior.source, cfg.subset)
+        if problem:  # e.g. splits generated without rendering: the runs compute (or fail) on their own
+            echo(f'prior cache ({cfg.prior.source} prior of {what}): not written: {problem}')
+            continue
+        res = write_cache(data, cfg, splits, progress=progress, desc=f'prior {cfg.prior.source}')
+        echo(f'prior cache ({cfg.prior.source} prior of {what}, key {res["key"]}): {res["written"]} frames '
+             f'written, {res["kept"]} kept')
+        done.append({'source': cfg.prior.source, 'row': what, **res})
+    return done
+
+
 def prepare(protocol: Protocol, data, workers: int | None = None, echo=print, progress: bool = False) -> dict:
     """Generate (or resume) the three splits, check them, write and return `DATA/experiment.json`."""
     data = Path(data)
@@ -176,6 +235,7 @@ def prepare(protocol: Protocol, data, workers: int | None = None, echo=print, pr
         generate_split(protocol, name, data, workers or protocol.workers, progress)
     check_disjoint(data)
     train_segmenters(protocol, data, echo)
+    cache_priors(protocol, data, echo, progress)
     for name in SPLITS:
         s = protocol.splits[name]
         stats = group_statistics(data, SIMDATA_SPLIT[name], cfg.model.gcl, cfg.data.max_lanes)

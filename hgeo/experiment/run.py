@@ -141,6 +141,17 @@ def available_cores() -> int:
         return os.cpu_count() or 1
 
 
+def check_prepared(protocol: Protocol, data: Path) -> None:
+    """Raise `ProtocolError` unless `data` holds what `prepare` made of the protocol's splits."""
+    if not (data / 'experiment.json').exists():
+        raise ProtocolError(f'--data: {data} holds no prepared experiment data (no experiment.json): '
+                            f'run hgeo experiment prepare --protocol {protocol.name} --out {data}')
+    prepared = json.loads((data / 'experiment.json').read_text())
+    if prepared.get('data_hash') != data_hash(protocol):
+        raise ProtocolError(f'--data: {data} was prepared from other splits than {protocol.path} '
+                            'experiment.splits (prepare it again into another folder)')
+
+
 def run_table(protocol: Protocol, table_name: str, data, runs, *, seeds: int | None = None,
               rows: list[str] | None = None, workers: int = 1, echo=print) -> list[RunResult]:
     """Run every (row, seed) of a table that is not finished yet.
@@ -160,13 +171,7 @@ def run_table(protocol: Protocol, table_name: str, data, runs, *, seeds: int | N
     if unknown:
         raise ProtocolError(f'--rows: {unknown[0]!r} is not a row of {table_name} ({", ".join(table.rows)})')
     data = Path(data)
-    if not (data / 'experiment.json').exists():
-        raise ProtocolError(f'--data: {data} holds no prepared experiment data (no experiment.json): '
-                            f'run hgeo experiment prepare --protocol {protocol.name} --out {data}')
-    prepared = json.loads((data / 'experiment.json').read_text())
-    if prepared.get('data_hash') != data_hash(protocol):
-        raise ProtocolError(f'--data: {data} was prepared from other splits than {protocol.path} '
-                            'experiment.splits (prepare it again into another folder)')
+    check_prepared(protocol, data)
     n_seeds = seeds or protocol.seeds
     threads = max(1, available_cores() // max(1, workers))
     results: list[RunResult] = []

@@ -36,6 +36,16 @@ def test_checksums_cover_every_visible_file_sorted(tmp_path):
     assert sums["segment.json"] == hashlib.sha256(b'{"seed": 1}').hexdigest()
 
 
+def test_the_prior_cache_is_not_part_of_the_segment(tmp_path):
+    seg = _segment(tmp_path / "00000")
+    record = {"seed": 1, "frames": 2, "files": file_checksums(seg)}
+    for path in (seg / "prior" / "100.npz", seg / "prior" / "0123456789abcdef" / "100.npz"):
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_bytes(b"hgeo's cache")  # written by hgeo after the segment was recorded
+    assert file_checksums(seg) == record["files"]
+    assert still_valid(seg, record, {"seed": 1, "frames": 2})  # --resume keeps the segment
+
+
 def test_frame_names_are_the_centerline_frames_only():
     record = {"files": {"info/200.json": "", "info/100-ls.json": "", "info/100.json": "", "segment.json": "",
                         "bev/100.png": ""}}
