@@ -103,7 +103,9 @@ def test_splits_are_held_out_and_rendered_at_the_model_size(name):
 
 def test_cpu_tables_are_the_papers():
     p = load_protocol('cpu')
-    assert set(p.tables) == {'core', 'gal_position', 'loss_weights', 'gad_cl', 'controls', 'missing_views'}
+    assert set(p.tables) == {'core', 'gal_position', 'loss_weights', 'gad_cl', 'controls', 'missing_views', 'decoder'}
+    decoder = p.tables['decoder'].rows
+    assert decoder['refine'].config['model.decoder'] == 'refine' and decoder['untrained'].untrained
     assert p.seeds >= 3 and p.tables['missing_views'].missing_views
     core = p.tables['core'].rows
     assert core['untrained'].untrained and core['gal_gcl'].config['model.gcl.contrastive']
