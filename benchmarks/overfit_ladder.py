@@ -60,7 +60,7 @@ def run_one(protocol: str, data: Path, out: Path, bev_input: str, steps: int, se
     import torch
 
     from hgeo.diagnostics import summary_columns
-    from hgeo.experiment.worker import _seconds_per_step
+    from hgeo.experiment.worker import seconds_per_step
     from hgeo.train.evaluate import evaluate
     from hgeo.train.loop import train
 
@@ -71,7 +71,7 @@ def run_one(protocol: str, data: Path, out: Path, bev_input: str, steps: int, se
     seconds = time.perf_counter() - t0
     m = evaluate(out / 'last.pt', data, split='train', progress=False)
     d = summary_columns(out / 'last.pt', data, split='train')
-    return {'steps': steps, 'seconds': seconds, 's_per_step': _seconds_per_step(out),
+    return {'steps': steps, 'seconds': seconds, 's_per_step': seconds_per_step(out),
             'frames': m['frames'], 'DET_l': m['DET_l'], 'TOP_ll': m['TOP_ll'], 'OLS': m['OLS'], **d}
 
 

@@ -40,7 +40,7 @@ def _train(cfg, data: str, train_dir: Path, untrained: bool) -> int:
     return int(load_checkpoint(ckpt)['step'])
 
 
-def _seconds_per_step(train_dir: Path) -> float:
+def seconds_per_step(train_dir: Path) -> float:
     """Median of the logged per-step wall times of `metrics.jsonl` (nan for an untrained run)."""
     path = train_dir / 'metrics.jsonl'
     if not path.exists():
@@ -111,7 +111,7 @@ def run_one(run_dir: Path, data: str) -> dict:
             eval_ms.append(m['ms_per_frame'])
     metrics = {
         'row': spec['row'], 'seed': spec['seed'], 'config_hash': spec['config_hash'], 'step': step,
-        'params': _params(ckpt), 'train_s_per_step': _seconds_per_step(train_dir),
+        'params': _params(ckpt), 'train_s_per_step': seconds_per_step(train_dir),
         'eval_ms_per_frame': statistics.mean(eval_ms) if eval_ms else float('nan'),
         'train_seconds': train_seconds, 'scores': scores,
     }

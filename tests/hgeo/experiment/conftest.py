@@ -1,4 +1,4 @@
-"""A tiny protocol, prepared once per session (real SUMO + Mitsuba at 64x36): the smoke protocol with
+"""A tiny protocol, prepared once per test module (real SUMO + Mitsuba at 64x36): the smoke protocol with
 three training frames and a table whose rows read two distinct priors (`gt`, `noisy`) and two that
 read none (`none`, `control = zero`)."""
 
@@ -23,13 +23,13 @@ zeroed = { "data.prior.control" = "zero" }
 FRAMES = {'train': 3, 'val': 1, 'test': 1}
 
 
-@pytest.fixture(scope='session')
+@pytest.fixture(scope='module')
 def tiny_frames() -> dict:
     """`{simdata split: frames}` of the tiny protocol."""
     return dict(FRAMES)
 
 
-@pytest.fixture(scope='session')
+@pytest.fixture(scope='module')
 def tiny_protocol(tmp_path_factory) -> Path:
     text = SMOKE.read_text()
     head, sep, rest = text.partition('[experiment.splits.train]')
@@ -40,7 +40,7 @@ def tiny_protocol(tmp_path_factory) -> Path:
     return path
 
 
-@pytest.fixture(scope='session')
+@pytest.fixture(scope='module')
 def prepared(tiny_protocol, tmp_path_factory) -> Path:
     """`hgeo experiment prepare` of the tiny protocol (its data folder)."""
     pytest.importorskip('mitsuba')
