@@ -13,12 +13,27 @@ Errors are :class:`ConfigError` and name the file, the key path and what was exp
 
 from __future__ import annotations
 
-import tomllib
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
 
 import numpy as np
+
+from simdata.tomlconfig import (
+    ConfigError,
+    Number,
+    OneOf,
+    Probability,
+    build,
+    build_fields,
+    check_table,
+    fail,
+    is_integer,
+    is_number,
+    override,
+    read_toml,
+    subkey,
+)
 
 SCENES_DIR = Path(__file__).resolve().parent / "scenes"  # shipped in the package; ./scenes links here
 #: seconds: SUMO's simulation step (``simdata.drive.STEP_LENGTH``); frames are sampled on steps
@@ -33,10 +48,6 @@ FORK_KINDS = ("off_ramp", "split")
 CAMERA_RIGS = ("nuscenes", "av2")  # simdata.rig.RIG_SUBSETS: subset_B, subset_A
 #: metres before the first junction / feature of the ego's route where a drive starts (default range)
 EGO_START_M = (10.0, 40.0)
-
-
-class ConfigError(ValueError):
-    """A preset could not be read or does not match the schema."""
 
 
 # --------------------------------------------------------------------------- value types
@@ -92,111 +103,99 @@ def _flip(p: float, rng: np.random.Generator) -> bool:
     return bool(rng.random() < p)
 
 
-# --------------------------------------------------------------------------- table reader
+# --------------------------------------------------------------------------- value specs
+# ``Annotated[Range, RangeOf(lo, hi)]`` and the like: how `simdata.tomlconfig.build` reads a field.
 
 
-def _show(value: Any) -> str:
-    return f'"{value}"' if isinstance(value, str) else repr(value)
+@dataclass(frozen=True)
+class RangeOf:
+    """A `Range` field: a number (``integer``: an integer) or ``[min, max]``, within ``[lo, hi]``."""
 
+    lo: float
+    hi: float
+    integer: bool = False
 
-def _is_number(value: Any) -> bool:
-    return isinstance(value, int | float) and not isinstance(value, bool)
+    def _bounds(self) -> str:
+        return f"[{int(self.lo)}, {int(self.hi)}]" if self.integer else f"[{float(self.lo)!r}, {float(self.hi)!r}]"
 
+    def describe(self) -> str:
+        return f"{'an integer' if self.integer else 'a number'} or [min, max] in {self._bounds()}"
 
-class _Table:
-    """Reads one TOML table, remembering the file and key path for error messages.
-
-    Every ``get_*`` marks its key as known; :meth:`done` rejects the remaining keys.
-    """
-
-    def __init__(self, data: Any, path: str, source: str):
-        if not isinstance(data, dict):
-            raise ConfigError(f"{source}: {path}: expected a table, got {_show(data)}")
-        self.data, self.path, self.source = data, path, source
-        self.seen: set[str] = set()
-
-    def key(self, name: str) -> str:
-        return f"{self.path}.{name}" if self.path else name
-
-    def fail(self, key: str, expected: str, got: Any) -> ConfigError:
-        return ConfigError(f"{self.source}: {key}: expected {expected}, got {_show(got)}")
-
-    def _raw(self, name: str, default: Any) -> Any:
-        self.seen.add(name)
-        return self.data.get(name, default)
-
-    def sub(self, name: str) -> _Table:
-        return _Table(self._raw(name, {}), self.key(name), self.source)
-
-    def get_range(self, name: str, default: float | list, lo: float, hi: float,
-                  integer: bool = False) -> Range:
-        value = self._raw(name, default)
-        kind = "an integer" if integer else "a number"
-        bounds = f"[{int(lo)}, {int(hi)}]" if integer else f"[{float(lo)!r}, {float(hi)!r}]"
-        expected = f"{kind} or [min, max] in {bounds}"
+    def read(self, value: Any, key: str, source: str) -> Range:
         pair = value if isinstance(value, list) else [value, value]
         if len(pair) != 2:
-            raise self.fail(self.key(name), expected, value)
+            raise fail(source, key, self.describe(), value)
         for i, v in enumerate(pair):
-            ok = isinstance(v, int) and not isinstance(v, bool) if integer else _is_number(v)
-            if not ok or not lo <= v <= hi:
-                key = self.key(name) + (f"[{i}]" if isinstance(value, list) else "")
-                raise self.fail(key, expected, v)
+            ok = is_integer(v) if self.integer else is_number(v)
+            if not ok or not self.lo <= v <= self.hi:
+                raise fail(source, key + (f"[{i}]" if isinstance(value, list) else ""), self.describe(), v)
         if pair[0] > pair[1]:
-            raise self.fail(self.key(name), f"[min, max] with min <= max in {bounds}", value)
-        return Range(pair[0], pair[1], integer)
+            raise fail(source, key, f"[min, max] with min <= max in {self._bounds()}", value)
+        return Range(pair[0], pair[1], self.integer)
 
-    def get_choice(self, name: str, default: str | list | dict, allowed: tuple[str, ...]) -> Choice:
-        value = self._raw(name, default)
-        expected = f"one of {', '.join(allowed)} (a name, a list of names or a {{name = weight}} table)"
+
+@dataclass(frozen=True)
+class ChoiceOf:
+    """A `Choice` field: a name, a list of names (uniform) or a ``{name = weight}`` table."""
+
+    allowed: tuple[str, ...]
+
+    def describe(self) -> str:
+        return f"one of {', '.join(self.allowed)} (a name, a list of names or a {{name = weight}} table)"
+
+    def read(self, value: Any, key: str, source: str) -> Choice:
         if isinstance(value, str):
             value = [value]
         if isinstance(value, list):
             value = {v: 1.0 for v in value} if all(isinstance(v, str) for v in value) else value
         if not isinstance(value, dict) or not value:
-            raise self.fail(self.key(name), expected, value)
+            raise fail(source, key, self.describe(), value)
         for option, weight in value.items():
-            if option not in allowed:
-                raise self.fail(self.key(name), expected, option)
-            if not _is_number(weight) or weight < 0:
-                raise self.fail(f"{self.key(name)}.{option}", "a weight >= 0", weight)
+            if option not in self.allowed:
+                raise fail(source, key, self.describe(), option)
+            if not is_number(weight) or weight < 0:
+                raise fail(source, f"{key}.{option}", "a weight >= 0", weight)
         if sum(value.values()) <= 0:
-            raise self.fail(self.key(name), "weights with a positive sum", value)
+            raise fail(source, key, "weights with a positive sum", value)
         return Choice(tuple(value), tuple(float(w) for w in value.values()))
 
-    def get_probability(self, name: str, default: bool | float) -> float:
-        value = self._raw(name, default)
-        if isinstance(value, bool):
-            return 1.0 if value else 0.0
-        if not _is_number(value) or not 0.0 <= value <= 1.0:
-            raise self.fail(self.key(name), "true, false or a probability in [0, 1]", value)
-        return float(value)
 
-    def get_bool(self, name: str, default: bool) -> bool:
-        value = self._raw(name, default)
-        if not isinstance(value, bool):
-            raise self.fail(self.key(name), "true or false", value)
-        return value
+@dataclass(frozen=True)
+class StepRate(Number):
+    """A frame rate in ``[lo, hi]`` Hz whose period is a whole number of simulation steps."""
 
-    def get_number(self, name: str, default: float, lo: float, hi: float, integer: bool = False) -> float:
-        value = self._raw(name, default)
-        ok = isinstance(value, int) and not isinstance(value, bool) if integer else _is_number(value)
-        if not ok or not lo <= value <= hi:
-            bounds = f"[{int(lo)}, {int(hi)}]" if integer else f"[{float(lo)!r}, {float(hi)!r}]"
-            raise self.fail(self.key(name), f"{'an integer' if integer else 'a number'} in {bounds}", value)
-        return int(value) if integer else float(value)
+    def read(self, value: Any, key: str, source: str) -> float:
+        hz = super().read(value, key, source)
+        steps = 1.0 / (hz * SIM_STEP_S)
+        if abs(steps - round(steps)) > 1e-9:
+            raise fail(source, key, f"a rate whose period is a whole number of {SIM_STEP_S} s simulation "
+                                    "steps (10, 5, 2.5, 2, 1, 0.5, ...)", hz)
+        return hz
 
-    def get_str(self, name: str, default: str, allowed: tuple[str, ...] | None = None) -> str:
-        value = self._raw(name, default)
-        if not isinstance(value, str) or (allowed is not None and value not in allowed):
-            raise self.fail(self.key(name), f"one of {', '.join(allowed)}" if allowed else "a string", value)
-        return value
 
-    def done(self) -> None:
-        for name in self.data:
-            if name not in self.seen:
-                raise ConfigError(f"{self.source}: {self.key(name)}: unknown key "
-                                  f"(expected one of {', '.join(sorted(self.seen))})")
+@dataclass(frozen=True)
+class ImageSize:
+    """``[width, height]``, integers in ``[lo, hi]``; read as a tuple."""
+
+    lo: int
+    hi: int
+
+    def read(self, value: Any, key: str, source: str) -> tuple[int, int]:
+        if (not isinstance(value, list) or len(value) != 2
+                or not all(is_integer(v) and self.lo <= v <= self.hi for v in value)):
+            raise fail(source, key, f"[width, height], integers in [{self.lo}, {self.hi}]", value)
+        return (value[0], value[1])
+
+
+def _range(lo: float, hi: float, integer: bool = False):
+    return Annotated[Range, RangeOf(lo, hi, integer)]
+
+
+def _number(lo: float, hi: float, integer: bool = False):
+    return Annotated[int if integer else float, Number(lo, hi, integer)]
+
+
+Prob = Annotated[float, Probability()]
 
 
 # --------------------------------------------------------------------------- per-family layouts
@@ -218,11 +217,7 @@ class StraightConfig:
         lane_drop: probability (or bool) that the road loses a lane half-way.
     """
 
-    lane_drop: float = 0.5
-
-    @classmethod
-    def read(cls, t: _Table) -> StraightConfig:
-        return cls(t.get_probability("lane_drop", 0.5))
+    lane_drop: Prob = 0.5
 
     def sample(self, rng: np.random.Generator) -> StraightLayout:
         return StraightLayout(_flip(self.lane_drop, rng))
@@ -251,15 +246,9 @@ class CurveConfig:
         s_bend: probability of an S-bend (two opposite arcs).
     """
 
-    radius: Range = Range(40.0, 200.0)
-    angle: Range = Range(30.0, 90.0)
-    s_bend: float = 0.5
-
-    @classmethod
-    def read(cls, t: _Table) -> CurveConfig:
-        return cls(t.get_range("radius", [40.0, 200.0], 15.0, 2000.0),
-                   t.get_range("angle", [30.0, 90.0], 5.0, 180.0),
-                   t.get_probability("s_bend", 0.5))
+    radius: _range(15.0, 2000.0) = Range(40.0, 200.0)
+    angle: _range(5.0, 180.0) = Range(30.0, 90.0)
+    s_bend: Prob = 0.5
 
     def sample(self, rng: np.random.Generator) -> CurveLayout:
         return CurveLayout(self.radius.sample(rng), self.angle.sample(rng),
@@ -281,11 +270,7 @@ class TJunctionConfig:
         skew: range of the stem's angle away from perpendicular, degrees.
     """
 
-    skew: Range = Range(-20.0, 20.0)
-
-    @classmethod
-    def read(cls, t: _Table) -> TJunctionConfig:
-        return cls(t.get_range("skew", [-20.0, 20.0], -45.0, 45.0))
+    skew: _range(-45.0, 45.0) = Range(-20.0, 20.0)
 
     def sample(self, rng: np.random.Generator) -> TJunctionLayout:
         return TJunctionLayout(self.skew.sample(rng))
@@ -309,13 +294,8 @@ class CrossroadConfig:
         turn_lane_length: range of the turn lane's length, m.
     """
 
-    turn_lane: float = 1.0
-    turn_lane_length: Range = Range(30.0, 60.0)
-
-    @classmethod
-    def read(cls, t: _Table) -> CrossroadConfig:
-        return cls(t.get_probability("turn_lane", 1.0),
-                   t.get_range("turn_lane_length", [30.0, 60.0], 10.0, 200.0))
+    turn_lane: Prob = 1.0
+    turn_lane_length: _range(10.0, 200.0) = Range(30.0, 60.0)
 
     def sample(self, rng: np.random.Generator) -> CrossroadLayout:
         return CrossroadLayout(_flip(self.turn_lane, rng), self.turn_lane_length.sample(rng))
@@ -339,13 +319,8 @@ class GridConfig:
         block: range of the block length, m (``--grid.length``).
     """
 
-    size: Range = Range(2, 4, integer=True)
-    block: Range = Range(80.0, 150.0)
-
-    @classmethod
-    def read(cls, t: _Table) -> GridConfig:
-        return cls(t.get_range("size", [2, 4], 2, 8, integer=True),
-                   t.get_range("block", [80.0, 150.0], 40.0, 500.0))
+    size: _range(2, 8, integer=True) = Range(2, 4, integer=True)
+    block: _range(40.0, 500.0) = Range(80.0, 150.0)
 
     def sample(self, rng: np.random.Generator) -> GridLayout:
         return GridLayout(self.size.sample(rng), self.block.sample(rng))
@@ -366,11 +341,7 @@ class RandomConfig:
         iterations: range of netgenerate ``--rand.iterations`` (how many edges it tries to add).
     """
 
-    iterations: Range = Range(20, 60, integer=True)
-
-    @classmethod
-    def read(cls, t: _Table) -> RandomConfig:
-        return cls(t.get_range("iterations", [20, 60], 2, 1000, integer=True))
+    iterations: _range(2, 1000, integer=True) = Range(20, 60, integer=True)
 
     def sample(self, rng: np.random.Generator) -> RandomLayout:
         return RandomLayout(self.iterations.sample(rng))
@@ -397,15 +368,9 @@ class RoundaboutConfig:
         ring_lanes: range of the lanes on the ring.
     """
 
-    radius: Range = Range(15.0, 30.0)
-    arms: Range = Range(3, 5, integer=True)
-    ring_lanes: Range = Range(1, 2, integer=True)
-
-    @classmethod
-    def read(cls, t: _Table) -> RoundaboutConfig:
-        return cls(t.get_range("radius", [15.0, 30.0], 10.0, 100.0),
-                   t.get_range("arms", [3, 5], 3, 6, integer=True),
-                   t.get_range("ring_lanes", [1, 2], 1, 3, integer=True))
+    radius: _range(10.0, 100.0) = Range(15.0, 30.0)
+    arms: _range(3, 6, integer=True) = Range(3, 5, integer=True)
+    ring_lanes: _range(1, 3, integer=True) = Range(1, 2, integer=True)
 
     def sample(self, rng: np.random.Generator) -> RoundaboutLayout:
         return RoundaboutLayout(self.radius.sample(rng), self.arms.sample(rng), self.ring_lanes.sample(rng))
@@ -434,15 +399,9 @@ class HighwayMergeConfig:
         angle: range of the ramp's approach angle, degrees.
     """
 
-    ramp_length: Range = Range(120.0, 200.0)
-    parallel_length: Range = Range(80.0, 150.0)
-    angle: Range = Range(8.0, 20.0)
-
-    @classmethod
-    def read(cls, t: _Table) -> HighwayMergeConfig:
-        return cls(t.get_range("ramp_length", [120.0, 200.0], 50.0, 1000.0),
-                   t.get_range("parallel_length", [80.0, 150.0], 20.0, 500.0),
-                   t.get_range("angle", [8.0, 20.0], 3.0, 45.0))
+    ramp_length: _range(50.0, 1000.0) = Range(120.0, 200.0)
+    parallel_length: _range(20.0, 500.0) = Range(80.0, 150.0)
+    angle: _range(3.0, 45.0) = Range(8.0, 20.0)
 
     def sample(self, rng: np.random.Generator) -> RampLayout:
         return RampLayout(self.ramp_length.sample(rng), self.parallel_length.sample(rng),
@@ -469,17 +428,10 @@ class ForkConfig:
         angle: range of the angle between the branches, degrees.
     """
 
-    kind: Choice = Choice(FORK_KINDS, (1.0, 1.0))
-    ramp_length: Range = Range(120.0, 200.0)
-    parallel_length: Range = Range(60.0, 120.0)
-    angle: Range = Range(10.0, 25.0)
-
-    @classmethod
-    def read(cls, t: _Table) -> ForkConfig:
-        return cls(t.get_choice("kind", list(FORK_KINDS), FORK_KINDS),
-                   t.get_range("ramp_length", [120.0, 200.0], 50.0, 1000.0),
-                   t.get_range("parallel_length", [60.0, 120.0], 20.0, 500.0),
-                   t.get_range("angle", [10.0, 25.0], 3.0, 60.0))
+    kind: Annotated[Choice, ChoiceOf(FORK_KINDS)] = Choice(FORK_KINDS, (1.0, 1.0))
+    ramp_length: _range(50.0, 1000.0) = Range(120.0, 200.0)
+    parallel_length: _range(20.0, 500.0) = Range(60.0, 120.0)
+    angle: _range(3.0, 60.0) = Range(10.0, 25.0)
 
     def sample(self, rng: np.random.Generator) -> ForkLayout:
         kind = self.kind.sample(rng)
@@ -508,23 +460,13 @@ class RoadConfig:
         length: length of each approach / road segment, m.
     """
 
-    lanes: Range = Range(1, 3, integer=True)
-    lane_width: Range = Range(3.0, 3.75)
-    speed: Range = Range(11.0, 16.7)
-    junction: Choice = Choice(JUNCTION_TYPES, (1.0, 1.0, 1.0))
-    crosswalks: float = 0.5
-    grade: Range = Range(0.0, 0.0)
-    length: Range = Range(120.0, 200.0)
-
-    @classmethod
-    def read(cls, t: _Table) -> RoadConfig:
-        return cls(t.get_range("lanes", [1, 3], 1, 6, integer=True),
-                   t.get_range("lane_width", [3.0, 3.75], 2.5, 5.0),
-                   t.get_range("speed", [11.0, 16.7], 3.0, 45.0),
-                   t.get_choice("junction", list(JUNCTION_TYPES), JUNCTION_TYPES),
-                   t.get_probability("crosswalks", 0.5),
-                   t.get_range("grade", 0.0, -0.1, 0.1),
-                   t.get_range("length", [120.0, 200.0], 80.0, 2000.0))
+    lanes: _range(1, 6, integer=True) = Range(1, 3, integer=True)
+    lane_width: _range(2.5, 5.0) = Range(3.0, 3.75)
+    speed: _range(3.0, 45.0) = Range(11.0, 16.7)
+    junction: Annotated[Choice, ChoiceOf(JUNCTION_TYPES)] = Choice(JUNCTION_TYPES, (1.0, 1.0, 1.0))
+    crosswalks: Prob = 0.5
+    grade: _range(-0.1, 0.1) = Range(0.0, 0.0)
+    length: _range(80.0, 2000.0) = Range(120.0, 200.0)
 
 
 @dataclass(frozen=True)
@@ -540,17 +482,10 @@ class TrafficConfig:
             first edge); the ego always keeps ``simdata.drive.ROAD_BEHIND_M`` of road behind it.
     """
 
-    vehicles: Range = Range(10, 40, integer=True)
-    ego_speed_factor: Range = Range(0.8, 1.0)
-    tls_cycle: Range = Range(60.0, 90.0)
-    ego_start: Range = Range(*EGO_START_M)
-
-    @classmethod
-    def read(cls, t: _Table) -> TrafficConfig:
-        return cls(t.get_range("vehicles", [10, 40], 0, 1000, integer=True),
-                   t.get_range("ego_speed_factor", [0.8, 1.0], 0.1, 2.0),
-                   t.get_range("tls_cycle", [60.0, 90.0], 10.0, 300.0),
-                   t.get_range("ego_start", list(EGO_START_M), 0.0, 1000.0))
+    vehicles: _range(0, 1000, integer=True) = Range(10, 40, integer=True)
+    ego_speed_factor: _range(0.1, 2.0) = Range(0.8, 1.0)
+    tls_cycle: _range(10.0, 300.0) = Range(60.0, 90.0)
+    ego_start: _range(0.0, 1000.0) = Range(*EGO_START_M)
 
 
 @dataclass(frozen=True)
@@ -560,17 +495,8 @@ class FramesConfig:
         count: frames per segment.
     """
 
-    hz: float = 2.0
-    count: int = 20
-
-    @classmethod
-    def read(cls, t: _Table) -> FramesConfig:
-        hz = t.get_number("hz", 2.0, 0.1, 10.0)
-        steps = 1.0 / (hz * SIM_STEP_S)
-        if abs(steps - round(steps)) > 1e-9:
-            raise t.fail(t.key("hz"), f"a rate whose period is a whole number of {SIM_STEP_S} s simulation "
-                                      "steps (10, 5, 2.5, 2, 1, 0.5, ...)", hz)
-        return cls(hz, t.get_number("count", 20, 1, 1000, integer=True))
+    hz: Annotated[float, StepRate(0.1, 10.0)] = 2.0
+    count: _number(1, 1000, integer=True) = 20
 
 
 @dataclass(frozen=True)
@@ -587,22 +513,11 @@ class RigConfig:
         intrinsics_jitter: per-segment relative focal-length std.
     """
 
-    image_size: tuple[int, int] = (1600, 900)
-    cameras: str = "nuscenes"
-    pose_jitter_deg: float = 0.0
-    pose_jitter_m: float = 0.0
-    intrinsics_jitter: float = 0.0
-
-    @classmethod
-    def read(cls, t: _Table) -> RigConfig:
-        size = t._raw("image_size", [1600, 900])
-        if (not isinstance(size, list) or len(size) != 2
-                or not all(isinstance(v, int) and not isinstance(v, bool) and 16 <= v <= 8192 for v in size)):
-            raise t.fail(t.key("image_size"), "[width, height], integers in [16, 8192]", size)
-        return cls((size[0], size[1]), t.get_str("cameras", "nuscenes", CAMERA_RIGS),
-                   float(t.get_number("pose_jitter_deg", 0.0, 0.0, 5.0)),
-                   float(t.get_number("pose_jitter_m", 0.0, 0.0, 0.5)),
-                   float(t.get_number("intrinsics_jitter", 0.0, 0.0, 0.2)))
+    image_size: Annotated[tuple[int, int], ImageSize(16, 8192)] = (1600, 900)
+    cameras: Annotated[str, OneOf(CAMERA_RIGS)] = "nuscenes"
+    pose_jitter_deg: _number(0.0, 5.0) = 0.0
+    pose_jitter_m: _number(0.0, 0.5) = 0.0
+    intrinsics_jitter: _number(0.0, 0.2) = 0.0
 
     def make_rig(self, rng: np.random.Generator | None = None, scale: float = 1.0, cameras: str | None = None):
         """The rig ``cameras`` (default: ``self.cameras``) at ``image_size * scale`` (see ``Rig.named``,
@@ -629,15 +544,9 @@ class RenderConfig:
     """
 
     enabled: bool = True
-    spp: int = 16
-    resolution_scale: float = 1.0
-    max_depth: int = 2
-
-    @classmethod
-    def read(cls, t: _Table) -> RenderConfig:
-        return cls(t.get_bool("enabled", True), t.get_number("spp", 16, 1, 4096, integer=True),
-                   t.get_number("resolution_scale", 1.0, 0.05, 1.0),
-                   t.get_number("max_depth", 2, 1, 64, integer=True))
+    spp: _number(1, 4096, integer=True) = 16
+    resolution_scale: _number(0.05, 1.0) = 1.0
+    max_depth: _number(1, 64, integer=True) = 2
 
 
 LANE_INSTANCE_RULES = ("merged", "sumo")  # simdata.roadmap.instances.LANE_INSTANCE_RULES
@@ -654,11 +563,7 @@ class AnnotationConfig:
             junction-internal (a cut at every node of the network).
     """
 
-    lane_instances: str = "merged"
-
-    @classmethod
-    def read(cls, t: _Table) -> AnnotationConfig:
-        return cls(t.get_str("lane_instances", "merged", LANE_INSTANCE_RULES))
+    lane_instances: Annotated[str, OneOf(LANE_INSTANCE_RULES)] = "merged"
 
 
 LOOKS_DIR = SCENES_DIR / "looks"  # named looks: scenes/looks/<name>.toml, an [appearance] table each
@@ -673,10 +578,7 @@ def look_names() -> tuple[str, ...]:
 
 def load_look(name: str) -> AppearanceConfig:
     """The ``[appearance]`` of a preset that says only ``look = name`` (``plain`` or a look file)."""
-    table = _Table({"look": name}, "appearance", "look")
-    out = AppearanceConfig.read(table)
-    table.done()
-    return out
+    return build(AppearanceConfig, {"look": name}, "appearance", "look")
 
 
 @dataclass(frozen=True)
@@ -711,24 +613,24 @@ class AppearanceConfig:
         jpeg_quality: JPEG quality per camera.
     """
 
-    look: str = "plain"
-    hour: Range = Range(9.0, 16.0)
-    sun_heading: Range = Range(0.0, 360.0)
-    overcast: float = 0.0
-    wet: float = 0.0
-    haze: Range = Range(0.0, 0.0)
-    asphalt_tone: Range = Range(0.05, 0.11)
-    asphalt_texture: Range = Range(0.0, 0.0)
-    paint_wear: Range = Range(0.0, 0.0)
-    dash_missing: Range = Range(0.0, 0.0)
-    vehicle_palette: Choice = Choice(("realistic",), (1.0,))
-    vehicle_classes: Choice = Choice(("car",), (1.0,))
-    parked_cars: Range = Range(0.0, 0.0)
-    exposure: Range = Range(0.0, 0.0)
-    white_balance: Range = Range(0.0, 0.0)
-    vignetting: Range = Range(0.0, 0.0)
-    noise: Range = Range(0.0, 0.0)
-    jpeg_quality: Range = Range(90, 90, integer=True)
+    look: Annotated[str, OneOf(look_names)] = "plain"
+    hour: _range(5.0, 20.0) = Range(9.0, 16.0)
+    sun_heading: _range(0.0, 360.0) = Range(0.0, 360.0)
+    overcast: Prob = 0.0
+    wet: Prob = 0.0
+    haze: _range(0.0, 0.05) = Range(0.0, 0.0)
+    asphalt_tone: _range(0.02, 0.3) = Range(0.05, 0.11)
+    asphalt_texture: _range(0.0, 1.0) = Range(0.0, 0.0)
+    paint_wear: _range(0.0, 1.0) = Range(0.0, 0.0)
+    dash_missing: _range(0.0, 1.0) = Range(0.0, 0.0)
+    vehicle_palette: Annotated[Choice, ChoiceOf(VEHICLE_PALETTES)] = Choice(("realistic",), (1.0,))
+    vehicle_classes: Annotated[Choice, ChoiceOf(VEHICLE_CLASSES)] = Choice(("car",), (1.0,))
+    parked_cars: _range(0.0, 1.0) = Range(0.0, 0.0)
+    exposure: _range(-3.0, 3.0) = Range(0.0, 0.0)
+    white_balance: _range(-0.5, 0.5) = Range(0.0, 0.0)
+    vignetting: _range(0.0, 1.0) = Range(0.0, 0.0)
+    noise: _range(0.0, 30.0) = Range(0.0, 0.0)
+    jpeg_quality: _range(10, 100, integer=True) = Range(90, 90, integer=True)
 
     @property
     def plain(self) -> bool:
@@ -736,54 +638,22 @@ class AppearanceConfig:
         return self.look == "plain"
 
     @classmethod
-    def read(cls, t: _Table) -> AppearanceConfig:
-        look = t.get_str("look", "plain", look_names())
+    def from_toml(cls, table: dict, where: str, source: str) -> AppearanceConfig:
+        """The ``[appearance]`` table: a named look's file gives the defaults the table overrides."""
+        look = OneOf(look_names).read(table.get("look", "plain"), subkey(where, "look"), source)
         if look == "plain":
-            extra = [k for k in t.data if k != "look"]
+            extra = [k for k in table if k != "look"]
             if extra:
-                raise ConfigError(f"{t.source}: {t.key(extra[0])}: only used with a named look "
+                raise ConfigError(f"{source}: {subkey(where, extra[0])}: only used with a named look "
                                   f"(appearance.look = one of {', '.join(look_names()[1:])}), got look = \"plain\"")
             return cls()
         path = LOOKS_DIR / f"{look}.toml"
-        source = _display(path)
-        try:
-            data = tomllib.loads(path.read_text(encoding="utf-8"))
-        except tomllib.TOMLDecodeError as exc:
-            raise ConfigError(f"{source}: TOML syntax error: {exc}") from None
-        base = _Table(data, "", source).sub("appearance")
-        if "look" in base.data:
-            raise ConfigError(f"{source}: appearance.look: not allowed in a look file")
-        base.seen.add("look")
-        cls._read_values(base, {})  # the look file itself must be valid
-        base.done()
-        return cls(look, **cls._read_values(t, base.data))
-
-    @staticmethod
-    def _read_values(t: _Table, d: dict) -> dict:
-        """The keys other than ``look`` (``d``: the raw defaults of a look file)."""
-        def rng(name, default, lo, hi, integer=False):
-            return t.get_range(name, d.get(name, default), lo, hi, integer)
-
-        return {
-            "hour": rng("hour", [9.0, 16.0], 5.0, 20.0),
-            "sun_heading": rng("sun_heading", [0.0, 360.0], 0.0, 360.0),
-            "overcast": t.get_probability("overcast", d.get("overcast", 0.0)),
-            "wet": t.get_probability("wet", d.get("wet", 0.0)),
-            "haze": rng("haze", 0.0, 0.0, 0.05),
-            "asphalt_tone": rng("asphalt_tone", [0.05, 0.11], 0.02, 0.3),
-            "asphalt_texture": rng("asphalt_texture", 0.0, 0.0, 1.0),
-            "paint_wear": rng("paint_wear", 0.0, 0.0, 1.0),
-            "dash_missing": rng("dash_missing", 0.0, 0.0, 1.0),
-            "vehicle_palette": t.get_choice("vehicle_palette", d.get("vehicle_palette", "realistic"),
-                                            VEHICLE_PALETTES),
-            "vehicle_classes": t.get_choice("vehicle_classes", d.get("vehicle_classes", "car"), VEHICLE_CLASSES),
-            "parked_cars": rng("parked_cars", 0.0, 0.0, 1.0),
-            "exposure": rng("exposure", 0.0, -3.0, 3.0),
-            "white_balance": rng("white_balance", 0.0, -0.5, 0.5),
-            "vignetting": rng("vignetting", 0.0, 0.0, 1.0),
-            "noise": rng("noise", 0.0, 0.0, 30.0),
-            "jpeg_quality": rng("jpeg_quality", 90, 10, 100, integer=True),
-        }
+        look_source = _display(path)
+        base = check_table(read_toml(path, look_source).get("appearance", {}), "appearance", look_source)
+        if "look" in base:
+            raise ConfigError(f"{look_source}: appearance.look: not allowed in a look file")
+        build_fields(cls, base, "appearance", look_source)  # the look file itself must be valid
+        return build_fields(cls, {**base, **table, "look": look}, where, source)
 
 
 # --------------------------------------------------------------------------- the scene
@@ -807,13 +677,6 @@ class LayoutConfigs:
     roundabout: RoundaboutConfig = field(default_factory=RoundaboutConfig)
     highway_merge: HighwayMergeConfig = field(default_factory=HighwayMergeConfig)
     fork: ForkConfig = field(default_factory=ForkConfig)
-
-
-_LAYOUT_READERS = {
-    "straight": StraightConfig, "curve": CurveConfig, "t_junction": TJunctionConfig,
-    "crossroad": CrossroadConfig, "grid": GridConfig, "random": RandomConfig,
-    "roundabout": RoundaboutConfig, "highway_merge": HighwayMergeConfig, "fork": ForkConfig,
-}
 
 
 @dataclass(frozen=True)
@@ -863,49 +726,82 @@ def _display(path: Path) -> str:
         return str(path)
 
 
-def load_scene(path_or_name: str | Path) -> SceneConfig:
+@dataclass(frozen=True)
+class SceneTable:
+    """``[scene]``. Attributes:
+        name: preset name (default: the file's stem).
+        family: a family name or ``mixture``.
+    """
+
+    name: str = ""
+    family: Annotated[str, OneOf(FAMILIES + ("mixture",))] = "mixture"
+
+
+@dataclass(frozen=True)
+class SceneFile:
+    """The tables of a preset file as written; `load_scene` makes the `SceneConfig` of it.
+
+    Attributes:
+        scene: ``[scene]``.
+        mixture: ``[mixture]``: the family weights of a mixture (default: every family, weight 1).
+        road, traffic, frames, rig, render, annotation, appearance: the sections of `SceneConfig`.
+        straight, curve, t_junction, crossroad, grid, random, roundabout, highway_merge, fork:
+            the family tables (`LayoutConfigs`).
+    """
+
+    scene: SceneTable = field(default_factory=SceneTable)
+    mixture: Annotated[Choice, ChoiceOf(FAMILIES)] = Choice(FAMILIES, (1.0,) * len(FAMILIES))
+    road: RoadConfig = field(default_factory=RoadConfig)
+    traffic: TrafficConfig = field(default_factory=TrafficConfig)
+    frames: FramesConfig = field(default_factory=FramesConfig)
+    rig: RigConfig = field(default_factory=RigConfig)
+    render: RenderConfig = field(default_factory=RenderConfig)
+    annotation: AnnotationConfig = field(default_factory=AnnotationConfig)
+    appearance: AppearanceConfig = field(default_factory=AppearanceConfig)
+    straight: StraightConfig = field(default_factory=StraightConfig)
+    curve: CurveConfig = field(default_factory=CurveConfig)
+    t_junction: TJunctionConfig = field(default_factory=TJunctionConfig)
+    crossroad: CrossroadConfig = field(default_factory=CrossroadConfig)
+    grid: GridConfig = field(default_factory=GridConfig)
+    random: RandomConfig = field(default_factory=RandomConfig)
+    roundabout: RoundaboutConfig = field(default_factory=RoundaboutConfig)
+    highway_merge: HighwayMergeConfig = field(default_factory=HighwayMergeConfig)
+    fork: ForkConfig = field(default_factory=ForkConfig)
+
+
+def load_scene(path_or_name: str | Path, overrides: dict[str, Any] | None = None) -> SceneConfig:
     """Load and validate a preset: a path to a ``.toml`` file or a bare name in ``scenes/``.
+
+    Args:
+        overrides: ``{dotted key: value}`` set on the file's tables before they are read
+            (``simdata generate --set road.lanes=2``), checked like the file's own values.
 
     Raises:
         ConfigError: missing file, TOML syntax error, or any value off the schema.
     """
     path = _resolve(path_or_name)
     source = _display(path)
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
+    if not path.is_file():
         known = ", ".join(sorted(p.stem for p in SCENES_DIR.glob("*.toml")))
-        raise ConfigError(f"{source}: no such scene file (presets: {known})") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{source}: TOML syntax error: {exc}") from None
-    return _read_scene(_Table(data, "", source))
+        raise ConfigError(f"{source}: no such scene file (presets: {known})")
+    data = read_toml(path, source)
+    if overrides:
+        data = override(data, overrides)
+        source = f"{source} --set {' '.join(overrides)}"
+    return scene_config(data, source, default_name=path.stem)
 
 
-def _read_scene(root: _Table) -> SceneConfig:
-    scene = root.sub("scene")
-    name = scene.get_str("name", Path(root.source).stem)
-    family = scene.get_str("family", "mixture", FAMILIES + ("mixture",))
-    scene.done()
-    if family == "mixture":
-        families = root.get_choice("mixture", {f: 1.0 for f in FAMILIES}, FAMILIES)
-    elif "mixture" in root.data:
-        raise ConfigError(f"{root.source}: mixture: only allowed with scene.family = \"mixture\", "
+def scene_config(data: dict, source: str, default_name: str = "") -> SceneConfig:
+    """The `SceneConfig` of a parsed preset (``data``: its TOML tables; ``source``: how errors name it)."""
+    f = build(SceneFile, data, "", source)
+    family = f.scene.family
+    if family != "mixture" and "mixture" in data:
+        raise ConfigError(f"{source}: mixture: only allowed with scene.family = \"mixture\", "
                           f"got scene.family = \"{family}\"")
-    else:
-        families = Choice((family,), (1.0,))
-    sections = {"road": RoadConfig, "traffic": TrafficConfig, "frames": FramesConfig,
-                "rig": RigConfig, "render": RenderConfig, "annotation": AnnotationConfig,
-                "appearance": AppearanceConfig, **_LAYOUT_READERS}
-    parsed = {}
-    for key, cls in sections.items():
-        table = root.sub(key)
-        parsed[key] = cls.read(table)
-        table.done()
-    root.done()
-    layouts = LayoutConfigs(**{k: parsed[k] for k in _LAYOUT_READERS})
-    return SceneConfig(name, family, families, parsed["road"], layouts, parsed["traffic"],
-                       parsed["frames"], parsed["rig"], parsed["render"], root.source,
-                       annotation=parsed["annotation"], appearance=parsed["appearance"])
+    families = f.mixture if family == "mixture" else Choice((family,), (1.0,))
+    layouts = LayoutConfigs(**{k: getattr(f, k) for k in FAMILIES})
+    return SceneConfig(f.scene.name or default_name, family, families, f.road, layouts, f.traffic, f.frames,
+                       f.rig, f.render, source, annotation=f.annotation, appearance=f.appearance)
 
 
 # --------------------------------------------------------------------------- sampling

@@ -13,8 +13,8 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("simdata", "hgeo")
-#: the `simdata` modules hgeo may import: the dataset format and the safe readers
-SIMDATA_PUBLIC = {"simdata.files", "simdata.layout", "simdata.bev_raster", "simdata.semantics",
+#: the `simdata` modules hgeo may import: the dataset format, the safe readers and the config reader
+SIMDATA_PUBLIC = {"simdata.files", "simdata.layout", "simdata.bev_raster", "simdata.semantics", "simdata.tomlconfig",
                   "simdata.safe_paths", "simdata.safe_pickle"}
 RENDER_EXTRA = ("mitsuba", "drjit", "trimesh")
 

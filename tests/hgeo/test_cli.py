@@ -140,7 +140,7 @@ def _one_line(capsys, argv, *needles):
 def test_config_values_of_the_wrong_type_name_file_key_and_type(tmp_path, capsys, gt_only):
     for body, key, expected in (('[model]\nbev_h = "50"\n', 'model.bev_h', 'expected an integer'),
                                 ('[train]\nlr = "fast"\n', 'train.lr', 'expected a number'),
-                                ('[train]\namp = 1\n', 'train.amp', 'expected true/false'),
+                                ('[train]\namp = 1\n', 'train.amp', 'expected true or false'),
                                 ('[model]\npillar_heights = [0.0, "a"]\n', 'model.pillar_heights', 'list of numbers'),
                                 ('[data]\nimage_size = [128]\n', 'data.image_size', 'list of 2 integers'),
                                 ('[model]\ngal = true\n', 'model.gal', 'expected a table'),

@@ -67,7 +67,7 @@ def test_unknown_keys_and_the_dataclass_own_checks_are_one_line():
     with pytest.raises(ConfigError) as e:
         build(_Outer, {'pair': [5, 4]}, 'outer', 'f.toml')
     assert str(e.value) == 'f.toml: [outer] outer.pair must be increasing, got (5, 4)'
-    with pytest.raises(ConfigError, match=r'^f\.toml: unknown key bogus \(known tables: outer, train\)$'):
+    with pytest.raises(ConfigError, match=r'^f\.toml: unknown key bogus \(known: outer, train\)$'):
         _Doc.from_dict({'bogus': {}}, 'f.toml')
 
 

@@ -93,8 +93,6 @@ def _load(tmp_path: Path, text: str):
 
 
 @pytest.mark.parametrize("text, key, expected", [
-    ('[road]\nlanez = 2\n', "road.lanez", "unknown key"),
-    ('[rood]\nlanes = 2\n', "rood", "unknown key"),
     ('[road]\nlane_width = "wide"\n', "road.lane_width", 'expected a number or [min, max] in [2.5, 5.0], got "wide"'),
     ('[road]\nlanes = [1, 9]\n', "road.lanes[1]", "expected an integer or [min, max] in [1, 6], got 9"),
     ('[road]\nlanes = 1.5\n', "road.lanes", "expected an integer"),
@@ -121,8 +119,14 @@ def test_bad_preset_names_file_key_and_expectation(tmp_path, text, key, expected
     assert "bad.toml" in message and f" {key}: " in message and expected in message, message
 
 
+@pytest.mark.parametrize("text, key", [('[road]\nlanez = 2\n', "road.lanez"), ('[rood]\nlanes = 2\n', "rood")])
+def test_unknown_keys_name_file_key_and_the_known_keys(tmp_path, text, key):
+    with pytest.raises(ConfigError, match=rf"bad\.toml: unknown key {key} \(known: [a-z_, ]+\)$"):
+        _load(tmp_path, text)
+
+
 def test_toml_syntax_error(tmp_path):
-    with pytest.raises(ConfigError, match=r"bad\.toml: TOML syntax error"):
+    with pytest.raises(ConfigError, match=r"bad\.toml: invalid TOML"):
         _load(tmp_path, "[road\nlanes = 2\n")
 
 

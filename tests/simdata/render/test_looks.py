@@ -56,7 +56,7 @@ def test_preset_keys_override_the_look_file(tmp_path):
     ('look = "plain"\nwet = 1.0', "appearance.wet: only used with a named look"),
     ('look = "randomised"\nwet = 2.0', "appearance.wet: expected true, false or a probability in [0, 1], got 2.0"),
     ('look = "randomised"\nvehicle_palette = "neon"', "appearance.vehicle_palette: expected one of realistic, vivid"),
-    ('look = "randomised"\nfog = 1', "appearance.fog: unknown key"),
+    ('look = "randomised"\nfog = 1', "unknown key appearance.fog"),
 ])
 def test_appearance_errors_name_the_file_key_and_expected_value(tmp_path, body, message):
     with pytest.raises(config.ConfigError) as err:
