@@ -166,6 +166,9 @@ def add_train(sub) -> None:
     p.add_argument('--out', required=True, help='run directory (last.pt, metrics.jsonl, config.json)')
     p.add_argument('--resume', action='store_true', help='continue exactly from RUN/last.pt')
     p.add_argument('--steps', type=positive_int, help='override train.steps (a positive integer)')
+    p.add_argument('--set', action='append', default=[], metavar='KEY=VALUE',
+                   help='override a key of the config, the value written as TOML (train.lr=1e-3, '
+                        'model.gal.enabled=true, data.prior.source="noisy"); repeatable, checked like the file')
     p.add_argument('--init-from', metavar='CKPT', help='start a new run from the weights of another run\'s '
                    'checkpoint (e.g. pretrained on synthetic data) where names and shapes match; the skipped '
                    'ones (another camera count, head size) are listed')
@@ -177,15 +180,18 @@ def train(args) -> int:
     from hgeo.config import Config, ConfigError
     from hgeo.train.loop import TrainingError
     from hgeo.train.loop import train as run
+    from simdata.tomlconfig import override, parse_assignments, unflatten
 
     try:
+        sets = parse_assignments(args.set)
         if args.config:
-            cfg = Config.load(args.config)
+            cfg = Config.load(args.config, sets)
         elif args.resume:
             ckpt = os.path.join(args.out, 'last.pt')
             if not os.path.exists(ckpt):
                 return _fail('train', f'--resume: no checkpoint at {ckpt}')
-            cfg = Config.from_flat(read_checkpoint(ckpt, '--resume')['config'], f'{ckpt} config')
+            flat = read_checkpoint(ckpt, '--resume')['config']
+            cfg = Config.from_dict(override(unflatten(flat), sets), f'{ckpt} config' + (' --set' if sets else ''))
         else:
             return _fail('train', '--config is required (unless --resume)')
         if args.steps is not None:

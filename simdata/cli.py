@@ -1,14 +1,17 @@
 """The `simdata` command: generate, collect, validate, inspect and preview synthetic OpenLane-V2 data.
 
     simdata generate SCENE --out DIR --frames N --segments S --seed K --split train|val|test [--no-render]
-                     [--workers W | --ray [ADDRESS]] [--resume | --overwrite] [--only-segment I]
+                     [--set KEY=VALUE ...] [--workers W | --ray [ADDRESS]] [--resume | --overwrite]
+                     [--only-segment I]
     simdata collect DIR
     simdata validate DIR
     simdata stats DIR [--out PNG]
     simdata preview DIR [--frame TOKEN] [--sheet] --out PNG
 
 SCENE is a preset name from scenes/ (``default``, ``tiny``, ``crossroad``, ...) or a path to a .toml;
-every preset renders the cameras unless ``--no-render`` is given.
+every preset renders the cameras unless ``--no-render`` is given. ``--set road.lanes=2`` (repeatable)
+overrides a key of the preset (the value is TOML: ``2``, ``[1, 3]``, ``"sumo"``, ``true``), checked
+like the file's own keys.
 Errors are one clear line on stderr that names the file, key or argument, and exit status 2, never
 a traceback (validate: 1 when the data has problems; generate: 1 when some segments failed, the
 others being written).
@@ -25,24 +28,26 @@ from pathlib import Path
 LOCAL_RAY = "local"
 
 
-def _preset_subset(scene: str) -> str:
+def _preset_subset(scene: str, sets: dict) -> str:
     """The subset whose rig the preset's ``[rig] cameras`` names (subset_B for nuscenes, the default)."""
     from simdata.config import load_scene
     from simdata.rig import RIG_SUBSETS
 
-    return RIG_SUBSETS[load_scene(scene).rig.cameras]
+    return RIG_SUBSETS[load_scene(scene, sets).rig.cameras]
 
 
 def _cmd_generate(args) -> int:
     from simdata.generate import GenerateJob, generate
+    from simdata.tomlconfig import parse_assignments
 
+    sets = parse_assignments(args.set)
     ray_address = None if args.ray in (None, LOCAL_RAY) else args.ray
-    subset = args.subset if args.subset is not None else _preset_subset(args.scene)
+    subset = args.subset if args.subset is not None else _preset_subset(args.scene, sets)
     job = GenerateJob(scene=args.scene, out=Path(args.out), split=args.split,
                       frames=args.frames, segments=args.segments, seed=args.seed, workers=args.workers,
                       render=not args.no_render, subset=subset, resume=args.resume,
                       backend="ray" if args.ray is not None else "process", ray_address=ray_address,
-                      only_segment=args.only_segment, overwrite=args.overwrite)
+                      only_segment=args.only_segment, overwrite=args.overwrite, sets=sets)
     with warnings.catch_warnings():
         warnings.simplefilter("always")
         warnings.formatwarning = lambda msg, *a, **k: f"simdata: warning: {msg}\n"
@@ -132,6 +137,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "ring cameras, subset_B the six nuScenes ones, any other name the preset's [rig] cameras "
                         "(default: the subset of the preset's [rig] cameras, subset_B for nuscenes)")
     g.add_argument("--no-render", action="store_true", help="ground truth and calibration only, no images")
+    g.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a key of the preset, the value written as TOML (road.lanes=2, "
+                        "road.lane_width=[3.0, 3.5], annotation.lane_instances=\"sumo\"); repeatable")
     g.add_argument("--resume", action="store_true",
                    help="keep finished segments of an interrupted run made from the same inputs")
     g.add_argument("--overwrite", action="store_true",

@@ -42,6 +42,7 @@ from simdata.job import (  # noqa: F401 - the public names of `simdata generate`
 )
 from simdata.layout import MANIFEST
 from simdata.manifest import Manifest
+from simdata.tomlconfig import toml_value
 from simdata.writer import JSON_VERSION
 
 log = logging.getLogger("simdata.generate")
@@ -99,8 +100,9 @@ def reproduce_command(job: GenerateJob, index: int) -> str:
     """The command line that builds segment ``index`` of ``job`` alone."""
     frames = f" --frames {job.frames}" if job.frames is not None else ""
     render = "" if job.render else " --no-render"
+    sets = "".join(f" --set '{key}={toml_value(value)}'" for key, value in job.sets.items())
     return (f"simdata generate {job.scene} --out {job.out} --split {job.split} --seed {job.seed}{frames}"
-            f" --segments {job.segments}{render} --only-segment {index}")
+            f" --segments {job.segments}{render}{sets} --only-segment {index}")
 
 
 def generate(job: GenerateJob, progress: bool = True, raise_on_failure: bool = True) -> RunSummary:
@@ -114,7 +116,7 @@ def generate(job: GenerateJob, progress: bool = True, raise_on_failure: bool = T
             that succeeded) when a segment failed and ``raise_on_failure``; its ``summary`` attribute
             is the `RunSummary`.
     """
-    cfg = scene_config.load_scene(job.scene)  # fail fast on a bad preset, before any work
+    cfg = scene_config.load_scene(job.scene, job.sets)  # fail fast on a bad preset, before any work
     if job.frames is None:
         job = dataclasses.replace(job, frames=cfg.frames.count)
     created = [p for p in (job.out, job.out / job.split) if not p.exists()]

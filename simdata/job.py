@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import hashlib
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from simdata.layout import DEFAULT_SUBSET
@@ -49,6 +49,8 @@ class GenerateJob:
         overwrite: replace a split that ``manifest.json`` records as made from another preset or
             seed (otherwise refused), and remove what the split's folder holds that is not part
             of this run (segment folders it does not make, leftovers of killed runs).
+        sets: scene overrides ``{dotted key: value}`` (``--set road.lanes=2``), applied to the
+            preset's tables before they are read (``simdata.config.load_scene``).
     """
 
     scene: str
@@ -65,6 +67,7 @@ class GenerateJob:
     ray_address: str | None = None
     only_segment: int | None = None
     overwrite: bool = False
+    sets: dict = field(default_factory=dict)
 
     @property
     def indices(self) -> list[int]:

@@ -129,7 +129,7 @@ def build_segment(job: GenerateJob, index: int, previous: dict | None = None) ->
     Returns:
         (manifest record with the checksum of every file, run info: reused, pid, peak RSS in MiB)
     """
-    cfg = scene_config.load_scene(job.scene)
+    cfg = scene_config.load_scene(job.scene, job.sets)
     seg_id, seed, params, expected = segment_inputs(job, cfg, index)
     split_dir = job.out / job.split
     final = layout.segment_dir(job.out, job.split, seg_id)

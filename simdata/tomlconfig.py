@@ -127,6 +127,21 @@ def override(table: dict, overrides: dict[str, Any]) -> dict:
     return out
 
 
+def toml_value(value) -> str:
+    """``value`` written as a TOML value (a bool, number, string, list or table of them)."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int | float):
+        return repr(value)
+    if isinstance(value, str):
+        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(value, list | tuple):
+        return "[" + ", ".join(toml_value(v) for v in value) + "]"
+    if isinstance(value, dict):
+        return "{" + ", ".join(f'"{k}" = {toml_value(v)}' for k, v in value.items()) + "}"
+    raise TypeError(f"cannot write {value!r} as a TOML value")
+
+
 def flatten(table: dict, prefix: str = "") -> dict:
     """``{"model": {"gal": {"enabled": true}}}`` -> ``{"model.gal.enabled": true}`` (quoted dotted keys stay)."""
     out = {}
@@ -286,7 +301,7 @@ def _typed(value, t, key: str, source: str):
 
 def _table_cls(t):
     """The dataclass of annotation ``t`` (``X`` or ``X | None``), or None."""
-    for c in (t, *typing.get_args(t)):
+    for c in (t, *(typing.get_args(t) if typing.get_origin(t) in _UNIONS else ())):
         if isinstance(c, type) and dataclasses.is_dataclass(c):
             return c
     return None

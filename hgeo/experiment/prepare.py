@@ -36,12 +36,10 @@ import subprocess
 import sys
 from pathlib import Path
 
-from hgeo.experiment.protocol import SIMDATA_SPLIT, SPLITS, Protocol, ProtocolError, data_hash, row_config
+from hgeo.experiment.protocol import SIMDATA_SPLIT, SPLITS, Protocol, ProtocolError, data_hash
 from simdata.files import atomic_write_json
 
 LANE_STRIDE = 20  # 201-point JSON centerlines -> 11 points, as hgeo.data.dataset
-#: what `prepare` trains a learned prior's segmenter with
-SEGMENTER_CONFIG = Path(__file__).resolve().parents[2] / 'configs' / 'segmenter.toml'
 
 
 def generate_split(protocol: Protocol, name: str, data: Path, workers: int = 1, progress: bool = False) -> None:
@@ -137,11 +135,9 @@ def learned_segmenters(protocol: Protocol) -> list[str]:
 
 
 def segmenter_config(protocol: Protocol) -> Path:
-    """`[experiment] segmenter_config` of the protocol file (default `SEGMENTER_CONFIG`)."""
-    from hgeo.config import read_toml
-
-    value = (read_toml(protocol.path).get('experiment') or {}).get('segmenter_config', str(SEGMENTER_CONFIG))
-    if not isinstance(value, str) or not Path(value).is_file():
+    """`[experiment] segmenter_config` of the protocol file (default `hgeo.experiment.protocol.SEGMENTER_CONFIG`)."""
+    value = protocol.segmenter_config
+    if not Path(value).is_file():
         raise ProtocolError(f'{protocol.path}: experiment.segmenter_config: expected a segmenter TOML file '
                             f'(configs/segmenter.toml), got {value!r}')
     return Path(value)
@@ -175,7 +171,7 @@ def prior_configs(protocol: Protocol, data) -> list:
     from hgeo.data.dataset import prior_cache_key
     from hgeo.experiment.worker import data_segmenter
 
-    candidates = [('the baseline', row_config(protocol.run, {}, str(protocol.path), 'the run config'))]
+    candidates = [('the baseline', protocol.config())]
     for table in protocol.tables.values():
         for row in table.rows.values():
             candidates.append((f'{table.name}.{row.name}', Config.from_flat(row.config, str(protocol.path))))
@@ -225,7 +221,7 @@ def prepare(protocol: Protocol, data, workers: int | None = None, echo=print, pr
         if old.get('data_hash') != data_hash(protocol):
             raise ProtocolError(f'--out: {data} holds the data of other splits (protocol {old.get("protocol")!r}); '
                                 'prepare into another folder')
-    cfg = row_config(protocol.run, {}, str(protocol.path), 'the run config')
+    cfg = protocol.config()
     record = {'protocol': protocol.name, 'protocol_file': protocol.path.name, 'data_hash': data_hash(protocol),
               'splits': {}}
     for name in SPLITS:

@@ -7,6 +7,15 @@ A protocol file holds an ordinary run config (`[data]`, `[model]`, `[train]`: th
     name = "cpu"
     seeds = 3                         # seeds per row (train.seed = 0 .. seeds-1), the same for every row
     workers = 1                       # simdata generate --workers when the data is prepared
+    every = 100                       # learning curves (benchmarks/learning_curve.py): steps between points
+    const_frames = 8                  # ... and the training frames tried as the constant predictor
+    # segmenter_config = "configs/segmenter.toml"   # a learned prior's segmenter (prepare trains it)
+
+    [experiment.presets.crossroad]    # a learning curve's data: train (seed 0) and val (seed 1) segments
+    scene = "configs/experiments/scenes/cpu_crossroad.toml"
+    train_segments = 10
+    val_segments = 3
+    frames = 10
 
     [experiment.splits.train]         # train, val (held out: other seeds) and ood (a family train never saw)
     scene = "configs/experiments/scenes/cpu_mixture.toml"
@@ -22,19 +31,24 @@ A protocol file holds an ordinary run config (`[data]`, `[model]`, `[train]`: th
     gal = { "model.gal.enabled" = true }
     untrained = { untrained = true }  # the seeded initial weights, never trained
 
-A row's overrides are keys of `hgeo.config.Config.flat()`; every row's config is built when the
-protocol is loaded, so a wrong key or value fails before any work, naming the file and the key.
+The `[experiment]` table is read by `simdata.tomlconfig.build` into `ExperimentSpec`: an unknown
+key, a missing one or a value of the wrong type is one line naming the file and the key. A row's
+overrides are dotted keys of the run config (`simdata.tomlconfig.override`, as `hgeo train --set`);
+every row's config is built when the protocol is loaded, so a wrong key or value fails before any
+work, naming the file, the row and the key.
 The protocol hash is the sha256 of the protocol file and the scene files its splits name.
 """
 
 from __future__ import annotations
 
-import copy
 import functools
 import hashlib
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import Annotated
+
+from simdata.tomlconfig import ConfigError, Number, build, check_keys, flatten, override, read_toml, show
 
 ROOT = Path(__file__).resolve().parents[2]
 PROTOCOL_DIR = ROOT / 'configs' / 'experiments'
@@ -42,10 +56,16 @@ SPLITS = ('train', 'val', 'ood')
 #: the simdata split each protocol split is written to (simdata knows train, val and test)
 SIMDATA_SPLIT = {'train': 'train', 'val': 'val', 'ood': 'test'}
 RESERVED = ('untrained',)
+#: what `prepare` trains a learned prior's segmenter with (`[experiment] segmenter_config`)
+SEGMENTER_CONFIG = ROOT / 'configs' / 'segmenter.toml'
 
 
-class ProtocolError(ValueError):
-    """A bad protocol file; the message names the file and the key, in one line."""
+class ProtocolError(ConfigError):
+    """A bad protocol file (or a protocol's data or runs that do not fit it); one line naming the file and the key."""
+
+
+def _at_least(low: int):
+    return Annotated[int, Number(low, integer=True)]
 
 
 @dataclass(frozen=True)
@@ -53,24 +73,90 @@ class SplitSpec:
     """One `[experiment.splits.NAME]` table.
 
     Attributes:
-        name: train, val or ood.
         scene: scene preset name or TOML path (relative to the repository root).
         segments: segments of the split.
         frames: frames per segment.
         seed: `simdata generate --seed`; distinct per split, so no network is shared between splits.
+        name: train, val or ood (the table's name).
     """
 
-    name: str
     scene: str
-    segments: int
-    frames: int
-    seed: int
+    segments: _at_least(1)
+    frames: _at_least(1)
+    seed: _at_least(0)
+    name: str = field(default='', metadata={'toml': False})
 
     @property
     def scene_path(self) -> str:
         """The scene as `simdata generate` takes it: a path when the file exists, else a preset name."""
-        p = ROOT / self.scene
-        return str(p) if p.is_file() else self.scene
+        return scene_path(self.scene)
+
+
+def scene_path(scene: str) -> str:
+    """A protocol's scene as `simdata generate` takes it: a path (relative to the repository root)
+    when the file exists, else a preset name."""
+    p = ROOT / scene
+    return str(p) if p.is_file() else scene
+
+
+@dataclass(frozen=True)
+class Preset:
+    """One `[experiment.presets.NAME]` table: the data of one learning curve
+    (`benchmarks/learning_curve.py --preset NAME`).
+
+    Attributes:
+        scene: scene TOML (relative to the repository root) or preset name.
+        train_segments: segments of the train split (seed 0).
+        val_segments: segments of the held-out val split (seed 1).
+        frames: frames per segment.
+    """
+
+    scene: str
+    train_segments: _at_least(1)
+    val_segments: _at_least(1)
+    frames: _at_least(1)
+
+
+@dataclass(frozen=True)
+class TableSpec:
+    """One `[experiment.tables.NAME]` table as written (`Table` is what it becomes).
+
+    Attributes:
+        rows: `{row name: {dotted config key: value}}` (`untrained = true`: the seeded initial weights).
+        baseline: the row the others are compared with ('': the first).
+        missing_views: score every model also with each camera dropped in turn.
+    """
+
+    rows: dict
+    baseline: str = ''
+    missing_views: bool = False
+
+
+@dataclass(frozen=True)
+class ExperimentSpec:
+    """The `[experiment]` table as written.
+
+    Attributes:
+        splits: `{train|val|ood: SplitSpec}`, for `hgeo experiment`.
+        name: the protocol's name ('': the file stem).
+        seeds: seeds per row (train.seed = 0 .. seeds-1).
+        workers: `simdata generate --workers` when the data is prepared.
+        segmenter_config: the segmenter config `prepare` trains a learned prior's segmenter with.
+        tables: `{name: TableSpec}`.
+        every: steps between points of a learning curve.
+        const_frames: training frames a learning curve tries as the constant predictor.
+        presets: `{name: Preset}`: the learning curves' data.
+    """
+
+    splits: dict[str, SplitSpec]
+    name: str = ''
+    seeds: _at_least(1) = 3
+    workers: _at_least(1) = 1
+    segmenter_config: str = str(SEGMENTER_CONFIG)
+    tables: dict[str, TableSpec] = field(default_factory=dict)
+    every: _at_least(1) = 100
+    const_frames: _at_least(1) = 8
+    presets: dict[str, Preset] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -120,6 +206,10 @@ class Protocol:
         splits: `{train|val|ood: SplitSpec}`.
         tables: `{name: Table}`.
         run: the raw `[data]`, `[model]`, `[train]` tables (the baseline config).
+        segmenter_config: `[experiment] segmenter_config` (a path).
+        every: steps between points of a learning curve.
+        const_frames: training frames a learning curve tries as the constant predictor.
+        presets: `{name: Preset}`.
     """
 
     name: str
@@ -130,12 +220,20 @@ class Protocol:
     splits: dict
     tables: dict
     run: dict
+    segmenter_config: str = str(SEGMENTER_CONFIG)
+    every: int = 100
+    const_frames: int = 8
+    presets: dict = field(default_factory=dict)
 
     def table(self, name: str) -> Table:
         if name not in self.tables:
             raise ProtocolError(f'{self.path}: no table experiment.tables.{name} '
                                 f'(tables: {", ".join(self.tables) or "none"})')
         return self.tables[name]
+
+    def config(self, overrides: dict | None = None, where: str = 'the run config'):
+        """The `hgeo.config.Config` of the run tables with `overrides` (`{dotted key: value}`) set."""
+        return run_config(self.run, overrides or {}, f'{self.path} {where}' if overrides else str(self.path))
 
 
 def resolve(name_or_path) -> Path:
@@ -146,58 +244,29 @@ def resolve(name_or_path) -> Path:
     return PROTOCOL_DIR / f'{name_or_path}.toml'
 
 
-def flatten(table: dict, prefix: str = '') -> dict:
-    """`{"model": {"gal": {"enabled": true}}}` -> `{"model.gal.enabled": true}` (quoted dotted keys stay)."""
-    out = {}
-    for k, v in table.items():
-        key = f'{prefix}{k}'
-        if isinstance(v, dict) and v:
-            out.update(flatten(v, key + '.'))
-        else:
-            out[key] = v
-    return out
-
-
-def _int(value, where: str, source, low: int = 1) -> int:
-    if isinstance(value, bool) or not isinstance(value, int) or value < low:
-        raise ProtocolError(f'{source}: {where}: expected an integer >= {low}, got {value!r}')
-    return value
-
-
-def row_config(run: dict, overrides: dict, source: str, where: str):
-    """The `hgeo.config.Config` of the run tables with `overrides` (dotted keys) applied."""
-    from hgeo.config import Config, ConfigError
+def run_config(run: dict, overrides: dict, source: str):
+    """The `hgeo.config.Config` of the run tables `run` with `overrides` (dotted keys) set
+    (`simdata.tomlconfig.override`), checked like the file."""
+    from hgeo.config import Config
 
     try:
-        base = Config.from_dict(copy.deepcopy(run), source)
-    except ConfigError as e:
-        raise ProtocolError(str(e)) from None
-    flat = base.flat()
-    for key, value in overrides.items():
-        if key not in flat:
-            raise ProtocolError(f'{source}: {where}: unknown config key {key!r} (a key of the flat config, '
-                                'e.g. "model.gal.enabled")')
-        flat[key] = list(value) if isinstance(value, tuple) else value
-    try:
-        return Config.from_flat(flat, f'{source} {where}')
+        return Config.from_dict(override(run, overrides), source)
     except ConfigError as e:
         raise ProtocolError(str(e)) from None
 
 
-def _rows(table: dict, run: dict, source: str, where: str) -> dict:
-    rows_table = table.get('rows')
-    if not isinstance(rows_table, dict) or not rows_table:
+def _rows(spec: TableSpec, run: dict, source: str, where: str) -> dict:
+    if not spec.rows:
         raise ProtocolError(f'{source}: {where}.rows: expected a table of rows (name = {{overrides}})')
     rows = {}
-    for name, value in rows_table.items():
+    for name, value in spec.rows.items():
         if not isinstance(value, dict):
-            raise ProtocolError(f'{source}: {where}.rows.{name}: expected a table of overrides, got {value!r}')
+            raise ProtocolError(f'{source}: {where}.rows.{name}: expected a table of overrides, got {show(value)}')
         flat = flatten(value)
         untrained = flat.pop('untrained', False)
         if not isinstance(untrained, bool):
-            raise ProtocolError(f'{source}: {where}.rows.{name}.untrained: expected true/false, got {untrained!r}')
-        cfg = row_config(run, flat, source, f'{where}.rows.{name}')
-        config = cfg.flat()
+            raise ProtocolError(f'{source}: {where}.rows.{name}.untrained: expected true or false, got {show(untrained)}')
+        config = run_config(run, flat, f'{source} {where}.rows.{name}').flat()
         config.pop('train.seed')
         rows[name] = Row(name, flat, untrained, config)
     return rows
@@ -213,41 +282,25 @@ def _file_hash(path: Path, extra: list[Path]) -> str:
 
 def load_protocol(name_or_path) -> Protocol:
     """Read and check a protocol; a `ProtocolError` naming the file and the key otherwise."""
-    from hgeo.config import ConfigError, read_toml
-
     path = resolve(name_or_path)
+    source = str(path)
     try:
         table = read_toml(path)
+        exp = table.pop('experiment', None)
+        if not isinstance(exp, dict):
+            raise ProtocolError(f'{path}: experiment: expected a table [experiment]')
+        if not isinstance(exp.get('splits'), dict):
+            raise ProtocolError(f'{path}: experiment.splits: expected the tables train, val and ood')
+        check_keys(exp['splits'], SPLITS, 'experiment.splits', source)
+        for name in SPLITS:
+            if not isinstance(exp['splits'].get(name), dict):
+                raise ProtocolError(f'{path}: experiment.splits.{name}: expected a table (scene, segments, frames, seed)')
+        spec = build(ExperimentSpec, exp, 'experiment', source)
     except ConfigError as e:
         raise ProtocolError(str(e)) from None
-    exp = table.pop('experiment', None)
-    if not isinstance(exp, dict):
-        raise ProtocolError(f'{path}: experiment: expected a table [experiment]')
-    run = {k: v for k, v in table.items()}
-    row_config(run, {}, str(path), 'the run config')  # the baseline config itself builds
-    seeds = _int(exp.get('seeds', 3), 'experiment.seeds', path)
-    workers = _int(exp.get('workers', 1), 'experiment.workers', path)
-
-    splits = {}
-    raw_splits = exp.get('splits')
-    if not isinstance(raw_splits, dict):
-        raise ProtocolError(f'{path}: experiment.splits: expected the tables train, val and ood')
-    for name in SPLITS:
-        s = raw_splits.get(name)
-        where = f'experiment.splits.{name}'
-        if not isinstance(s, dict):
-            raise ProtocolError(f'{path}: {where}: expected a table (scene, segments, frames, seed)')
-        unknown = sorted(set(s) - {'scene', 'segments', 'frames', 'seed'})
-        if unknown:
-            raise ProtocolError(f'{path}: unknown key {where}.{unknown[0]} (known: frames, scene, seed, segments)')
-        if not isinstance(s.get('scene'), str):
-            raise ProtocolError(f'{path}: {where}.scene: expected a preset name or scene file, got {s.get("scene")!r}')
-        splits[name] = SplitSpec(name, s['scene'], _int(s.get('segments'), f'{where}.segments', path),
-                                 _int(s.get('frames'), f'{where}.frames', path),
-                                 _int(s.get('seed'), f'{where}.seed', path, low=0))
-    extra = sorted(set(raw_splits) - set(SPLITS))
-    if extra:
-        raise ProtocolError(f'{path}: unknown key experiment.splits.{extra[0]} (known: {", ".join(SPLITS)})')
+    run = dict(table)
+    run_config(run, {}, source)  # the baseline config itself builds
+    splits = {name: replace(spec.splits[name], name=name) for name in SPLITS}
     seen = {}
     for s in splits.values():
         key = (s.scene, s.seed)
@@ -257,28 +310,17 @@ def load_protocol(name_or_path) -> Protocol:
         seen[key] = s.name
 
     tables = {}
-    raw_tables = exp.get('tables') or {}
-    if not isinstance(raw_tables, dict):
-        raise ProtocolError(f'{path}: experiment.tables: expected tables [experiment.tables.NAME]')
-    for tname, t in raw_tables.items():
+    for tname, t in spec.tables.items():
         where = f'experiment.tables.{tname}'
-        if not isinstance(t, dict):
-            raise ProtocolError(f'{path}: {where}: expected a table')
-        unknown = sorted(set(t) - {'rows', 'baseline', 'missing_views'})
-        if unknown:
-            raise ProtocolError(f'{path}: unknown key {where}.{unknown[0]} (known: baseline, missing_views, rows)')
-        rows = _rows(t, run, str(path), where)
-        baseline = t.get('baseline', next(iter(rows)))
+        rows = _rows(t, run, source, where)
+        baseline = t.baseline or next(iter(rows))
         if baseline not in rows:
-            raise ProtocolError(f'{path}: {where}.baseline: {baseline!r} is not a row ({", ".join(rows)})')
-        mv = t.get('missing_views', False)
-        if not isinstance(mv, bool):
-            raise ProtocolError(f'{path}: {where}.missing_views: expected true/false, got {mv!r}')
-        tables[tname] = Table(tname, rows, baseline, mv)
+            raise ProtocolError(f'{path}: {where}.baseline: {show(baseline)} is not a row ({", ".join(rows)})')
+        tables[tname] = Table(tname, rows, baseline, t.missing_views)
 
     scenes = sorted({Path(s.scene_path) for s in splits.values() if Path(s.scene_path).is_file()})
-    return Protocol(str(exp.get('name', path.stem)), path, _file_hash(path, scenes), seeds, workers, splits,
-                    tables, run)
+    return Protocol(spec.name or path.stem, path, _file_hash(path, scenes), spec.seeds, spec.workers, splits,
+                    tables, run, spec.segmenter_config, spec.every, spec.const_frames, spec.presets)
 
 
 def config_hash(config: dict) -> str:

@@ -321,7 +321,7 @@ def write_references(protocol, data, split: str = 'val', const_frames: int = CON
     Raises:
         ProtocolError: an unknown split, or data that `prepare` has not written from these splits.
     """
-    from hgeo.experiment.protocol import SIMDATA_SPLIT, ProtocolError, data_hash, row_config
+    from hgeo.experiment.protocol import SIMDATA_SPLIT, ProtocolError, data_hash
     from hgeo.experiment.run import check_prepared
     from hgeo.experiment.worker import data_segmenter
     from simdata.files import atomic_write_json
@@ -332,7 +332,7 @@ def write_references(protocol, data, split: str = 'val', const_frames: int = CON
                             f'got {split!r}')
     check_prepared(protocol, data)
     simdata_split = SIMDATA_SPLIT[split]
-    cfg = data_segmenter(row_config(protocol.run, {}, str(protocol.path), 'the run config'), data).data
+    cfg = data_segmenter(protocol.config(), data).data
     inputs = {'data_hash': data_hash(protocol), **reference_inputs(data, simdata_split, cfg, const_frames,
                                                                     max_shift_m)}
     stored = load_references(data, split)

@@ -114,10 +114,12 @@ def open_split(ckpt, data_root, split: str = 'val', *, batch_size: int = 1, poin
 
 def evaluate(ckpt, data_root, *, split: str = 'val', drop_cams=(), out=None, batch_size: int = 1,
              score_threshold: float = 0.0, point_interval: int = 20, progress: bool = True,
-             device: str | None = None, model_factory=None, subset: str = '') -> dict:
+             device: str | None = None, model_factory=None, subset: str = '', frames=None) -> dict:
     """Score checkpoint `ckpt` on `data_root`'s `split`.
 
     Writes `<out stem>.pkl` (the submission) next to `out` (metrics JSON) when `out` is given.
+    `frames`, when given, is a dataset of some of the split's frames (a `torch.utils.data.Subset` of
+    its `OpenLaneDataset`, an in-memory cache of it) scored instead of all of them, against their GT.
 
     Returns:
         {'DET_l', 'DET_t', 'TOP_ll', 'TOP_lt', 'OLS', 'frames', 'step', 'split', 'drop_cams'}.
@@ -129,8 +131,12 @@ def evaluate(ckpt, data_root, *, split: str = 'val', drop_cams=(), out=None, bat
         model_factory=model_factory, subset=subset)
     drop_cams = parse_cams(drop_cams, ds.cameras) if isinstance(drop_cams, str) else tuple(drop_cams)
     parse_cams(','.join(drop_cams), ds.cameras)
+    if frames is not None:
+        loader = torch.utils.data.DataLoader(frames, batch_size=batch_size, shuffle=False, collate_fn=loader.collate_fn)
     results = predict(model, loader, device, drop_cams, score_threshold, progress, ds.cameras)
     results = {t: r for t, r in results.items() if t in gt}
+    if frames is not None:
+        gt = {t: gt[t] for t in results}
     sub = submission(results)
     try:
         metrics = evaluate_centerline(gt, sub, split=split)

@@ -61,7 +61,7 @@ def test_flatten_and_resolve():
 
 
 @pytest.mark.parametrize('table, match', [
-    ('[experiment.tables.t.rows]\na = { "model.nope" = 1 }\n', r"experiment.tables.t.rows.a: unknown config key 'model.nope'"),
+    ('[experiment.tables.t.rows]\na = { "model.nope" = 1 }\n', r"experiment.tables.t.rows.a: unknown key model.nope \(known: "),
     ('[experiment.tables.t.rows]\na = { "model.num_heads" = 3 }\n', 'num_heads'),
     ('[experiment.tables.t.rows]\na = { untrained = 1 }\n', 'experiment.tables.t.rows.a.untrained'),
     ('[experiment.tables.t]\nbaseline = "b"\n[experiment.tables.t.rows]\na = {}\n', 'experiment.tables.t.baseline'),
@@ -72,6 +72,32 @@ def test_row_errors_name_the_file_and_key(tmp_path, table, match):
     with pytest.raises(ProtocolError, match=match) as e:
         load_protocol(p)
     assert str(p) in str(e.value) and '\n' not in str(e.value)
+
+
+@pytest.mark.parametrize('text, match', [
+    ('[experiment]\nevry = 100\n' + SPLITS, r'unknown key experiment\.evry \(known: const_frames, every, name, presets, '),
+    ('[experiment]\nevery = 0\n' + SPLITS, r'experiment\.every: expected an integer >= 1, got 0$'),
+    ('[experiment]\nname = 3\n' + SPLITS, r'experiment\.name: expected a string, got 3$'),
+    ('[experiment.presets.a]\nscene = "x"\ntrain_segments = 1\nframes = 1\n' + SPLITS,
+     r'experiment\.presets\.a\.val_segments: missing \(expected an integer >= 1\)$'),
+    ('[experiment]\n' + SPLITS.replace('[experiment.splits.train]\n', '[experiment.splits.train]\nsceen = "x"\n'),
+     r'unknown key experiment\.splits\.train\.sceen'),
+])
+def test_experiment_table_errors_are_one_line_naming_the_file_and_key(tmp_path, text, match):
+    p = _write(tmp_path, text)
+    with pytest.raises(ProtocolError, match=match) as e:
+        load_protocol(p)
+    assert str(e.value).startswith(f'{p}: ') and '\n' not in str(e.value)
+
+
+def test_learning_curve_presets_and_settings_are_read_with_the_protocol():
+    p = load_protocol('cpu')
+    assert {'straight', 't_junction', 'crossroad'} <= set(p.presets) and p.every == 100 and p.const_frames == 8
+    assert p.presets['crossroad'].train_segments == 10 and p.presets['crossroad'].scene.endswith('cpu_crossroad.toml')
+    gal = p.config({'model.gal.enabled': True, 'train.lr': 1e-3}, 'a row')
+    assert gal.model.gal.enabled and gal.train.lr == 1e-3 and not p.config().model.gal.enabled
+    with pytest.raises(ProtocolError, match=r'cpu\.toml a row: unknown key model\.nope \(known: '):
+        p.config({'model.nope': 1}, 'a row')
 
 
 def test_split_errors(tmp_path):

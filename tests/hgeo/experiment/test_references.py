@@ -110,10 +110,10 @@ def test_the_shift_in_metres_moves_the_library_lanes_onto_the_query():
 
 @pytest.fixture(scope='module')
 def data_cfg(tiny_protocol):
-    from hgeo.experiment.protocol import load_protocol, row_config
+    from hgeo.experiment.protocol import load_protocol
 
     protocol = load_protocol(tiny_protocol)
-    return row_config(protocol.run, {}, str(protocol.path), 'the run config').data
+    return protocol.config().data
 
 
 def test_nearest_prior_on_its_own_split_finds_every_frame_itself(prepared, data_cfg, tiny_frames):

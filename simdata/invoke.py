@@ -1,0 +1,81 @@
+"""`simdata generate` run as a command: how hgeo and the benchmarks make data.
+
+`generate` runs ``python -m simdata.cli generate`` in a child process with the arguments of the
+command line, so the caller goes through simdata's public interface (the one a user types), keeps
+no simdata state in its own process, and gets a command it can print to reproduce a failure. With
+``resume`` (the default) a split already made from the same inputs is kept as it is (its files
+are checked against the manifest's checksums), so calling it again costs little and the bytes stay
+the same.
+
+It imports no simdata module but `simdata.tomlconfig`; hgeo may import it (tests/test_import_graph.py,
+``SIMDATA_PUBLIC``).
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+from simdata.tomlconfig import toml_value
+
+
+class GenerateCommandError(RuntimeError):
+    """``simdata generate`` failed; the message is its last error line and the command to reproduce it.
+
+    Attributes:
+        why: simdata's last error line (or the exit status).
+        command: the command line, as a user would type it.
+    """
+
+    def __init__(self, why: str, command: str):
+        super().__init__(f"simdata generate failed: {why} (command: {command})")
+        self.why, self.command = why, command
+
+
+def generate_args(scene, out, *, split: str = "train", segments: int = 1, frames: int | None = None,
+                  seed: int = 0, workers: int = 1, render: bool = True, resume: bool = True,
+                  sets: dict | None = None) -> list[str]:
+    """The ``simdata generate`` arguments of a run (``sets``: ``{dotted scene key: value}``, as
+    ``--set KEY=VALUE``, values written as TOML)."""
+    args = ["generate", str(scene), "--out", str(out), "--split", split, "--segments", str(segments),
+            "--seed", str(seed), "--workers", str(workers)]
+    if frames is not None:
+        args += ["--frames", str(frames)]
+    if not render:
+        args.append("--no-render")
+    if resume:
+        args.append("--resume")
+    for key, value in (sets or {}).items():
+        args += ["--set", f"{key}={toml_value(value)}"]
+    return args
+
+
+def generate(scene, out, *, split: str = "train", segments: int = 1, frames: int | None = None, seed: int = 0,
+             workers: int = 1, render: bool = True, resume: bool = True, sets: dict | None = None,
+             progress: bool = False) -> Path:
+    """``simdata generate SCENE --out OUT ...`` in a child process; returns ``out``.
+
+    Args:
+        scene: a preset name or a scene TOML path.
+        frames: frames per segment (None: the preset's ``frames.count``).
+        resume: keep the finished segments of a run made from the same inputs (``--resume``).
+        sets: scene overrides, ``{dotted key: value}`` (``{"road.lanes": 2}``).
+        progress: show simdata's progress bar and messages (otherwise its output is kept quiet
+            and only its last error line is reported).
+
+    Raises:
+        GenerateCommandError: simdata exited with an error (a bad scene, a failed segment).
+    """
+    args = generate_args(scene, out, split=split, segments=segments, frames=frames, seed=seed, workers=workers,
+                         render=render, resume=resume, sets=sets)
+    if not progress:
+        args.append("--quiet")
+    quiet = None if progress else subprocess.PIPE
+    proc = subprocess.run([sys.executable, "-m", "simdata.cli", *args], check=False, stdout=quiet, stderr=quiet,
+                          text=True)
+    if proc.returncode != 0:
+        lines = [line for line in (proc.stderr or "").splitlines() if line.strip()]
+        why = lines[-1] if lines else f"exit status {proc.returncode}"
+        raise GenerateCommandError(why, "simdata " + " ".join(args))
+    return Path(out)
