@@ -7,8 +7,9 @@
 
 With `--protocol`, the run config is the protocol file's [data], [model] and [train] tables, and the
 preset's data (`[experiment.presets.NAME]`: scene file, train / val segments, frames; train seed 0,
-val seed 1) is generated once into `--data` (default `OUT/data`) with `simdata generate --workers W`
-(`[experiment] workers`, default 1).
+val seed 1) is generated once into `--data` (default `OUT/data`) with `simdata generate --workers W
+--resume` (`[experiment] workers`, default 1; `simdata.invoke.generate`). The protocol file is read
+by `hgeo.experiment.protocol.load_protocol`, the reader of `hgeo experiment`.
 
 Training is `hgeo.train.loop.train` run in chunks (`stop_after`, then `resume`: the schedule follows
 `train.steps`, the data order and RNG continue exactly), and each point of the curve is
@@ -21,8 +22,8 @@ frame (no traffic elements). It is scored for `--const-frames` training frames s
 split; the best and the median are reported. A model whose val DET_l does not clearly beat the best
 constant guess has learnt a fixed layout, not to see lanes.
 
-`--set model.num_queries=48` (repeatable) overrides any key of the flat config (`Config.flat()`);
-values are parsed as TOML (`true`, `3e-3`, `"global"`, `[1]`).
+`--set model.num_queries=48` (repeatable) overrides a key of the run config as `hgeo train --set`
+does; values are TOML (`true`, `3e-3`, `"global"`, `[1]`).
 
 Writes, atomically and after every point (a killed run loses nothing):
     OUT/learning_curve.json   config, overrides, constant predictor, points, s/step
@@ -33,133 +34,26 @@ from __future__ import annotations
 
 import argparse
 import io
-import json
 import statistics
 import sys
-import tomllib
-from dataclasses import dataclass
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
 LOSS_KEYS = ('loss', 'lane_cls', 'lane_pts', 'topo_ll', 'topo_lt', 'te_cls', 'te_giou', 'gcl', 'bev_seg')
 
 
-@dataclass(frozen=True)
-class Preset:
-    """One `[experiment.presets.NAME]` table.
+def generate(protocol, preset: str, data: Path) -> None:
+    """The preset's train (seed 0) and val (seed 1) splits under `data` (kept when already made)."""
+    from hgeo.experiment.protocol import scene_path
+    from simdata.invoke import generate as simdata_generate
 
-    Attributes:
-        scene: scene TOML (relative to the repository root) or preset name.
-        train_segments: segments of the train split (seed 0).
-        val_segments: segments of the held-out val split (seed 1).
-        frames: frames per segment.
-    """
-
-    scene: str
-    train_segments: int
-    val_segments: int
-    frames: int
-
-
-@dataclass(frozen=True)
-class Protocol:
-    """An experiment protocol file (`configs/experiments/*.toml`).
-
-    Attributes:
-        name: the protocol's name.
-        every: steps between points of the learning curve.
-        const_frames: training frames tried as the constant predictor.
-        workers: `simdata generate --workers` when the protocol's data is generated.
-        presets: `{name: Preset}`.
-        run: the `hgeo.config.Config` of its [data], [model] and [train] tables.
-    """
-
-    name: str
-    every: int
-    const_frames: int
-    workers: int
-    presets: dict
-    run: object
-
-
-def load_protocol(path) -> Protocol:
-    """Read a protocol file; a ValueError naming the file and key on a bad or missing value."""
-    from hgeo.config import Config
-
-    path = Path(path)
-    try:
-        table = tomllib.loads(path.read_text())
-    except (OSError, tomllib.TOMLDecodeError) as e:
-        raise ValueError(f'{path}: cannot read: {e}') from None
-    exp = table.pop('experiment', None)
-    if not isinstance(exp, dict):
-        raise ValueError(f'{path}: experiment: expected a table')  # noqa: TRY004 - a config error
-    presets = {}
-    for name, p in (exp.get('presets') or {}).items():
-        try:
-            presets[name] = Preset(**p)
-        except TypeError as e:
-            raise ValueError(f'{path}: experiment.presets.{name}: {e}') from None
-        for key in ('train_segments', 'val_segments', 'frames'):
-            v = getattr(presets[name], key)
-            if not isinstance(v, int) or v < 1:
-                raise ValueError(f'{path}: experiment.presets.{name}.{key}: expected an integer >= 1, got {v!r}')
-    if not presets:
-        raise ValueError(f'{path}: experiment.presets: expected at least one preset table')
-    every, const, workers = exp.get('every', 100), exp.get('const_frames', 8), exp.get('workers', 1)
-    for key, v in (('every', every), ('const_frames', const), ('workers', workers)):
-        if not isinstance(v, int) or v < 1:
-            raise ValueError(f'{path}: experiment.{key}: expected an integer >= 1, got {v!r}')
-    return Protocol(str(exp.get('name', path.stem)), every, const, workers, presets, Config.from_dict(table, str(path)))
-
-
-def generate(preset: Preset, data: Path, workers: int = 1) -> None:
-    """The preset's train (seed 0) and val (seed 1) splits under `data`, unless already there."""
-    import subprocess
-
-    exe = str(Path(sys.executable).parent / 'simdata')
-    scene = str(ROOT / preset.scene) if (ROOT / preset.scene).exists() else preset.scene
-    for split, segments, seed in (('train', preset.train_segments, 0), ('val', preset.val_segments, 1)):
-        if list(data.glob(f'data_dict_*_{split}.pkl')):
-            continue
-        subprocess.run([exe, 'generate', scene, '--out', str(data), '--segments', str(segments), '--frames',
-                        str(preset.frames), '--seed', str(seed), '--split', split, '--workers', str(workers), '--quiet'],
-                       check=True)
-
-
-def parse_override(text: str) -> tuple[str, object]:
-    """`KEY=VALUE` with VALUE read as TOML; a ValueError naming the text otherwise."""
-    key, sep, raw = text.partition('=')
-    if not sep or not key.strip():
-        raise ValueError(f'--set {text!r}: expected KEY=VALUE')
-    try:
-        value = tomllib.loads(f'v = {raw.strip()}')['v']
-    except tomllib.TOMLDecodeError:
-        value = raw.strip()  # a bare word: a string
-    if isinstance(value, list):
-        value = tuple(value)
-    return key.strip(), value
-
-
-def with_overrides(cfg, overrides: list[str], steps: int | None):
-    """`cfg` with the `--set` overrides applied through its flat form, in-training eval off."""
-    from hgeo.config import Config
-
-    flat = dict(cfg.flat())
-    for text in overrides:
-        key, value = parse_override(text)
-        if key not in flat:
-            raise ValueError(f'--set {text!r}: {cfg.source} has no key {key!r}')
-        flat[key] = value
-    if steps is not None:
-        flat['train.steps'] = steps
-        flat['train.epochs'] = 0
-    flat['train.eval_interval'] = 0
-    return Config.from_flat(flat, source=f'{cfg.source} + --set')
+    p = protocol.presets[preset]
+    for split, segments, seed in (('train', p.train_segments, 0), ('val', p.val_segments, 1)):
+        simdata_generate(scene_path(p.scene), data, split=split, segments=segments, frames=p.frames, seed=seed,
+                         workers=protocol.workers)
 
 
 class Split:
-    """One split's frames, loaded once and kept in memory, and its GT collection.
+    """Some of a split's frames, loaded once and kept in memory, scored by `hgeo.train.evaluate.evaluate`.
 
     Args:
         limit: keep at most this many frames, evenly spread over the split (0: all).
@@ -168,52 +62,24 @@ class Split:
 
     def __init__(self, data_root, split: str, data_cfg, limit: int = 0, cache: bool = True):
         import numpy as np
+        import torch
 
         from hgeo.data import OpenLaneDataset
-        from hgeo.train.evaluate import gt_collection
         from hgeo.train.loop import MemoryCache
 
         ds = OpenLaneDataset(data_root, split, data_cfg)
         idx = list(range(len(ds)))
         if limit and limit < len(idx):
             idx = sorted(set(np.linspace(0, len(ds) - 1, limit).round().astype(int).tolist()))
-        self.name = split
+        self.name, self.data_root = split, data_root
         self.all = MemoryCache(ds) if cache else ds
-        self.frames = torch_subset(self.all, idx)
-        gt = gt_collection(data_root, split)
-        keep = {tuple(ds.tokens[i]) for i in idx}
-        self.gt = {t: v for t, v in gt.items() if tuple(t) in keep}
+        self.frames = torch.utils.data.Subset(self.all, idx)
 
     def score(self, ckpt) -> dict:
         """`hgeo eval`'s centerline metrics of checkpoint `ckpt` on these frames (and its step)."""
-        import torch
+        from hgeo.train.evaluate import evaluate
 
-        from hgeo.data import collate
-        from hgeo.metrics import evaluate_centerline
-        from hgeo.train.checkpoint import load_model
-        from hgeo.train.evaluate import predict
-        from hgeo.train.submission import submission
-
-        device = 'cuda' if torch.cuda.is_available() else 'cpu'  # as hgeo train and hgeo eval choose
-        model, _, state = load_model(ckpt, device)
-        loader = torch.utils.data.DataLoader(self.frames, batch_size=4, shuffle=False, collate_fn=collate)
-        results = {t: r for t, r in predict(model, loader, device, progress=False).items() if t in self.gt}
-        m = evaluate_centerline(self.gt, submission(results), split=self.name)
-        return {**{k: float(m[k]) for k in ('DET_l', 'TOP_ll', 'DET_t', 'TOP_lt', 'OLS')},
-                'step': int(state['step']), 'frames': len(results)}
-
-
-def torch_subset(ds, idx):
-    import torch
-    return torch.utils.data.Subset(ds, idx)
-
-
-def logged_losses(run: Path) -> list[dict]:
-    path = run / 'metrics.jsonl'
-    if not path.exists():
-        return []
-    rows = [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
-    return sorted((r for r in rows if 'loss' in r), key=lambda r: r['step'])
+        return evaluate(ckpt, self.data_root, split=self.name, frames=self.frames, batch_size=4, progress=False)
 
 
 def plot(path: Path, report: dict) -> None:
@@ -278,33 +144,44 @@ def main(argv=None) -> int:
     import torch
 
     from hgeo.config import Config, ConfigError
+    from hgeo.experiment.protocol import load_protocol
     from hgeo.experiment.references import constant_predictor
     from hgeo.train.evaluate import EvaluationError
     from hgeo.train.loop import TrainingError, train
+    from hgeo.train.run_log import training_rows
+    from simdata.invoke import GenerateCommandError
+    from simdata.tomlconfig import parse_assignments
 
     if args.threads:
         torch.set_num_threads(args.threads)
     try:
+        sets = parse_assignments(args.overrides)
+        sets['train.eval_interval'] = 0
+        if args.steps is not None:
+            sets.update({'train.steps': args.steps, 'train.epochs': 0})
         if args.protocol:
             proto = load_protocol(args.protocol)
             if args.preset not in proto.presets:
                 raise ValueError(f'{args.protocol}: --preset: expected one of {", ".join(proto.presets)}, '
                                  f'got {args.preset!r}')
-            base, every, const_frames = proto.run, proto.every, proto.const_frames
+            cfg, every, const_frames = proto.config(sets, '--set'), proto.every, proto.const_frames
             args.data = args.data or args.out / 'data'
             args.config = args.protocol
         elif args.config and args.data:
-            base, every, const_frames = Config.load(args.config), 100, 8
+            cfg, every, const_frames = Config.load(args.config, sets), 100, 8
         else:
             raise ValueError('expected --config CFG --data DIR, or --protocol FILE --preset NAME')
-        cfg = with_overrides(base, args.overrides, args.steps)
     except (ConfigError, ValueError) as e:
         print(f'learning_curve: {e}', file=sys.stderr)
         return 2
     args.every = args.every or every
     args.const_frames = args.const_frames or const_frames
     if args.protocol:
-        generate(proto.presets[args.preset], args.data, proto.workers)
+        try:
+            generate(proto, args.preset, args.data)
+        except GenerateCommandError as e:
+            print(f'learning_curve: {e}', file=sys.stderr)
+            return 1
     run = args.out / 'run'
     end = min(cfg.train.steps, args.stop or cfg.train.steps)
     report = {'title': args.title or f'{args.config.name} {" ".join(args.overrides)}', 'config': str(args.config),
@@ -319,7 +196,7 @@ def main(argv=None) -> int:
         cache = cfg.train.cache_in_memory
         splits = {'train': Split(args.data, 'train', cfg.data, args.train_eval_frames, cache),
                   'val': Split(args.data, 'val', cfg.data, 0, cache)}
-        report['eval_frames'] = {k: len(v.gt) for k, v in splits.items()}
+        report['eval_frames'] = {k: len(v.frames) for k, v in splits.items()}
         train_seconds, step = 0.0, 0
         resume = (run / 'last.pt').exists()
         while True:
@@ -334,7 +211,7 @@ def main(argv=None) -> int:
                 point[split] = {k: m[k] for k in ('DET_l', 'TOP_ll', 'DET_t', 'TOP_lt', 'OLS')}
                 step = m['step']
             report['points'].append(point)
-            report['losses'] = logged_losses(run)
+            report['losses'] = training_rows(run)
             trained = [p for p in report['points'] if p['step'] > 0]
             if trained:
                 report['seconds_per_step'] = round(train_seconds / trained[-1]['step'], 3)  # frame loading included

@@ -19,12 +19,9 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import statistics
-import subprocess
 import sys
 import tempfile
-from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -34,14 +31,10 @@ SCENE_SEED = 3
 
 
 def generate(out: Path) -> Path:
-    """The 4 rendered frames of `SCENE` under `out` (reused when already there)."""
-    from simdata.generate import GenerateJob
-    from simdata.generate import generate as run
+    """The 4 rendered frames of `SCENE` under `out` (kept when already there)."""
+    from simdata.invoke import generate as simdata_generate
 
-    if not (out / 'data_dict_subset_B.json').exists():
-        run(GenerateJob(scene=str(SCENE), out=out, split='train', frames=4, segments=1, seed=SCENE_SEED, render=True),
-            progress=False)
-    return out
+    return simdata_generate(SCENE, out, split='train', frames=4, segments=1, seed=SCENE_SEED)
 
 
 def pin(threads: int) -> None:
@@ -51,24 +44,6 @@ def pin(threads: int) -> None:
     torch.use_deterministic_algorithms(True, warn_only=True)
 
 
-def logged_losses(run: Path, key: str = 'loss') -> list[float]:
-    """The logged training losses `key` (`loss`: the weighted total; or a term, e.g. `lane_pts`)
-    of `run/metrics.jsonl`, in step order."""
-    rows = [json.loads(line) for line in (run / 'metrics.jsonl').read_text().splitlines()]
-    return [r[key] for r in sorted(rows, key=lambda r: r['step']) if key in r]
-
-
-def untrained_checkpoint(cfg, path: Path) -> Path:
-    """A step-0 checkpoint of the model as `hgeo train` initialises it (seeded by `cfg.train.seed`)."""
-    from hgeo.train.checkpoint import save_checkpoint
-    from hgeo.train.loop import build_model, seed_everything
-
-    seed_everything(cfg.train.seed)
-    model, _, _ = build_model(cfg.model)
-    save_checkpoint(path, model=model, optimizer=None, scheduler=None, step=0, config_flat=cfg.flat())
-    return path
-
-
 def run_one(data: Path, out: Path, seed: int, threads: int, steps: int | None) -> dict:
     """Train and score one (seed, threads) pair in this process; the result row."""
     import time
@@ -76,6 +51,7 @@ def run_one(data: Path, out: Path, seed: int, threads: int, steps: int | None) -
     from hgeo.config import Config
     from hgeo.train.evaluate import evaluate
     from hgeo.train.loop import train
+    from hgeo.train.run_log import logged
 
     pin(threads)
     cfg = Config.load(TINY).replace_train(seed=seed, **({'steps': steps} if steps else {}))
@@ -83,20 +59,19 @@ def run_one(data: Path, out: Path, seed: int, threads: int, steps: int | None) -
     train(cfg, data, out, progress=False)
     seconds = time.perf_counter() - t0
     m = evaluate(out / 'last.pt', data, split='train', progress=False)
-    losses, pts = logged_losses(out), logged_losses(out, 'lane_pts')
+    losses, pts = logged(out), logged(out, 'lane_pts')
     return {'seed': seed, 'threads': threads, 'steps': cfg.train.steps, 'DET_l': m['DET_l'], 'TOP_ll': m['TOP_ll'],
             'OLS': m['OLS'], 'loss_first': losses[0], 'loss_last': losses[-1], 'lane_pts_first': pts[0],
             'lane_pts_last': pts[-1], 'seconds': seconds}
 
 
-def _subprocess(data: Path, out: Path, seed: int, threads: int, steps: int | None) -> dict:
+def _job(data: Path, out: Path, seed: int, threads: int, steps: int | None):
+    """The `hgeo.experiment.pool.Job` of one (seed, threads) pair: this script's worker, writing OUT/result.json."""
+    from hgeo.experiment.pool import Job
+
     cmd = [sys.executable, __file__, '--worker', '--data', str(data), '--out', str(out), '--seeds', str(seed),
            '--threads', str(threads)] + (['--steps', str(steps)] if steps else [])
-    env = {**os.environ, 'OMP_NUM_THREADS': str(threads), 'MKL_NUM_THREADS': str(threads)}
-    proc = subprocess.run(cmd, env=env, capture_output=True, text=True, check=False)
-    if proc.returncode != 0:
-        raise RuntimeError(f'seed {seed}, {threads} threads failed:\n{proc.stderr[-3000:]}')
-    return json.loads(proc.stdout.strip().splitlines()[-1])
+    return Job((seed, threads), cmd, out / 'log.txt', threads)
 
 
 def main(argv=None) -> int:
@@ -111,18 +86,25 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     seeds = [int(s) for s in args.seeds.split(',')]
     threads = [int(t) for t in args.threads.split(',')]
+    from simdata.files import atomic_write_json
+
     if args.worker:
-        print(json.dumps(run_one(args.data, args.out, seeds[0], threads[0], args.steps)))
+        atomic_write_json(args.out / 'result.json', run_one(args.data, args.out, seeds[0], threads[0], args.steps))
         return 0
+
+    from hgeo.experiment.pool import run_pool
 
     out = args.out or Path(tempfile.mkdtemp(prefix='overfit_'))
     data = generate(args.data or out / 'data')
     pairs = [(s, t) for s in seeds for t in threads]
-    with ThreadPoolExecutor(max(1, args.jobs)) as pool:
-        rows = list(pool.map(lambda p: _subprocess(data, out / f'seed{p[0]}_threads{p[1]}', p[0], p[1], args.steps),
-                             pairs))
+    dirs = {(s, t): out / f'seed{s}_threads{t}' for s, t in pairs}
+    for f in run_pool([_job(data, dirs[p], *p, args.steps) for p in pairs], args.jobs):
+        if f.returncode != 0:
+            raise RuntimeError(f'seed {f.job.key[0]}, {f.job.key[1]} threads failed; see {f.job.log}')
+    rows = [json.loads((dirs[p] / 'result.json').read_text()) for p in pairs]
 
     from hgeo.config import Config
+    from hgeo.experiment.references import untrained_checkpoint
     from hgeo.train.evaluate import evaluate
     pin(threads[0])
     untrained = evaluate(untrained_checkpoint(Config.load(TINY), out / 'untrained.pt'), data, split='train',
@@ -141,7 +123,7 @@ def main(argv=None) -> int:
     print(f'lane_pts first/last logged: min {min(falls):.1f}x, median {statistics.median(falls):.1f}x')
     summary = {'rows': rows, 'untrained_DET_l': untrained, 'DET_l_min': min(det),
                'DET_l_median': statistics.median(det), 'DET_l_max': max(det)}
-    (out / 'overfit.json').write_text(json.dumps(summary, indent=2))
+    atomic_write_json(out / 'overfit.json', summary, indent=2)
     print(f'wrote {out / "overfit.json"}')
     return 0
 

@@ -1,46 +1,41 @@
-"""configs/experiments/*.toml load through benchmarks/learning_curve.py's protocol reader."""
+"""configs/experiments/*.toml: the learning curves' presets and run configs, read by the protocol
+reader of `hgeo experiment` (`hgeo.experiment.protocol`), which benchmarks/learning_curve.py uses."""
 
-import importlib.util
-import sys
 from pathlib import Path
 
 import pytest
 
+from hgeo.experiment.protocol import ProtocolError, load_protocol, scene_path
+
 ROOT = Path(__file__).resolve().parents[1]
-
-
-def _lc():
-    spec = importlib.util.spec_from_file_location('learning_curve', ROOT / 'benchmarks' / 'learning_curve.py')
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules.setdefault('learning_curve', mod)  # dataclasses look their module up
-    spec.loader.exec_module(mod)
-    return sys.modules['learning_curve']
 
 
 @pytest.mark.parametrize('name', ['cpu', 'gpu'])
 def test_protocols_load(name):
-    lc = _lc()
-    proto = lc.load_protocol(ROOT / 'configs' / 'experiments' / f'{name}.toml')
+    from simdata.config import load_scene
+
+    proto = load_protocol(ROOT / 'configs' / 'experiments' / f'{name}.toml')
     assert {'straight', 't_junction', 'crossroad'} <= set(proto.presets)
-    run = proto.run
+    run = proto.config()
     assert not run.model.gal.enabled and not run.model.gcl.gad and not run.model.gcl.contrastive  # the baseline
     assert run.model.num_queries >= run.data.max_lanes
     for preset in proto.presets.values():
-        scene = ROOT / preset.scene
-        if scene.suffix == '.toml':
-            from simdata.config import load_scene
-            assert tuple(load_scene(scene).rig.image_size) == tuple(run.data.image_size)
+        if preset.scene.endswith('.toml'):
+            assert (ROOT / preset.scene).is_file()
+            assert tuple(load_scene(scene_path(preset.scene)).rig.image_size) == tuple(run.data.image_size)
 
 
 def test_overrides_and_errors(tmp_path):
-    lc = _lc()
-    proto = lc.load_protocol(ROOT / 'configs' / 'experiments' / 'cpu.toml')
-    cfg = lc.with_overrides(proto.run, ['model.cross_attention="global"', 'train.lr=1e-3'], steps=7)
+    proto = load_protocol(ROOT / 'configs' / 'experiments' / 'cpu.toml')
+    cfg = proto.config({'model.cross_attention': 'global', 'train.lr': 1e-3, 'train.steps': 7}, '--set')
     assert cfg.model.cross_attention == 'global' and cfg.train.lr == 1e-3 and cfg.train.steps == 7
-    with pytest.raises(ValueError, match='no key'):
-        lc.with_overrides(proto.run, ['model.nope=1'], None)
+    with pytest.raises(ProtocolError, match=r'cpu\.toml --set: unknown key model\.nope'):
+        proto.config({'model.nope': 1}, '--set')
+    text = (ROOT / 'configs' / 'experiments' / 'smoke.toml').read_text()
     bad = tmp_path / 'bad.toml'
-    bad.write_text('[experiment]\nevery = 0\n[experiment.presets.a]\nscene = "x"\ntrain_segments = 1\n'
-                   'val_segments = 1\nframes = 1\n')
-    with pytest.raises(ValueError, match='experiment.every'):
-        lc.load_protocol(bad)
+    bad.write_text(text.replace('[experiment]\n', '[experiment]\nevery = 0\n', 1))
+    with pytest.raises(ProtocolError, match=r'bad\.toml: experiment\.every: expected an integer >= 1, got 0$'):
+        load_protocol(bad)
+    bad.write_text(text.replace('[experiment]\n', '[experiment]\nconst_frame = 8\n', 1))
+    with pytest.raises(ProtocolError, match=r'bad\.toml: unknown key experiment\.const_frame \(known: '):
+        load_protocol(bad)

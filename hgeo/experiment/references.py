@@ -19,6 +19,9 @@ OpenLane-V2 centerline metrics (`hgeo.metrics.evaluate_centerline`) on a held-ou
   prior and the images should beat it. (With an empty prior, `data.prior.source = "none"`, every
   IoU is 0 and every frame gets the first training frame.)
 
+* **untrained**: the model as `hgeo train` initialises it, seeded by `train.seed`
+  (`untrained_checkpoint`): what training has to improve on.
+
 `hgeo experiment references` (`write_references`) computes both for a protocol split and writes
 `DATA/references/{split}.json`, reused while its inputs (data, prior config, parameters) stay the
 same; `load_references` reads it back.
@@ -75,6 +78,17 @@ def score(gt: dict, results: dict, split: str, method: str) -> dict:
 
     m = evaluate_centerline(gt, submission(results, method), split=split)
     return {k: float(m[k]) for k in METRICS}
+
+
+def untrained_checkpoint(cfg, path) -> Path:
+    """A step-0 checkpoint at `path` of the model as `hgeo train` initialises it (seeded by `cfg.train.seed`)."""
+    from hgeo.train.checkpoint import save_checkpoint
+    from hgeo.train.loop import build_model, seed_everything
+
+    seed_everything(cfg.train.seed)
+    model, _, _ = build_model(cfg.model)
+    save_checkpoint(path, model=model, optimizer=None, scheduler=None, step=0, config_flat=cfg.flat())
+    return Path(path)
 
 
 def constant_predictor(data_root, frames: int = CONST_FRAMES, split: str = 'val',

@@ -15,13 +15,11 @@ interrupted one resumes from its `last.pt`; a failed one is reported and the oth
 from __future__ import annotations
 
 import json
-import os
-import subprocess
 import sys
-import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from hgeo.experiment.pool import Finished, Job, available_cores, run_pool
 from hgeo.experiment.protocol import SIMDATA_SPLIT, Protocol, ProtocolError, Table, config_hash, data_hash
 from simdata.files import atomic_write_json
 
@@ -134,13 +132,6 @@ def reuse_training(runs: Path, path: Path, spec: dict) -> Path | None:
     return None
 
 
-def available_cores() -> int:
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:  # not Linux
-        return os.cpu_count() or 1
-
-
 def check_prepared(protocol: Protocol, data: Path) -> None:
     """Raise `ProtocolError` unless `data` holds what `prepare` made of the protocol's splits."""
     if not (data / 'experiment.json').exists():
@@ -193,33 +184,26 @@ def run_table(protocol: Protocol, table_name: str, data, runs, *, seeds: int | N
             if donor:
                 echo(f'{row} seed {seed}: the same run is finished in {donor}: its training and scores are reused')
             pending.append((row, seed, path))
-    running: list = []
-    env = dict(os.environ, OMP_NUM_THREADS=str(threads), MKL_NUM_THREADS=str(threads))
-    while pending or running:
-        while pending and len(running) < max(1, workers):
-            row, seed, path = pending.pop(0)
-            log = open(path / 'log.txt', 'ab')  # noqa: SIM115 - closed when the process ends
-            cmd = [sys.executable, '-m', 'hgeo.experiment.worker', str(path), '--data', str(data),
-                   '--threads', str(threads)]
-            proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=env)
-            running.append((row, seed, path, proc, log, time.perf_counter()))
-            echo(f'{row} seed {seed}: started ({threads} threads) -> {path}')
-        time.sleep(0.2)
-        for item in list(running):
-            row, seed, path, proc, log, t0 = item
-            if proc.poll() is None:
-                continue
-            running.remove(item)
-            log.close()
-            dt = time.perf_counter() - t0
-            if proc.returncode == 0 and (path / 'metrics.json').exists():
-                results.append(RunResult(row, seed, path, 'done', dt))
-                echo(f'{row} seed {seed}: done in {dt:.1f} s')
-            else:
-                err = path / 'error.txt'
-                why = err.read_text().strip() if err.exists() else f'exit status {proc.returncode}'
-                results.append(RunResult(row, seed, path, 'failed', dt, why))
-                echo(f'{row} seed {seed}: FAILED after {dt:.1f} s: {why} (log: {path / "log.txt"})')
+    jobs = [Job((row, seed, path), [sys.executable, '-m', 'hgeo.experiment.worker', str(path), '--data', str(data),
+                                    '--threads', str(threads)], path / 'log.txt', threads)
+            for row, seed, path in pending]
+
+    def started(job: Job) -> None:
+        row, seed, path = job.key
+        echo(f'{row} seed {seed}: started ({threads} threads) -> {path}')
+
+    def ended(f: Finished) -> None:
+        row, seed, path = f.job.key
+        if f.returncode == 0 and (path / 'metrics.json').exists():
+            results.append(RunResult(row, seed, path, 'done', f.seconds))
+            echo(f'{row} seed {seed}: done in {f.seconds:.1f} s')
+        else:
+            err = path / 'error.txt'
+            why = err.read_text().strip() if err.exists() else f'exit status {f.returncode}'
+            results.append(RunResult(row, seed, path, 'failed', f.seconds, why))
+            echo(f'{row} seed {seed}: FAILED after {f.seconds:.1f} s: {why} (log: {path / "log.txt"})')
+
+    run_pool(jobs, workers, started, ended)
     order = {(r, s): i for i, (r, s) in enumerate((r, s) for r in names for s in range(n_seeds))}
     return sorted(results, key=lambda r: order[(r.row, r.seed)])
 

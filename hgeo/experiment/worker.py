@@ -22,6 +22,7 @@ import time
 from pathlib import Path
 
 from hgeo.diagnostics import SUMMARY_COLUMNS
+from hgeo.train.run_log import median_step_seconds
 from simdata.files import atomic_write, atomic_write_json
 
 METRICS = ('DET_l', 'TOP_ll', 'DET_t', 'TOP_lt', 'OLS')
@@ -38,16 +39,6 @@ def _train(cfg, data: str, train_dir: Path, untrained: bool) -> int:
     if step is None or step < target:
         train(cfg, data, train_dir, resume=step is not None, stop_after=target, progress=False)
     return int(load_checkpoint(ckpt)['step'])
-
-
-def seconds_per_step(train_dir: Path) -> float:
-    """Median of the logged per-step wall times of `metrics.jsonl` (nan for an untrained run)."""
-    path = train_dir / 'metrics.jsonl'
-    if not path.exists():
-        return float('nan')
-    times = [r['seconds'] for r in map(json.loads, path.read_text().splitlines())
-             if 'seconds' in r and 'loss' in r]
-    return statistics.median(times) if times else float('nan')
 
 
 def _params(ckpt: Path) -> int:
@@ -111,7 +102,7 @@ def run_one(run_dir: Path, data: str) -> dict:
             eval_ms.append(m['ms_per_frame'])
     metrics = {
         'row': spec['row'], 'seed': spec['seed'], 'config_hash': spec['config_hash'], 'step': step,
-        'params': _params(ckpt), 'train_s_per_step': seconds_per_step(train_dir),
+        'params': _params(ckpt), 'train_s_per_step': median_step_seconds(train_dir),
         'eval_ms_per_frame': statistics.mean(eval_ms) if eval_ms else float('nan'),
         'train_seconds': train_seconds, 'scores': scores,
     }

@@ -4,7 +4,6 @@ on an untrained tiny model (real SUMO + Mitsuba frames)."""
 from __future__ import annotations
 
 import json
-import sys
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -165,15 +164,11 @@ def tiny_run(tmp_path_factory):
     pytest.importorskip('mitsuba')
     pytest.importorskip('libsumo')
     from hgeo.config import Config
+    from hgeo.experiment.references import untrained_checkpoint
     from simdata.generate import GenerateJob, generate
 
-    sys.path.insert(0, str(ROOT / 'benchmarks'))
-    try:
-        from overfit import SCENE, untrained_checkpoint
-    finally:
-        sys.path.remove(str(ROOT / 'benchmarks'))
     root = tmp_path_factory.mktemp('diagnose')
-    generate(GenerateJob(scene=str(SCENE), out=root / 'data', split='val', frames=2, segments=1, seed=3, render=True),
+    generate(GenerateJob(scene=str(ROOT / 'configs' / 'overfit_scene.toml'), out=root / 'data', split='val', frames=2, segments=1, seed=3, render=True),
              progress=False)
     cfg = Config.load(ROOT / 'configs' / 'tiny.toml')
     threads = torch.get_num_threads()

@@ -61,13 +61,10 @@ def _max_lanes(data: Path) -> int:
 
 
 def test_train_then_eval_overfits_four_frames(scenes, tmp_path, pinned):
-    sys.path.insert(0, str(ROOT / 'benchmarks'))
-    try:
-        from overfit import logged_losses, untrained_checkpoint
-    finally:
-        sys.path.remove(str(ROOT / 'benchmarks'))
     from hgeo.cli import main
     from hgeo.config import Config
+    from hgeo.experiment.references import untrained_checkpoint
+    from hgeo.train.run_log import logged
 
     cfg = Config.load(TINY)
     assert cfg.model.gal.enabled and cfg.model.gcl.gad and cfg.model.gcl.contrastive
@@ -84,7 +81,7 @@ def test_train_then_eval_overfits_four_frames(scenes, tmp_path, pinned):
     assert main(['train', '--config', str(TINY), '--data', str(scenes), '--out', str(run), '--no-progress']) == 0
     train_s = time.perf_counter() - start
     metrics = det_l(run / 'last.pt', 'metrics')
-    losses, pts = logged_losses(run), logged_losses(run, 'lane_pts')
+    losses, pts = logged(run), logged(run, 'lane_pts')
     print(f'e2e: DET_l {metrics["DET_l"]:.3f} (untrained {untrained:.3f}), TOP_ll {metrics["TOP_ll"]:.3f}, '
           f'OLS {metrics["OLS"]:.3f}; loss {losses[0]:.3f} -> {losses[-1]:.3f}, lane_pts {pts[0]:.3f} -> '
           f'{pts[-1]:.3f}; train {train_s:.0f} s')
