@@ -27,46 +27,12 @@ from __future__ import annotations
 
 import argparse
 import math
-import re
-import subprocess
 import sys
 import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-SCENE = """# appearance transfer benchmark: crossroads and T-junctions with crosswalks.
-[scene]
-name = "transfer_{look}"
-family = "mixture"
-
-[mixture]
-crossroad = 1.0
-t_junction = 1.0
-
-[road]
-lanes = [1, 3]
-lane_width = [3.0, 3.5]
-junction = "traffic_light"
-crosswalks = 1.0
-length = [110.0, 160.0]
-
-[traffic]
-vehicles = [10, 25]
-
-[frames]
-hz = 1.0
-count = {frames}
-
-[rig]
-image_size = [{width}, {height}]
-
-[render]
-enabled = true
-spp = 4
-
-[appearance]
-look = "{look}"
-"""
+SCENE = ROOT / "configs" / "segmenter_scene.toml"  # with the look, frame count and image size set per run
 #: (dataset name, look, split, seed, segments argument)
 DATASETS = (("plain", "plain", "train", 0, "segments"), ("randomised", "randomised", "train", 0, "segments"),
             ("heldout", "heldout", "val", 1, "val_segments"), ("plain_val", "plain", "val", 1, "val_segments"))
@@ -76,30 +42,27 @@ T975 = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571, 6: 2.447, 7: 2.365, 8
 
 
 def generate(out: Path, args) -> dict[str, float]:
-    exe = str(Path(sys.executable).parent / "simdata")
+    from simdata.invoke import generate as simdata_generate
+
     secs = {}
     for name, look, split, seed, seg_key in DATASETS:
-        scene = out / f"scene_{name}.toml"
-        scene.write_text(SCENE.format(look=look, frames=args.frames, width=args.width, height=args.height))
+        sets = {"scene.name": f"transfer_{look}", "appearance.look": look, "frames.count": args.frames,
+                "rig.image_size": [args.width, args.height]}
         t0 = time.perf_counter()
-        subprocess.run([exe, "generate", str(scene), "--out", str(out / name), "--segments", str(getattr(args, seg_key)),
-                        "--seed", str(seed), "--split", split, "--workers", str(args.workers), "--quiet"], check=True)
+        simdata_generate(SCENE, out / name, split=split, segments=getattr(args, seg_key), seed=seed,
+                         workers=args.workers, sets=sets)
         secs[name] = round(time.perf_counter() - t0, 1)
     return secs
 
 
-def segmenter_config(out: Path, args, seed: int) -> Path:
+def segmenter_config(args, seed: int):
     """``configs/segmenter.toml`` with the render size, a crop of half of it, ``--steps`` and ``seed``."""
-    text = (ROOT / "configs" / "segmenter.toml").read_text()
-    crop = (args.width // 2 // 16 * 16, args.height // 2 // 16 * 16 + 16)
-    for key, value in (("image_size", f"[{args.width}, {args.height}]"), ("crop", f"[{crop[0]}, {crop[1]}]"),
-                       ("steps", str(args.steps)), ("seed", str(seed))):
-        text, n = re.subn(rf"(?m)^{key}\s*=\s*[^#\n]*", f"{key} = {value} ", text)
-        if n != 1:
-            raise SystemExit(f"configs/segmenter.toml: expected one '{key} = ...' line, found {n}")
-    path = out / f"segmenter_seed{seed}.toml"
-    path.write_text(text)
-    return path
+    from hgeo.segmenter.config import SegmenterConfig
+
+    crop = [args.width // 2 // 16 * 16, args.height // 2 // 16 * 16 + 16]
+    return SegmenterConfig.load(ROOT / "configs" / "segmenter.toml",
+                                {"model.image_size": [args.width, args.height], "train.crop": crop,
+                                 "train.steps": args.steps, "train.seed": seed})
 
 
 def interval(values: list[float]) -> dict:
@@ -129,7 +92,6 @@ def main(argv=None) -> int:
     ap.add_argument("--skip-generate", action="store_true", help="reuse OUT's datasets")
     args = ap.parse_args(argv)
 
-    from hgeo.segmenter.config import SegmenterConfig
     from hgeo.segmenter.evaluate import evaluate
     from hgeo.segmenter.train import train
 
@@ -142,7 +104,7 @@ def main(argv=None) -> int:
     runs = []
     for look in ("plain", "randomised"):
         for seed in args.seeds:
-            cfg = SegmenterConfig.load(segmenter_config(args.out, args, seed))
+            cfg = segmenter_config(args, seed)
             run_dir = args.out / f"seg_{look}_{seed}"
             summary = train(cfg, args.out / look, run_dir, log=lambda *_: None)
             ckpt = run_dir / "last.pt"

@@ -420,9 +420,9 @@ def real_cases(tmp: str, seed: int = 1):
     '-randtopo' one random topology too.
     """
     out_dir = os.path.join(tmp, 'simdata')
-    cmd = [os.path.join(ROOT, '.venv', 'bin', 'simdata'), 'generate', 'crossroad', '--out', out_dir,
-           '--frames', '6', '--segments', '2', '--seed', str(seed), '--split', 'val', '--no-render']
-    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    from simdata.invoke import generate
+
+    generate('crossroad', out_dir, frames=6, segments=2, seed=seed, split='val', render=False, resume=False)
     meta = {k: v for k, v in SUBMISSION_META.items() if k != 'method'}
     rng = np.random.default_rng(seed)
     cases = []

@@ -20,9 +20,8 @@ from pathlib import Path
 
 from hgeo.data import DataConfig, PriorConfig
 from hgeo.prior_cli import compute
-from simdata.generate import GenerateJob, generate
+from simdata.invoke import generate
 
-ROOT = Path(__file__).resolve().parents[1]
 CASES = [  # (label, preset, grade override or None)
     ("crossroad flat", "crossroad", 0.0),
     ("t_junction flat", "t_junction", 0.0),
@@ -32,24 +31,12 @@ CASES = [  # (label, preset, grade override or None)
 ]
 
 
-def _preset(tmp: Path, name: str, grade: float | None, size: tuple[int, int]) -> Path:
-    text = (ROOT / "simdata" / "scenes" / f"{name}.toml").read_text()
-    if "[render]" in text:
-        text = re.sub(r"(?m)^enabled = false", "enabled = true", text)
-        text = re.sub(r"(?m)^resolution_scale = .*$", "resolution_scale = 1.0", text)
-    else:
-        text += "\n[render]\nenabled = true\n"
+def _sets(grade: float | None, size: tuple[int, int]) -> dict:
+    """The preset rendered at ``size`` and full resolution, with the road grade ``grade`` (None: the preset's)."""
+    sets = {"render.enabled": True, "render.resolution_scale": 1.0, "rig.image_size": list(size)}
     if grade is not None:
-        text = re.sub(r"(?m)^grade = .*$", f"grade = {grade}", text)
-        if "grade =" not in text:
-            text = text.replace("[road]\n", f"[road]\ngrade = {grade}\n", 1)
-    if re.search(r"(?m)^image_size = ", text):
-        text = re.sub(r"(?m)^image_size = .*$", f"image_size = [{size[0]}, {size[1]}]", text)
-    else:
-        text += f"\n[rig]\nimage_size = [{size[0]}, {size[1]}]\n"
-    path = tmp / f"{name}_{grade}.toml"
-    path.write_text(text)
-    return path
+        sets["road.grade"] = grade
+    return sets
 
 
 def main() -> None:
@@ -69,8 +56,7 @@ def main() -> None:
         tmp = Path(tmp)
         for label, preset, grade in CASES:
             out = tmp / re.sub(r"\W+", "_", label)
-            generate(GenerateJob(scene=str(_preset(tmp, preset, grade, size)), out=out, split="train",
-                                 frames=args.frames, segments=args.segments, seed=7, render=True), progress=False)
+            generate(preset, out, frames=args.frames, segments=args.segments, seed=7, sets=_sets(grade, size))
             res = compute(out, cfg, write_cache=False, log=lambda *_: None)
             fmt = lambda v: "-" if v is None else f"{v:.2f}"
             print(f"{label:34s} " + " ".join(f"{fmt(res['iou'][c]) + ' / ' + fmt(res['iou_observed'][c]):>22s}"

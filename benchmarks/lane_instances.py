@@ -4,7 +4,7 @@
                                                   [--presets straight,curve,highway_merge,fork,default]
 
 Generates every preset twice without rendering (``--no-render``), once with
-``annotation.lane_instances = "sumo"`` (one centerline per SUMO lane, the rule before the merge)
+``--set annotation.lane_instances="sumo"`` (one centerline per SUMO lane, the rule before the merge)
 and once with ``"merged"`` (the default: chains of 1-to-1 continuations are one lane), and prints
 per preset and rule: centerlines, centerlines per frame, the median centerline length, the 1-to-1
 cuts inside the crop (``simdata.validate.one_to_one_cuts``) and their share of the centerlines,
@@ -14,33 +14,16 @@ lane segments per frame, and the problems ``simdata validate`` finds in the merg
 from __future__ import annotations
 
 import argparse
-import re
 import tempfile
 from pathlib import Path
 
 import numpy as np
 
-from simdata.config import SCENES_DIR
-from simdata.generate import GenerateJob, generate
+from simdata.invoke import generate
 from simdata.stats import dataset_stats
 from simdata.validate import validate
 
 RULES = ("sumo", "merged")
-
-
-def preset_with_rule(name: str, rule: str, workdir: Path) -> Path:
-    """A copy of preset ``name`` whose ``[annotation] lane_instances`` is ``rule``."""
-    text = (SCENES_DIR / f"{name}.toml").read_text()
-    line = f'lane_instances = "{rule}"'
-    if re.search(r"^lane_instances\s*=", text, flags=re.MULTILINE):
-        text = re.sub(r'^lane_instances\s*=\s*"[a-z]+"', line, text, flags=re.MULTILINE)
-    elif re.search(r"^\[annotation\]", text, flags=re.MULTILINE):
-        text = re.sub(r"^\[annotation\][^\n]*\n", lambda m: m.group(0) + line + "\n", text, flags=re.MULTILINE)
-    else:
-        text += f"\n[annotation]\n{line}\n"
-    path = workdir / f"{name}_{rule}.toml"
-    path.write_text(text)
-    return path
 
 
 def main() -> None:
@@ -59,9 +42,8 @@ def main() -> None:
         for name in args.presets.split(","):
             for rule in RULES:
                 out = tmp / f"{name}_{rule}"
-                job = GenerateJob(scene=str(preset_with_rule(name, rule, tmp)), out=out, split="train",
-                                  frames=args.frames, segments=args.segments, seed=args.seed, render=False)
-                generate(job, progress=False)
+                generate(name, out, frames=args.frames, segments=args.segments, seed=args.seed, render=False,
+                         sets={"annotation.lane_instances": rule})
                 st = dataset_stats(out)
                 n = len(st.centerline_lengths)
                 totals[rule][0] += st.one_to_one_cuts

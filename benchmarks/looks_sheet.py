@@ -3,7 +3,8 @@
     .venv/bin/python benchmarks/looks_sheet.py [--out docs/figures/looks.png --scene crossroad
                                                 --width 640 --height 360 --spp 16 --cam CAM_FRONT]
 
-Builds the preset's first segment (SUMO), drives it, and renders one camera of one frame under:
+Builds the preset's first segment (seed 0) and drives it as ``simdata generate`` does
+(``simdata.segment.segment_inputs`` and ``drive_segment``), and renders one camera of one frame under:
 plain (the original look), randomised (``scenes/looks/randomised.toml`` as sampled for the
 segment), randomised + overcast, randomised + wet at midday, randomised + thick haze, and the
 held-out look (``scenes/looks/heldout.toml``: dusk, wet, vivid paints). Same network, traffic and
@@ -22,11 +23,10 @@ import numpy as np
 
 from simdata import config
 from simdata.config import Range
-from simdata.drive import drive
 from simdata.files import atomic_write
-from simdata.network import build_network
+from simdata.job import GenerateJob
 from simdata.rig import Rig
-from simdata.roadmap import extract_roadmap
+from simdata.segment import drive_segment, segment_inputs
 
 
 def looks() -> list[tuple[str, object]]:
@@ -59,19 +59,17 @@ def main() -> None:
     from simdata.render.world import build_world
 
     cfg = config.load_scene(args.scene)
-    params = config.sample_segment(cfg, np.random.default_rng(0))
     rig = Rig.nuscenes(args.width, args.height)
     names = tuple(c.name for c in rig.cameras)
     tiles, labels = [], None
     with tempfile.TemporaryDirectory() as tmp:
-        net = build_network(params, Path(tmp))
-        roadmap = extract_roadmap(net)
-        frames = drive(net, seed=params.seed, n_frames=args.frame + 1, hz=2.0,
-                       n_vehicles=params.traffic.vehicles, workdir=Path(tmp))
+        job = GenerateJob(scene=args.scene, out=Path(tmp), split="train", frames=args.frame + 1, segments=1, seed=0)
+        _, seed, params, _ = segment_inputs(job, cfg, 0)
+        net, roadmap, frames = drive_segment(job, cfg, params, seed, 0, Path(tmp))
         ego = frames[min(args.frame, len(frames) - 1)]
         for title, app in looks():
-            look = None if app is None else sample_look(app, params.seed, names)
-            world = build_world(net, roadmap, seed=params.seed, look=look)
+            look = None if app is None else sample_look(app, seed, names)
+            world = build_world(net, roadmap, seed=seed, look=look)
             images = Renderer(world, rig, spp=args.spp, max_depth=2, threads=2).render(ego)
             im = images[args.cam]
             # the labels of the shared static world are the same under every look; vehicles differ in shape

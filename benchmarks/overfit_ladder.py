@@ -20,12 +20,8 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import subprocess
 import sys
 import time
-import tomllib
-from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -37,22 +33,19 @@ DEFAULT_STEPS = {'1': 300, '16': 1000, 'full': 1500}
 
 def ladder_data(out: Path, rung: str) -> Path:
     """The generated frames of a small rung (made once under `out`)."""
+    from simdata.invoke import generate
+
     segments, frames, seed = RUNGS[rung]
-    path = out / f'rung{rung}'
-    subprocess.run([sys.executable, '-m', 'simdata.cli', 'generate', str(SCENE), '--out', str(path), '--split', 'train',
-                    '--segments', str(segments), '--frames', str(frames), '--seed', str(seed), '--workers', '1',
-                    '--resume', '--quiet'], check=True)
-    return path
+    return generate(SCENE, out / f'rung{rung}', segments=segments, frames=frames, seed=seed)
 
 
 def rung_config(protocol: str, bev_input: str, steps: int, sets: dict):
     """The protocol's run config with `bev_input`, `steps` and the `--set` overrides."""
-    from hgeo.experiment.protocol import load_protocol, row_config
+    from hgeo.experiment.protocol import load_protocol
 
-    p = load_protocol(protocol)
     overrides = {'model.bev_input': 'prior' if bev_input == 'prior' else 'cameras', 'train.steps': steps,
                  'train.eval_interval': 0, **sets}
-    return row_config(p.run, overrides, str(p.path), 'the ladder config')
+    return load_protocol(protocol).config(overrides, 'the ladder config')
 
 
 def run_one(protocol: str, data: Path, out: Path, bev_input: str, steps: int, sets: dict) -> dict:
@@ -60,9 +53,9 @@ def run_one(protocol: str, data: Path, out: Path, bev_input: str, steps: int, se
     import torch
 
     from hgeo.diagnostics import summary_columns
-    from hgeo.experiment.worker import seconds_per_step
     from hgeo.train.evaluate import evaluate
     from hgeo.train.loop import train
+    from hgeo.train.run_log import median_step_seconds
 
     torch.set_num_threads(1)
     cfg = rung_config(protocol, bev_input, steps, sets)
@@ -71,37 +64,20 @@ def run_one(protocol: str, data: Path, out: Path, bev_input: str, steps: int, se
     seconds = time.perf_counter() - t0
     m = evaluate(out / 'last.pt', data, split='train', progress=False)
     d = summary_columns(out / 'last.pt', data, split='train')
-    return {'steps': steps, 'seconds': seconds, 's_per_step': seconds_per_step(out),
+    return {'steps': steps, 'seconds': seconds, 's_per_step': median_step_seconds(out),
             'frames': m['frames'], 'DET_l': m['DET_l'], 'TOP_ll': m['TOP_ll'], 'OLS': m['OLS'], **d}
 
 
-def _subprocess(args, tag: str, data: Path, bev_input: str, steps: int) -> dict:
+def _job(args, tag: str, data: Path, bev_input: str, steps: int):
+    """The `hgeo.experiment.pool.Job` of one rung and input: this script's worker, one thread, writing OUT/result.json."""
+    from hgeo.experiment.pool import Job
+
     out = args.out / tag
-    done = out / 'result.json'
-    if done.exists():
-        return json.loads(done.read_text())
     cmd = [sys.executable, __file__, '--worker', '--protocol', args.protocol, '--data', str(data), '--out', str(out),
            '--inputs', bev_input, '--steps', str(steps)]
     for s in args.set:
         cmd += ['--set', s]
-    env = {**os.environ, 'OMP_NUM_THREADS': '1', 'MKL_NUM_THREADS': '1', 'PYTHONHASHSEED': '0'}
-    out.mkdir(parents=True, exist_ok=True)
-    with open(out / 'log.txt', 'w') as log:
-        proc = subprocess.run(cmd, env=env, stdout=log, stderr=subprocess.STDOUT, check=False)
-    if proc.returncode != 0:
-        raise RuntimeError(f'{tag} failed; see {out / "log.txt"}')
-    return json.loads(done.read_text())
-
-
-def parse_sets(items: list[str]) -> dict:
-    """`key=value` pairs with TOML values (`model.decoder="refine"`, `train.lr=1e-3`)."""
-    sets = {}
-    for item in items:
-        key, sep, value = item.partition('=')
-        if not sep:
-            raise SystemExit(f'--set {item!r}: expected key=value')
-        sets[key.strip()] = tomllib.loads(f'v = {value}')['v']
-    return sets
+    return Job(tag, cmd, out / 'log.txt', 1, {'PYTHONHASHSEED': '0'})
 
 
 def main(argv=None) -> int:
@@ -118,7 +94,8 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     if args.worker:
         from simdata.files import atomic_write_json
-        r = run_one(args.protocol, args.data, args.out, args.inputs, int(args.steps), parse_sets(args.set))
+        from simdata.tomlconfig import parse_assignments
+        r = run_one(args.protocol, args.data, args.out, args.inputs, int(args.steps), parse_assignments(args.set))
         atomic_write_json(args.out / 'result.json', r, indent=2)
         return 0
 
@@ -128,8 +105,13 @@ def main(argv=None) -> int:
     args.out.mkdir(parents=True, exist_ok=True)
     datas = {r: (args.data if r == 'full' else ladder_data(args.out / 'data', r)) for r in rungs}
     jobs = [(f'{r}_{i}', datas[r], i, budgets[r], r) for r in rungs for i in inputs]
-    with ThreadPoolExecutor(max(1, args.jobs)) as pool:
-        results = list(pool.map(lambda j: _subprocess(args, *j[:4]), jobs))
+    from hgeo.experiment.pool import run_pool
+
+    todo = [j for j in jobs if not (args.out / j[0] / 'result.json').exists()]  # finished rungs are kept
+    for f in run_pool([_job(args, *j[:4]) for j in todo], args.jobs):
+        if f.returncode != 0:
+            raise RuntimeError(f'{f.job.key} failed; see {f.job.log}')
+    results = [json.loads((args.out / j[0] / 'result.json').read_text()) for j in jobs]
     print(f'{"rung":>5} {"input":>8} {"steps":>5} {"DET_l":>6} {"TOP_ll":>6} {"R@3m":>5} {"Frechet":>7} '
           f'{"s/step":>6} {"seconds":>7}')
     rows = []

@@ -3,8 +3,9 @@
     .venv/bin/python benchmarks/render.py [--scene crossroad --width 640 --height 360 --spp 16
                                            --threads 2 --runs 5 --look randomised --variant cuda_ad_rgb]
 
-Builds the preset's first segment (SUMO), drives it, builds the seeded world and loads the scene
-once. Then, over ``--runs`` frames (after one warm-up frame that compiles the kernels), times
+Builds the preset's first segment (seed 0) and drives it as ``simdata generate`` does
+(``simdata.segment.segment_inputs`` and ``drive_segment``: the preset's frame rate, ego start and
+speed, lane instances), builds the seeded world and loads the scene once. Then, over ``--runs`` frames (after one warm-up frame that compiles the kernels), times
 
 * **full**: per-frame update (cameras, vehicles, lamps) + RGB (batch sensor, six cameras) +
   pixel-centre seg + depth cast + sRGB + writing JPEG / PNG / 16-bit PNG for all six cameras;
@@ -34,10 +35,9 @@ from pathlib import Path
 import numpy as np
 
 from simdata import config
-from simdata.drive import drive
-from simdata.network import build_network
+from simdata.job import GenerateJob
 from simdata.rig import Rig
-from simdata.roadmap import extract_roadmap
+from simdata.segment import drive_segment, segment_inputs
 
 
 def main() -> None:
@@ -66,20 +66,18 @@ def main() -> None:
     from simdata.render.world import build_world
 
     cfg = config.load_scene(args.scene)
-    params = config.sample_segment(cfg, np.random.default_rng(0))
     rig = Rig.nuscenes(args.width, args.height)
     looks = ["plain"] + ([args.look] if args.look != "plain" else [])
     worlds, t_world = {}, {}
     with tempfile.TemporaryDirectory() as tmp:
-        net = build_network(params, Path(tmp))
-        roadmap = extract_roadmap(net)
-        frames = drive(net, seed=params.seed, n_frames=args.runs + 1, hz=2.0,
-                       n_vehicles=params.traffic.vehicles, workdir=Path(tmp))
+        job = GenerateJob(scene=args.scene, out=Path(tmp), split="train", frames=args.runs + 1, segments=1, seed=0)
+        _, seed, params, _ = segment_inputs(job, cfg, 0)
+        net, roadmap, frames = drive_segment(job, cfg, params, seed, 0, Path(tmp))
         for name in looks:
             t = time.perf_counter()
-            look = None if name == "plain" else sample_look(config.load_look(name), params.seed,
+            look = None if name == "plain" else sample_look(config.load_look(name), seed,
                                                             tuple(c.name for c in rig.cameras))
-            worlds[name] = build_world(net, roadmap, seed=params.seed, look=look)
+            worlds[name] = build_world(net, roadmap, seed=seed, look=look)
             t_world[name] = time.perf_counter() - t
     renderers, t_load = {}, {}
     threads = args.threads if (args.variant or "llvm").startswith("llvm") else None

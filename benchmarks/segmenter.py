@@ -2,7 +2,7 @@
 
     python benchmarks/segmenter.py --out /tmp/segbench [--data DIR] [--ckpt SEG/last.pt] [--steps N]
 
-1. Data (unless ``--data``): ``SCENE`` (crossroads and T-junctions with crosswalks, 320x180,
+1. Data (unless ``--data``): ``configs/segmenter_scene.toml`` (crossroads and T-junctions with crosswalks, 320x180,
    4 spp): 8 train segments (seed 0) and 2 held-out val segments (seed 1) of 8 frames, into
    ``OUT/data``; the generation time is reported.
 2. The segmenter (unless ``--ckpt``): ``configs/segmenter.toml`` trained on the train split into
@@ -19,55 +19,22 @@ from __future__ import annotations
 
 import argparse
 import json
-import subprocess
 import sys
 import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-SCENE = """# segmenter benchmark: crossroads and T-junctions with crosswalks, rendered at 320x180.
-[scene]
-name = "segbench"
-family = "mixture"
-
-[mixture]
-crossroad = 1.0
-t_junction = 1.0
-
-[road]
-lanes = [1, 3]
-lane_width = [3.0, 3.5]
-junction = "traffic_light"
-crosswalks = 1.0
-length = [110.0, 160.0]
-
-[traffic]
-vehicles = [10, 25]
-
-[frames]
-hz = 1.0
-count = 8
-
-[rig]
-image_size = [320, 180]
-
-[render]
-enabled = true
-spp = 4
-"""
+SCENE = ROOT / "configs" / "segmenter_scene.toml"
 GOAL = 0.8  # learned / oracle BEV IoU for divider and road_boundary
 
 
 def generate(out: Path) -> tuple[Path, float]:
-    scene = out / "segbench_scene.toml"
-    out.mkdir(parents=True, exist_ok=True)
-    scene.write_text(SCENE)
+    from simdata.invoke import generate as simdata_generate
+
     data = out / "data"
-    exe = str(Path(sys.executable).parent / "simdata")
     t0 = time.perf_counter()
     for split, segments, seed in (("train", 8, 0), ("val", 2, 1)):
-        subprocess.run([exe, "generate", str(scene), "--out", str(data), "--segments", str(segments), "--seed",
-                        str(seed), "--split", split, "--quiet"], check=True)
+        simdata_generate(SCENE, data, split=split, segments=segments, seed=seed)
     return data, time.perf_counter() - t0
 
 

@@ -13,11 +13,14 @@ It imports no simdata module but `simdata.tomlconfig`; hgeo may import it (tests
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 from pathlib import Path
 
 from simdata.tomlconfig import toml_value
+
+SOURCE_ROOT = Path(__file__).resolve().parents[1]  # the folder holding this simdata package
 
 
 class GenerateCommandError(RuntimeError):
@@ -72,8 +75,10 @@ def generate(scene, out, *, split: str = "train", segments: int = 1, frames: int
     if not progress:
         args.append("--quiet")
     quiet = None if progress else subprocess.PIPE
+    # the child imports the simdata this process runs (a source tree, not another installed copy)
+    path = os.pathsep.join(p for p in (str(SOURCE_ROOT), os.environ.get("PYTHONPATH", "")) if p)
     proc = subprocess.run([sys.executable, "-m", "simdata.cli", *args], check=False, stdout=quiet, stderr=quiet,
-                          text=True)
+                          text=True, env={**os.environ, "PYTHONPATH": path})
     if proc.returncode != 0:
         lines = [line for line in (proc.stderr or "").splitlines() if line.strip()]
         why = lines[-1] if lines else f"exit status {proc.returncode}"

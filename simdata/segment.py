@@ -69,8 +69,14 @@ def _current_rss_mib() -> float | None:
     return pages * os.sysconf("SC_PAGE_SIZE") / (1024 * 1024)
 
 
-def _drive(job: GenerateJob, cfg, params, seed: int, index: int, sumo_dir: Path):
-    """The segment's network, road map and ego frames (SUMO)."""
+def drive_segment(job: GenerateJob, cfg, params, seed: int, index: int, sumo_dir: Path):
+    """The network, road map and ego frames (SUMO) of segment ``index`` (``params``, ``seed``:
+    `segment_inputs`), as `simdata generate` builds them: the preset's lane-instance rule, frame rate,
+    ego start and speed factor. Also what the render benchmarks drive.
+
+    Returns:
+        (the SUMO network file in ``sumo_dir``, the `RoadMap`, the ego frames).
+    """
     net_path = build_network(params, sumo_dir)
     roadmap = extract_roadmap(net_path, lane_instances=cfg.annotation.lane_instances)
     ego_frames = drive(
@@ -140,7 +146,7 @@ def build_segment(job: GenerateJob, index: int, previous: dict | None = None) ->
     try:
         sumo_dir = layout.sumo_dir(tmp)
         sumo_dir.mkdir()
-        net_path, roadmap, ego_frames = _drive(job, cfg, params, seed, index, sumo_dir)
+        net_path, roadmap, ego_frames = drive_segment(job, cfg, params, seed, index, sumo_dir)
         # the segment's camera rig: jittered per segment when the preset asks (its own stream of the seed)
         rig = cfg.rig.make_rig(np.random.default_rng([seed, RIG_STREAM]),
                                cameras=subset_rig_name(job.subset, cfg.rig.cameras))

@@ -234,6 +234,8 @@ def describe(t) -> str:
         return "a list"
     if typing.get_origin(t) in _UNIONS:
         return " or ".join(describe(a) for a in args if a is not type(None))
+    if typing.get_origin(t) is dict or t is dict or (isinstance(t, type) and dataclasses.is_dataclass(t)):
+        return "a table"
     return getattr(t, "__name__", str(t))
 
 

@@ -13,8 +13,10 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("simdata", "hgeo")
-#: the `simdata` modules hgeo may import: the dataset format, the safe readers and the config reader
+#: the `simdata` modules hgeo may import: the dataset format, the safe readers, the config reader and
+#: `simdata generate` run as a command
 SIMDATA_PUBLIC = {"simdata.files", "simdata.layout", "simdata.bev_raster", "simdata.semantics", "simdata.tomlconfig",
+                  "simdata.invoke",
                   "simdata.safe_paths", "simdata.safe_pickle"}
 RENDER_EXTRA = ("mitsuba", "drjit", "trimesh")
 

@@ -32,36 +32,28 @@ from __future__ import annotations
 
 import hashlib
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 from hgeo.experiment.protocol import SIMDATA_SPLIT, SPLITS, Protocol, ProtocolError, data_hash
 from simdata.files import atomic_write_json
+from simdata.invoke import GenerateCommandError, generate
 
 LANE_STRIDE = 20  # 201-point JSON centerlines -> 11 points, as hgeo.data.dataset
 
 
 def generate_split(protocol: Protocol, name: str, data: Path, workers: int = 1, progress: bool = False) -> None:
-    """`simdata generate --resume` of one protocol split into `data` (the command line: hgeo uses
-    simdata's public interface only).
+    """`simdata generate --resume` of one protocol split into `data` (`simdata.invoke.generate`: the
+    command line, so hgeo uses simdata's public interface only).
 
     Raises:
         ProtocolError: simdata failed; its last error line and the command to reproduce it.
     """
     s = protocol.splits[name]
-    cmd = [sys.executable, '-m', 'simdata.cli', 'generate', s.scene_path, '--out', str(data), '--split',
-           SIMDATA_SPLIT[name], '--segments', str(s.segments), '--frames', str(s.frames), '--seed', str(s.seed),
-           '--workers', str(workers), '--resume']
-    if not progress:
-        cmd.append('--quiet')
-    quiet = None if progress else subprocess.PIPE  # with progress, simdata's bar and errors reach the terminal
-    proc = subprocess.run(cmd, check=False, stdout=quiet, stderr=quiet, text=True)
-    if proc.returncode != 0:
-        lines = [line for line in (proc.stderr or '').splitlines() if line.strip()]
-        why = lines[-1] if lines else f'exit status {proc.returncode}'
-        raise ProtocolError(f'experiment.splits.{name}: simdata generate failed: {why} '
-                            f'(command: simdata {" ".join(cmd[4:])})')
+    try:
+        generate(s.scene_path, data, split=SIMDATA_SPLIT[name], segments=s.segments, frames=s.frames, seed=s.seed,
+                 workers=workers, progress=progress)
+    except GenerateCommandError as e:
+        raise ProtocolError(f'experiment.splits.{name}: {e}') from None
 
 
 def network_hashes(data: Path, split: str) -> dict:

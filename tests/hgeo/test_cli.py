@@ -154,6 +154,18 @@ def test_config_values_of_the_wrong_type_name_file_key_and_type(tmp_path, capsys
     assert not (tmp_path / 'r').exists()
 
 
+def test_train_set_is_checked_like_the_file(tmp_path, capsys, gt_only):
+    tiny = str(ROOT / 'configs' / 'tiny.toml')
+    base = ['train', '--config', tiny, '--data', str(gt_only), '--out', str(tmp_path / 'r')]
+    _one_line(capsys, [*base, '--set', 'train.stepz=3'], tiny, 'unknown key train.stepz (known: ')
+    _one_line(capsys, [*base, '--set', 'model.bev_h="50"'], tiny, 'model.bev_h: expected an integer, got "50"')
+    _one_line(capsys, [*base, '--set', 'train.lr'], '--set train.lr: expected KEY=VALUE')
+    _one_line(capsys, [*base, '--set', 'data.prior.source=noisy'], 'data.prior.source=noisy', 'TOML value')
+    # a valid override gets as far as the data check
+    _one_line(capsys, [*base, '--set', 'train.lr=1e-3', '--set', 'model.gal.enabled=false'], 'no rendered images')
+    assert not (tmp_path / 'r').exists()
+
+
 def test_train_error_paths(tmp_path, capsys, gt_only):
     tiny = str(ROOT / 'configs' / 'tiny.toml')
     run = tmp_path / 'run'

@@ -6,6 +6,7 @@ import subprocess
 import sys
 
 from simdata.cli import main
+from simdata.config import SCENES_DIR
 
 
 def test_validate_ok(tiny_dataset, capsys):
@@ -43,6 +44,32 @@ def test_generate_bad_preset_is_one_line(tmp_path):
     assert proc.returncode == 2
     assert "Traceback" not in proc.stderr
     assert str(bad) in proc.stderr and "road.lanes" in proc.stderr
+
+
+def test_generate_set_overrides_the_preset_as_the_file_would(tmp_path, capsys):
+    """``--set`` gives the bytes of a preset file that says the same, and is checked like the file."""
+    edited = tmp_path / "tiny_sumo.toml"
+    text = (SCENES_DIR / "tiny.toml").read_text()
+    assert "[annotation]" not in text
+    edited.write_text(text + '\n[annotation]\nlane_instances = "sumo"\n')
+    common = ["--no-render", "--frames", "2", "--quiet"]
+    assert main(["generate", str(edited), "--out", str(tmp_path / "file"), *common]) == 0
+    assert main(["generate", str(SCENES_DIR / "tiny.toml"), "--out", str(tmp_path / "set"), *common,
+                 "--set", 'annotation.lane_instances="sumo"']) == 0
+    files = sorted(p.relative_to(tmp_path / "file" / "train") for p in (tmp_path / "file" / "train").rglob("*")
+                   if p.is_file())
+    assert files and files == sorted(p.relative_to(tmp_path / "set" / "train")
+                                     for p in (tmp_path / "set" / "train").rglob("*") if p.is_file())
+    for rel in files:
+        assert (tmp_path / "file" / "train" / rel).read_bytes() == (tmp_path / "set" / "train" / rel).read_bytes(), rel
+    capsys.readouterr()
+    for arg, needle in (("road.lanez=2", "unknown key road.lanez (known: "),
+                        ("road.lanes=[1, 9]", "road.lanes[1]: expected an integer or [min, max] in [1, 6], got 9"),
+                        ("road.lanes", "--set road.lanes: expected KEY=VALUE")):
+        assert main(["generate", "tiny", "--out", str(tmp_path / "bad"), *common, "--set", arg]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and err.startswith("simdata: error: ") and needle in err, err
+    assert not (tmp_path / "bad").exists()
 
 
 def test_interrupt_leaves_only_complete_segments(tmp_path):
