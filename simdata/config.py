@@ -2,18 +2,22 @@
 
 A preset (``scenes/<name>.toml``) describes a *distribution* of road scenes. Values are
 either fixed (``lanes = 2``) or inclusive ranges (``lanes = [1, 3]``); categorical values
-are a string, a list of strings (uniform) or a ``{name = weight}`` table. Loading checks
-every key; :func:`sample_segment` resolves one concrete :class:`SegmentParams` per
-segment from a seeded ``numpy.random.Generator``.
+are a string, a list of strings (uniform) or a ``{name = weight}`` table. Each table is a frozen
+dataclass whose fields carry the defaults and, in their annotations, the allowed values
+(``Annotated[Range, RangeOf(15.0, 2000.0)]``); `simdata.tomlconfig.build` reads the file into
+them and checks every key. ``load_scene(preset, {"road.lanes": 2})`` (``simdata generate --set``)
+overrides keys before they are read. :func:`sample_segment` resolves one concrete
+:class:`SegmentParams` per segment from a seeded ``numpy.random.Generator``.
 
-Errors are :class:`ConfigError` and name the file, the key path and what was expected::
+Errors are :class:`ConfigError` (`simdata.tomlconfig`'s, the error of every config file of the
+project) and name the file, the key path and what was expected::
 
     scenes/bad.toml: road.lane_width: expected a number or [min, max] in [2.5, 5.0], got "wide"
 """
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -26,6 +30,7 @@ from simdata.tomlconfig import (
     Probability,
     build,
     build_fields,
+    check_keys,
     check_table,
     fail,
     is_integer,
@@ -745,8 +750,8 @@ class SceneFile:
         scene: ``[scene]``.
         mixture: ``[mixture]``: the family weights of a mixture (default: every family, weight 1).
         road, traffic, frames, rig, render, annotation, appearance: the sections of `SceneConfig`.
-        straight, curve, t_junction, crossroad, grid, random, roundabout, highway_merge, fork:
-            the family tables (`LayoutConfigs`).
+
+    The family tables (``[straight]``, ``[curve]``, ...) stand beside them and are read into `LayoutConfigs`.
     """
 
     scene: SceneTable = field(default_factory=SceneTable)
@@ -758,15 +763,6 @@ class SceneFile:
     render: RenderConfig = field(default_factory=RenderConfig)
     annotation: AnnotationConfig = field(default_factory=AnnotationConfig)
     appearance: AppearanceConfig = field(default_factory=AppearanceConfig)
-    straight: StraightConfig = field(default_factory=StraightConfig)
-    curve: CurveConfig = field(default_factory=CurveConfig)
-    t_junction: TJunctionConfig = field(default_factory=TJunctionConfig)
-    crossroad: CrossroadConfig = field(default_factory=CrossroadConfig)
-    grid: GridConfig = field(default_factory=GridConfig)
-    random: RandomConfig = field(default_factory=RandomConfig)
-    roundabout: RoundaboutConfig = field(default_factory=RoundaboutConfig)
-    highway_merge: HighwayMergeConfig = field(default_factory=HighwayMergeConfig)
-    fork: ForkConfig = field(default_factory=ForkConfig)
 
 
 def load_scene(path_or_name: str | Path, overrides: dict[str, Any] | None = None) -> SceneConfig:
@@ -793,13 +789,15 @@ def load_scene(path_or_name: str | Path, overrides: dict[str, Any] | None = None
 
 def scene_config(data: dict, source: str, default_name: str = "") -> SceneConfig:
     """The `SceneConfig` of a parsed preset (``data``: its TOML tables; ``source``: how errors name it)."""
-    f = build(SceneFile, data, "", source)
+    check_table(data, "", source)
+    check_keys(data, [t.name for t in fields(SceneFile)] + list(FAMILIES), "", source)
+    f = build(SceneFile, {k: v for k, v in data.items() if k not in FAMILIES}, "", source)
+    layouts = build(LayoutConfigs, {k: v for k, v in data.items() if k in FAMILIES}, "", source)
     family = f.scene.family
     if family != "mixture" and "mixture" in data:
         raise ConfigError(f"{source}: mixture: only allowed with scene.family = \"mixture\", "
                           f"got scene.family = \"{family}\"")
     families = f.mixture if family == "mixture" else Choice((family,), (1.0,))
-    layouts = LayoutConfigs(**{k: getattr(f, k) for k in FAMILIES})
     return SceneConfig(f.scene.name or default_name, family, families, f.road, layouts, f.traffic, f.frames,
                        f.rig, f.render, source, annotation=f.annotation, appearance=f.appearance)
 
