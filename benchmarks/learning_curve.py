@@ -10,7 +10,7 @@ preset's data (`[experiment.presets.NAME]`: scene file, train / val segments, fr
 val seed 1) is generated once into `--data` (default `OUT/data`) with `simdata generate --workers W`
 (`[experiment] workers`, default 1).
 
-Training is `hgeo.train.loop.train` run in chunks (`stop_after`, then `resume`: the schedule follows
+Training is `hgeo.train.loop.train_with` run in chunks (`Harness.stop_after`, then `resume`: the schedule follows
 `train.steps`, the data order and RNG continue exactly), and each point of the curve is
 `hgeo.train.evaluate.evaluate` of `OUT/run/last.pt` on the `train` and `val` splits (the OpenLane-V2
 centerline metrics: DET_l, TOP_ll, DET_t, OLS). The training losses come from `OUT/run/metrics.jsonl`.
@@ -171,7 +171,7 @@ class Split:
 
         from hgeo.data import OpenLaneDataset
         from hgeo.train.evaluate import gt_collection
-        from hgeo.train.loop import MemoryCache
+        from hgeo.train.memory_cache import MemoryCache
 
         ds = OpenLaneDataset(data_root, split, data_cfg)
         idx = list(range(len(ds)))
@@ -279,8 +279,9 @@ def main(argv=None) -> int:
 
     from hgeo.config import Config, ConfigError
     from hgeo.experiment.references import constant_predictor
+    from hgeo.train.errors import TrainingError
     from hgeo.train.evaluate import EvaluationError
-    from hgeo.train.loop import TrainingError, train
+    from hgeo.train.loop import Harness, train_with
 
     if args.threads:
         torch.set_num_threads(args.threads)
@@ -324,8 +325,8 @@ def main(argv=None) -> int:
         resume = (run / 'last.pt').exists()
         while True:
             if step > 0 or not resume:
-                res = train(cfg, args.data, run, resume=resume, stop_after=step, progress=False,
-                            dataset=splits['train'].all)
+                res = train_with(Harness(stop_after=step, dataset=splits['train'].all), cfg, args.data, run,
+                                 resume=resume, progress=False)
                 train_seconds += res['seconds']
                 resume = True
             point = {'step': step, 'train_seconds': round(train_seconds, 1)}

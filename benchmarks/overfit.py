@@ -61,7 +61,8 @@ def logged_losses(run: Path, key: str = 'loss') -> list[float]:
 def untrained_checkpoint(cfg, path: Path) -> Path:
     """A step-0 checkpoint of the model as `hgeo train` initialises it (seeded by `cfg.train.seed`)."""
     from hgeo.train.checkpoint import save_checkpoint
-    from hgeo.train.loop import build_model, seed_everything
+    from hgeo.train.factory import build_model
+    from hgeo.train.loop import seed_everything
 
     seed_everything(cfg.train.seed)
     model, _, _ = build_model(cfg.model)

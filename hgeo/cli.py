@@ -175,7 +175,7 @@ def add_train(sub) -> None:
 
 def train(args) -> int:
     from hgeo.config import Config, ConfigError
-    from hgeo.train.loop import TrainingError
+    from hgeo.train.errors import TrainingError
     from hgeo.train.loop import train as run
 
     try:

@@ -30,13 +30,13 @@ METRICS = ('DET_l', 'TOP_ll', 'DET_t', 'TOP_lt', 'OLS')
 def _train(cfg, data: str, train_dir: Path, untrained: bool) -> int:
     """Train (or resume) into `train_dir`; the step of its `last.pt`."""
     from hgeo.train.checkpoint import load_checkpoint
-    from hgeo.train.loop import train
+    from hgeo.train.loop import Harness, train_with
 
     ckpt = train_dir / 'last.pt'
     target = 0 if untrained else cfg.train.steps
     step = int(load_checkpoint(ckpt)['step']) if ckpt.exists() else None
     if step is None or step < target:
-        train(cfg, data, train_dir, resume=step is not None, stop_after=target, progress=False)
+        train_with(Harness(stop_after=target), cfg, data, train_dir, resume=step is not None, progress=False)
     return int(load_checkpoint(ckpt)['step'])
 
 

@@ -82,6 +82,39 @@ def predict(model, loader, device, drop_cams=(), score_threshold: float = 0.0, p
     return results
 
 
+def open_frames(cfg, data_root, split: str, *, point_interval: int = 20, subset: str = '', source='') -> tuple:
+    """The GT and the frames of `data_root`'s `split` that a model of `cfg` is scored on.
+
+    Args:
+        cfg: the run's `hgeo.config.Config` (its `data` reads the frames; `model.views` is checked).
+        subset: the `data_dict_{subset}` index to read (default: `cfg.data.subset`, else any).
+        source: what the model came from, for the camera-count message.
+
+    Returns:
+        (GT `{token: frame}` (`gt_collection`), the `OpenLaneDataset`).
+
+    Raises:
+        EvaluationError: an unreadable split, or frames with another camera count.
+    """
+    from hgeo.data import OpenLaneDataset
+
+    gt = gt_collection(data_root, split, point_interval, subset or cfg.data.subset)
+    try:
+        ds = OpenLaneDataset(data_root, split, cfg.data, subset=subset or None)
+    except (FileNotFoundError, ValueError, KeyError) as e:
+        raise EvaluationError(f'cannot read split {split!r} of {data_root}: {e}') from None
+    if len(ds.cameras) != cfg.model.views:  # a run's config lists its cameras; older ones give only the count
+        raise EvaluationError(f'{source}: the model takes {cfg.model.views} cameras (model.num_cams), the frames '
+                              f'of {data_root} have {len(ds.cameras)} ({", ".join(ds.cameras)})')
+    return gt, ds
+
+
+def frame_loader(ds, batch_size: int = 1):
+    """The DataLoader of `ds` in file order."""
+    from hgeo.data import collate
+    return torch.utils.data.DataLoader(ds, batch_size=batch_size, shuffle=False, collate_fn=collate)
+
+
 def open_split(ckpt, data_root, split: str = 'val', *, batch_size: int = 1, point_interval: int = 20,
                device: str | None = None, model_factory=None, subset: str = ''):
     """What scoring checkpoint `ckpt` on `data_root`'s `split` needs.
@@ -93,23 +126,38 @@ def open_split(ckpt, data_root, split: str = 'val', *, batch_size: int = 1, poin
     Raises:
         EvaluationError: no checkpoint, an unreadable split, or frames with another camera count.
     """
-    from hgeo.data import OpenLaneDataset, collate
     from hgeo.train.checkpoint import load_model
 
     if not Path(ckpt).exists():
         raise EvaluationError(f'no checkpoint at {ckpt}')
     device = device or ('cuda' if torch.cuda.is_available() else 'cpu')
     model, cfg, state = load_model(ckpt, device, model_factory)
-    gt = gt_collection(data_root, split, point_interval, subset or cfg.data.subset)
+    gt, ds = open_frames(cfg, data_root, split, point_interval=point_interval, subset=subset, source=ckpt)
+    return model, cfg, state, gt, ds, frame_loader(ds, batch_size), device
+
+
+def score(model, gt: dict, loader, device, split: str, *, drop_cams=(), score_threshold: float = 0.0,
+          progress: bool = True, cameras=CAMERAS) -> tuple[dict, dict]:
+    """OpenLane-V2 centerline metrics of `model` (in eval mode) over `loader`'s frames that `gt` holds.
+
+    Returns:
+        ({'DET_l', 'DET_t', 'TOP_ll', 'TOP_lt', 'OLS', 'frames'}, the submission).
+
+    Raises:
+        EvaluationError: the submission is malformed.
+    """
+    from hgeo.metrics import SubmissionError, evaluate_centerline
+
+    results = predict(model, loader, device, drop_cams, score_threshold, progress, cameras)
+    results = {t: r for t, r in results.items() if t in gt}
+    sub = submission(results)
     try:
-        ds = OpenLaneDataset(data_root, split, cfg.data, subset=subset or None)
-    except (FileNotFoundError, ValueError, KeyError) as e:
-        raise EvaluationError(f'cannot read split {split!r} of {data_root}: {e}') from None
-    if len(ds.cameras) != cfg.model.views:  # a run's config lists its cameras; older ones give only the count
-        raise EvaluationError(f'{ckpt}: the model takes {cfg.model.views} cameras (model.num_cams), the frames '
-                              f'of {data_root} have {len(ds.cameras)} ({", ".join(ds.cameras)})')
-    loader = torch.utils.data.DataLoader(ds, batch_size=batch_size, shuffle=False, collate_fn=collate)
-    return model, cfg, state, gt, ds, loader, device
+        metrics = evaluate_centerline(gt, sub, split=split)
+    except SubmissionError as e:
+        raise EvaluationError(f'malformed submission: {e}') from None
+    metrics = {k: float(v) for k, v in metrics.items()}
+    metrics['frames'] = len(results)
+    return metrics, sub
 
 
 def evaluate(ckpt, data_root, *, split: str = 'val', drop_cams=(), out=None, batch_size: int = 1,
@@ -122,22 +170,14 @@ def evaluate(ckpt, data_root, *, split: str = 'val', drop_cams=(), out=None, bat
     Returns:
         {'DET_l', 'DET_t', 'TOP_ll', 'TOP_lt', 'OLS', 'frames', 'step', 'split', 'drop_cams'}.
     """
-    from hgeo.metrics import SubmissionError, evaluate_centerline
-
     model, _cfg, state, gt, ds, loader, device = open_split(
         ckpt, data_root, split, batch_size=batch_size, point_interval=point_interval, device=device,
         model_factory=model_factory, subset=subset)
     drop_cams = parse_cams(drop_cams, ds.cameras) if isinstance(drop_cams, str) else tuple(drop_cams)
     parse_cams(','.join(drop_cams), ds.cameras)
-    results = predict(model, loader, device, drop_cams, score_threshold, progress, ds.cameras)
-    results = {t: r for t, r in results.items() if t in gt}
-    sub = submission(results)
-    try:
-        metrics = evaluate_centerline(gt, sub, split=split)
-    except SubmissionError as e:
-        raise EvaluationError(f'malformed submission: {e}') from None
-    metrics = {k: float(v) for k, v in metrics.items()}
-    metrics.update(frames=len(results), step=int(state['step']), split=split, drop_cams=list(drop_cams),
+    metrics, sub = score(model, gt, loader, device, split, drop_cams=drop_cams, score_threshold=score_threshold,
+                         progress=progress, cameras=ds.cameras)
+    metrics.update(step=int(state['step']), split=split, drop_cams=list(drop_cams),
                    checkpoint=str(ckpt), git_revision=state.get('git_revision'))
     if out:
         out = Path(out)

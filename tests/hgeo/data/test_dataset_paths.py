@@ -11,7 +11,7 @@ from hgeo.cli import main
 from hgeo.config import Config
 from hgeo.data import OpenLaneDataset
 from hgeo.train.checkpoint import save_checkpoint
-from hgeo.train.loop import build_model
+from hgeo.train.factory import build_model
 from simdata.rig import Rig
 from simdata.safe_paths import UnsafePathError
 

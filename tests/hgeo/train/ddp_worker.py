@@ -22,7 +22,8 @@ import torch
 from standin import SyntheticDataset, standin_factory
 
 from hgeo.config import Config
-from hgeo.train.loop import NonFiniteLoss, train
+from hgeo.train.errors import NonFiniteLoss
+from hgeo.train.loop import Harness, train_with
 
 
 class Recording(SyntheticDataset):
@@ -54,8 +55,8 @@ def main() -> None:
         return m, c, w
 
     try:
-        train(cfg, None, out, resume=resume, stop_after=stop or None, model_factory=factory, dataset=ds,
-              progress=False)
+        train_with(Harness(stop_after=stop or None, model_factory=factory, dataset=ds), cfg, None, out, resume=resume,
+                   progress=False)
     except NonFiniteLoss as e:
         stopped = str(e)
     h = hashlib.sha256()

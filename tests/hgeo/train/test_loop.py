@@ -9,7 +9,8 @@ from standin import StandInCriterion, StandInModel, SyntheticDataset, standin_fa
 from hgeo.config import Config
 from hgeo.train.checkpoint import load_checkpoint
 from hgeo.train.config import TrainConfig
-from hgeo.train.loop import NonFiniteLoss, TrainingError, train
+from hgeo.train.errors import NonFiniteLoss, TrainingError
+from hgeo.train.loop import Harness, train_with
 
 
 def _cfg(**train):
@@ -17,6 +18,11 @@ def _cfg(**train):
     kw = {'steps': 7, 'batch_size': 2, 'lr': 1e-2, 'warmup_steps': 2, 'log_interval': 1, 'ckpt_interval': 100, 'seed': 3}
     kw.update(train)
     return base.replace_train(**kw)
+
+
+def _train(cfg, out, *, dataset, stop_after=None, model_factory=standin_factory, **kw):
+    """`train_with` on the stand-ins: `dataset` and `model_factory` instead of a dataset folder and the model."""
+    return train_with(Harness(stop_after, model_factory, dataset), cfg, None, out, **kw)
 
 
 def _losses(run):
@@ -28,11 +34,11 @@ def test_resume_continues_exactly(tmp_path):
     cfg = _cfg()
     ds = SyntheticDataset(5)  # 3 batches per epoch: the stop falls mid-epoch
     full = tmp_path / 'full'
-    train(cfg, None, full, model_factory=standin_factory, dataset=ds, progress=False)
+    _train(cfg, full, dataset=ds, progress=False)
     part = tmp_path / 'part'
-    r = train(cfg, None, part, stop_after=4, model_factory=standin_factory, dataset=ds, progress=False)
+    r = _train(cfg, part, stop_after=4, dataset=ds, progress=False)
     assert r['step'] == 4 and load_checkpoint(part / 'last.pt')['step'] == 4
-    train(cfg, None, part, resume=True, model_factory=standin_factory, dataset=ds, progress=False)
+    _train(cfg, part, resume=True, dataset=ds, progress=False)
     a, b = _losses(full), _losses(part)
     assert sorted(b) == list(range(1, 8))
     for step in range(1, 8):
@@ -45,12 +51,12 @@ def test_resume_continues_exactly(tmp_path):
 
 def test_resume_refuses_a_different_config(tmp_path):
     ds = SyntheticDataset(4)
-    train(_cfg(steps=2), None, tmp_path, model_factory=standin_factory, dataset=ds, progress=False)
+    _train(_cfg(steps=2), tmp_path, dataset=ds, progress=False)
     with pytest.raises(TrainingError, match='train.lr'):
-        train(_cfg(steps=2, lr=5e-3), None, tmp_path, resume=True, model_factory=standin_factory, dataset=ds,
+        _train(_cfg(steps=2, lr=5e-3), tmp_path, resume=True, dataset=ds,
               progress=False)
     with pytest.raises(TrainingError, match='no checkpoint'):
-        train(_cfg(), None, tmp_path / 'none', resume=True, model_factory=standin_factory, dataset=ds)
+        _train(_cfg(), tmp_path / 'none', resume=True, dataset=ds)
 
 
 class _NanAfter(StandInCriterion):
@@ -70,7 +76,7 @@ def test_nan_loss_stops_and_keeps_last_good_checkpoint(tmp_path):
     factory = lambda mc: (StandInModel(mc), _NanAfter(3), None)
     cfg = _cfg(steps=10, ckpt_interval=2)
     with pytest.raises(NonFiniteLoss) as e:
-        train(cfg, None, tmp_path, model_factory=factory, dataset=SyntheticDataset(4), progress=False)
+        _train(cfg, tmp_path, model_factory=factory, dataset=SyntheticDataset(4), progress=False)
     msg = str(e.value)
     assert 'loss is nan at step 4' in msg and 'lane_pts=nan' in msg and 'last.pt (step 2)' in msg
     state = load_checkpoint(tmp_path / 'last.pt')
@@ -81,7 +87,7 @@ def test_nan_loss_stops_and_keeps_last_good_checkpoint(tmp_path):
 
 def test_epochs_set_the_run_length(tmp_path):
     cfg = _cfg(steps=1, epochs=2, batch_size=2)
-    r = train(cfg, None, tmp_path, model_factory=standin_factory, dataset=SyntheticDataset(5), progress=False)
+    r = _train(cfg, tmp_path, dataset=SyntheticDataset(5), progress=False)
     assert r['step'] == 6
 
 
@@ -107,11 +113,11 @@ class _FailingAt(SyntheticDataset):
 def test_start_up_failure_leaves_nothing(tmp_path):
     run = tmp_path / 'run'
     with pytest.raises(TrainingError, match='cannot load the first training frame'):
-        train(_cfg(), None, run, model_factory=standin_factory, dataset=_FailingAt(4, bad=0), progress=False)
+        _train(_cfg(), run, dataset=_FailingAt(4, bad=0), progress=False)
     assert not run.exists()
     run.mkdir()  # an existing folder is left as it was
     with pytest.raises(TrainingError, match='image missing'):
-        train(_cfg(), None, run, model_factory=standin_factory, dataset=_FailingAt(4, bad=0), progress=False)
+        _train(_cfg(), run, dataset=_FailingAt(4, bad=0), progress=False)
     assert list(run.iterdir()) == []
 
     class _Broken(StandInModel):
@@ -119,7 +125,7 @@ def test_start_up_failure_leaves_nothing(tmp_path):
             raise RuntimeError('shape mismatch')
 
     with pytest.raises(RuntimeError, match='shape mismatch'):  # the first step fails: the step-0 files go too
-        train(_cfg(), None, tmp_path / 'r2', model_factory=lambda mc: (_Broken(mc), StandInCriterion(), None),
+        _train(_cfg(), tmp_path / 'r2', model_factory=lambda mc: (_Broken(mc), StandInCriterion(), None),
               dataset=SyntheticDataset(4), progress=False)
     assert not (tmp_path / 'r2').exists()
 
@@ -128,7 +134,7 @@ def test_later_failure_keeps_the_last_good_checkpoint(tmp_path):
     cfg = _cfg(steps=10, ckpt_interval=2, batch_size=1)
     ds = _FailingAt(4, bad=2, after=4)  # frames 0-3 load in the first epoch; frame 2 fails in the second
     with pytest.raises(TrainingError) as e:
-        train(cfg, None, tmp_path, model_factory=standin_factory, dataset=ds, progress=False)
+        _train(cfg, tmp_path, dataset=ds, progress=False)
     msg = str(e.value)
     good = load_checkpoint(tmp_path / 'last.pt')['step']
     assert 'FileNotFoundError: frame 2: image missing' in msg and f'last.pt (step {good})' in msg
@@ -139,14 +145,14 @@ def test_drop_views_changes_what_the_model_sees_and_resumes_exactly(tmp_path):
     ds = SyntheticDataset(5)
     runs = {}
     for name, p in (('none', 0.0), ('all', 1.0), ('half', 0.5)):
-        train(_cfg(steps=6, drop_views=p), None, tmp_path / name, model_factory=standin_factory, dataset=ds,
+        _train(_cfg(steps=6, drop_views=p), tmp_path / name, dataset=ds,
               progress=False)
         runs[name] = _losses(tmp_path / name)
     assert runs['none'][1] != runs['all'][1]  # one view of every sample zeroed from the first step
     part = tmp_path / 'part'
-    train(_cfg(steps=6, drop_views=0.5), None, part, stop_after=3, model_factory=standin_factory, dataset=ds,
+    _train(_cfg(steps=6, drop_views=0.5), part, stop_after=3, dataset=ds,
           progress=False)
-    train(_cfg(steps=6, drop_views=0.5), None, part, resume=True, model_factory=standin_factory, dataset=ds,
+    _train(_cfg(steps=6, drop_views=0.5), part, resume=True, dataset=ds,
           progress=False)
     assert _losses(part) == runs['half']
     with pytest.raises(ValueError, match='train.drop_views'):
@@ -154,7 +160,7 @@ def test_drop_views_changes_what_the_model_sees_and_resumes_exactly(tmp_path):
 
 
 def test_backbone_lr_multiplier():
-    from hgeo.train.loop import param_groups
+    from hgeo.train.param_groups import param_groups
 
     class Net(torch.nn.Module):
         def __init__(self):
@@ -177,7 +183,8 @@ def _batch(ds, idx):
 
 
 def test_step_updates_the_state_once_and_a_bad_step_changes_nothing(tmp_path):
-    from hgeo.train.loop import Dist, _wrap, start, step
+    from hgeo.train.distributed import Dist
+    from hgeo.train.loop import _wrap, start, step
 
     cfg = _cfg()
     ds = SyntheticDataset(4)
@@ -185,23 +192,24 @@ def test_step_updates_the_state_once_and_a_bad_step_changes_nothing(tmp_path):
     state = start(cfg, Dist(), torch.device('cpu'), total=7, model_factory=standin_factory)
     _wrap(state, cfg.train)  # no DDP, no compile, no AMP on CPU: the bare model
     before = {k: v.clone() for k, v in state.model.state_dict().items()}
-    done = step(state, _batch(ds, [0, 1]), cfg.train, tmp_path / 'last.pt')
+    done = step(state, _batch(ds, [0, 1]), cfg.train)
     assert state.step == 1 and set(done.losses) == {'lane_cls', 'lane_pts'}
     assert float(done.loss.detach()) == pytest.approx(sum(float(v.detach()) for v in done.losses.values()))
     assert 0 < done.lr < cfg.train.lr  # the first step of the warmup
     assert any(not torch.equal(before[k], v) for k, v in state.model.state_dict().items())
     state.criterion = _NanAfter(0)
     kept = {k: v.clone() for k, v in state.model.state_dict().items()}
-    with pytest.raises(NonFiniteLoss, match=r'loss is nan at step 2 .*\(step None\)'):
-        step(state, _batch(ds, [2, 3]), cfg.train, tmp_path / 'last.pt')
+    with pytest.raises(NonFiniteLoss, match=r'loss is nan at step 2 .*; stopped, no checkpoint written'):
+        step(state, _batch(ds, [2, 3]), cfg.train)
     assert state.step == 1 and all(torch.equal(kept[k], v) for k, v in state.model.state_dict().items())
 
 
 def test_start_continues_a_checkpoint(tmp_path):
-    from hgeo.train.loop import Dist, start
+    from hgeo.train.distributed import Dist
+    from hgeo.train.loop import start
 
     cfg = _cfg(steps=4)
-    train(cfg, None, tmp_path, model_factory=standin_factory, dataset=SyntheticDataset(4), progress=False)
+    _train(cfg, tmp_path, dataset=SyntheticDataset(4), progress=False)
     saved = load_checkpoint(tmp_path / 'last.pt')
     state = start(cfg, Dist(), torch.device('cpu'), total=4, saved=saved, model_factory=standin_factory)
     assert state.step == 4 and state.scheduler.last_epoch == 4

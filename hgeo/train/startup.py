@@ -1,0 +1,74 @@
+"""What a run reads before it touches its folder, so that bad input fails at start-up in one line:
+the checkpoint a `--resume` continues, the training frames, the train split's cameras, and the
+weights of `--init-from`."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from hgeo.train.checkpoint import load_checkpoint
+from hgeo.train.errors import TrainingError, unreadable_first_frame
+from hgeo.train.memory_cache import MemoryCache
+
+
+def saved_state(ckpt_path: Path, flat: dict) -> dict:
+    """The checkpoint a `--resume` continues; refused when its config differs from `flat`."""
+    if not ckpt_path.exists():
+        raise TrainingError(f'--resume: no checkpoint at {ckpt_path}')
+    saved = load_checkpoint(ckpt_path)
+    if saved['config'] != flat:
+        diff = sorted(k for k in set(flat) | set(saved['config']) if flat.get(k) != saved['config'].get(k))
+        raise TrainingError(f'--resume: config differs from {ckpt_path} at {diff[0]} '
+                            f'({saved["config"].get(diff[0])!r} in the checkpoint, {flat.get(diff[0])!r} now)')
+    return saved
+
+
+def training_set(cfg, data_root, dataset=None):
+    """The training frames (`dataset`, or the train split of `data_root`), in a `MemoryCache` with
+    `train.cache_in_memory`, first frame loaded (so that unreadable data fails here)."""
+    ds = dataset if dataset is not None else _train_split(cfg, data_root)
+    if len(ds) == 0:
+        raise TrainingError(f'no training frames in {data_root}')
+    if cfg.train.cache_in_memory:
+        ds = MemoryCache(ds)
+    try:
+        ds[0]
+    except (OSError, KeyError, ValueError, TypeError) as e:
+        raise unreadable_first_frame(e, ds, data_root) from None
+    return ds
+
+
+def _train_split(cfg, data_root):
+    from hgeo.data import OpenLaneDataset
+    try:
+        return OpenLaneDataset(data_root, 'train', cfg.data)
+    except (FileNotFoundError, ValueError) as e:
+        raise TrainingError(f'cannot read the train split of {data_root}: {e}') from None
+
+
+def with_cameras(cfg, data_root, dataset, resume: bool, init_from):
+    """`cfg` with the train split's camera list (`hgeo.data.dataset.with_dataset_cameras`), so the
+    run's config names them; a run on a ready `dataset` keeps `cfg`. Refuses `--init-from` with `--resume`."""
+    if init_from and resume:
+        raise TrainingError(f'--init-from {init_from} starts a new run from other weights, --resume continues '
+                            'this run: pass one of them')
+    if dataset is not None:
+        return cfg
+    from hgeo.data.dataset import with_dataset_cameras
+    try:
+        return with_dataset_cameras(cfg, data_root, 'train')
+    except (OSError, ValueError) as e:
+        raise TrainingError(f'cannot read the train split of {data_root}: {" ".join(str(e).split())}') from None
+
+
+def init_weights(model, path, main: bool):
+    """Load the matching weights of checkpoint `path` into `model` (`hgeo.train.checkpoint.init_from`);
+    print what was skipped when `main` (rank 0). Returns the `InitReport`."""
+    from hgeo.train.checkpoint import init_from
+    try:
+        report = init_from(model, path)
+    except ValueError as e:
+        raise TrainingError(str(e)) from None
+    if main:
+        print('\n'.join(report.lines()), flush=True)
+    return report
