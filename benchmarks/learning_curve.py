@@ -10,8 +10,8 @@ preset's data (`[experiment.presets.NAME]`: scene file, train / val segments, fr
 val seed 1) is generated once into `--data` (default `OUT/data`) with `simdata generate --workers W`
 (`[experiment] workers`, default 1).
 
-Training is `hgeo.train.loop.train_with` run in chunks (`Harness.stop_after`, then `resume`: the schedule follows
-`train.steps`, the data order and RNG continue exactly), and each point of the curve is
+Training is `hgeo.train.loop.train_with` run in chunks (`Harness.stop_after`, then `resume`: the
+schedule follows `train.steps`, the data order and RNG continue exactly), and each point of the curve is
 `hgeo.train.evaluate.evaluate` of `OUT/run/last.pt` on the `train` and `val` splits (the OpenLane-V2
 centerline metrics: DET_l, TOP_ll, DET_t, OLS). The training losses come from `OUT/run/metrics.jsonl`.
 

@@ -129,3 +129,18 @@ def test_torchrun_two_ranks_train_the_real_model(scenes, tmp_path):
     assert len(lines) == 1 and lines[0].startswith('hgeo train: step 4,')
     ckpt = load_checkpoint(run / 'last.pt')
     assert ckpt['step'] == 4 and len(ckpt['rng_ranks']) == 2
+
+
+def test_in_training_eval_scores_the_model_as_hgeo_eval_scores_its_checkpoint(scenes, tmp_path, pinned):
+    """`train.eval_interval`: the evaluation logged at the last step, run on the model in memory, is
+    what `hgeo eval` gives for the checkpoint written at that step."""
+    from hgeo.config import Config
+    from hgeo.train.evaluate import evaluate
+    from hgeo.train.loop import train
+
+    cfg = Config.load(TINY).replace_train(steps=4, eval_interval=2, log_interval=1)
+    run = tmp_path / 'run'
+    train(cfg, scenes, run, progress=False)
+    logged = [r for r in map(json.loads, (run / 'metrics.jsonl').read_text().splitlines()) if 'eval' in r]
+    assert [r['step'] for r in logged] == [2, 4] and 'error' not in logged[-1]['eval']
+    assert logged[-1]['eval'] == evaluate(run / 'last.pt', scenes, split=cfg.train.eval_split, progress=False)

@@ -21,7 +21,7 @@ def _cfg(**train):
 
 
 def _train(cfg, out, *, dataset, stop_after=None, model_factory=standin_factory, **kw):
-    """`train_with` on the stand-ins: `dataset` and `model_factory` instead of a dataset folder and the model."""
+    """`train_with` on the stand-ins: `dataset` and `model_factory` in place of a data folder and the model."""
     return train_with(Harness(stop_after, model_factory, dataset), cfg, None, out, **kw)
 
 
@@ -53,8 +53,7 @@ def test_resume_refuses_a_different_config(tmp_path):
     ds = SyntheticDataset(4)
     _train(_cfg(steps=2), tmp_path, dataset=ds, progress=False)
     with pytest.raises(TrainingError, match='train.lr'):
-        _train(_cfg(steps=2, lr=5e-3), tmp_path, resume=True, dataset=ds,
-              progress=False)
+        _train(_cfg(steps=2, lr=5e-3), tmp_path, resume=True, dataset=ds, progress=False)
     with pytest.raises(TrainingError, match='no checkpoint'):
         _train(_cfg(), tmp_path / 'none', resume=True, dataset=ds)
 
@@ -145,15 +144,12 @@ def test_drop_views_changes_what_the_model_sees_and_resumes_exactly(tmp_path):
     ds = SyntheticDataset(5)
     runs = {}
     for name, p in (('none', 0.0), ('all', 1.0), ('half', 0.5)):
-        _train(_cfg(steps=6, drop_views=p), tmp_path / name, dataset=ds,
-              progress=False)
+        _train(_cfg(steps=6, drop_views=p), tmp_path / name, dataset=ds, progress=False)
         runs[name] = _losses(tmp_path / name)
     assert runs['none'][1] != runs['all'][1]  # one view of every sample zeroed from the first step
     part = tmp_path / 'part'
-    _train(_cfg(steps=6, drop_views=0.5), part, stop_after=3, dataset=ds,
-          progress=False)
-    _train(_cfg(steps=6, drop_views=0.5), part, resume=True, dataset=ds,
-          progress=False)
+    _train(_cfg(steps=6, drop_views=0.5), part, stop_after=3, dataset=ds, progress=False)
+    _train(_cfg(steps=6, drop_views=0.5), part, resume=True, dataset=ds, progress=False)
     assert _losses(part) == runs['half']
     with pytest.raises(ValueError, match='train.drop_views'):
         TrainConfig(drop_views=1.5)
