@@ -11,8 +11,8 @@ val seed 1) is generated once into `--data` (default `OUT/data`) with `simdata g
 --resume` (`[experiment] workers`, default 1; `simdata.invoke.generate`). The protocol file is read
 by `hgeo.experiment.protocol.load_protocol`, the reader of `hgeo experiment`.
 
-Training is `hgeo.train.loop.train` run in chunks (`stop_after`, then `resume`: the schedule follows
-`train.steps`, the data order and RNG continue exactly), and each point of the curve is
+Training is `hgeo.train.loop.train_with` run in chunks (`Harness.stop_after`, then `resume`: the
+schedule follows `train.steps`, the data order and RNG continue exactly), and each point of the curve is
 `hgeo.train.evaluate.evaluate` of `OUT/run/last.pt` on the `train` and `val` splits (the OpenLane-V2
 centerline metrics: DET_l, TOP_ll, DET_t, OLS). The training losses come from `OUT/run/metrics.jsonl`.
 
@@ -62,24 +62,23 @@ class Split:
 
     def __init__(self, data_root, split: str, data_cfg, limit: int = 0, cache: bool = True):
         import numpy as np
-        import torch
 
         from hgeo.data import OpenLaneDataset
-        from hgeo.train.loop import MemoryCache
+        from hgeo.train.memory_cache import MemoryCache
 
         ds = OpenLaneDataset(data_root, split, data_cfg)
         idx = list(range(len(ds)))
         if limit and limit < len(idx):
             idx = sorted(set(np.linspace(0, len(ds) - 1, limit).round().astype(int).tolist()))
-        self.name, self.data_root = split, data_root
+        self.name, self.data_root, self.frames = split, data_root, idx
         self.all = MemoryCache(ds) if cache else ds
-        self.frames = torch.utils.data.Subset(self.all, idx)
 
     def score(self, ckpt) -> dict:
         """`hgeo eval`'s centerline metrics of checkpoint `ckpt` on these frames (and its step)."""
         from hgeo.train.evaluate import evaluate
 
-        return evaluate(ckpt, self.data_root, split=self.name, frames=self.frames, batch_size=4, progress=False)
+        return evaluate(ckpt, self.data_root, split=self.name, frames=self.frames, dataset=self.all, batch_size=4,
+                        progress=False)
 
 
 def plot(path: Path, report: dict) -> None:
@@ -146,8 +145,9 @@ def main(argv=None) -> int:
     from hgeo.config import Config, ConfigError
     from hgeo.experiment.protocol import load_protocol
     from hgeo.experiment.references import constant_predictor
+    from hgeo.train.errors import TrainingError
     from hgeo.train.evaluate import EvaluationError
-    from hgeo.train.loop import TrainingError, train
+    from hgeo.train.loop import Harness, train_with
     from hgeo.train.run_log import training_rows
     from simdata.invoke import GenerateCommandError
     from simdata.tomlconfig import parse_assignments
@@ -201,8 +201,8 @@ def main(argv=None) -> int:
         resume = (run / 'last.pt').exists()
         while True:
             if step > 0 or not resume:
-                res = train(cfg, args.data, run, resume=resume, stop_after=step, progress=False,
-                            dataset=splits['train'].all)
+                res = train_with(Harness(stop_after=step, dataset=splits['train'].all), cfg, args.data, run,
+                                 resume=resume, progress=False)
                 train_seconds += res['seconds']
                 resume = True
             point = {'step': step, 'train_seconds': round(train_seconds, 1)}

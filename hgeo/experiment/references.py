@@ -83,7 +83,8 @@ def score(gt: dict, results: dict, split: str, method: str) -> dict:
 def untrained_checkpoint(cfg, path) -> Path:
     """A step-0 checkpoint at `path` of the model as `hgeo train` initialises it (seeded by `cfg.train.seed`)."""
     from hgeo.train.checkpoint import save_checkpoint
-    from hgeo.train.loop import build_model, seed_everything
+    from hgeo.train.factory import build_model
+    from hgeo.train.loop import seed_everything
 
     seed_everything(cfg.train.seed)
     model, _, _ = build_model(cfg.model)

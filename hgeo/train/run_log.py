@@ -1,8 +1,10 @@
-"""Reading a run folder's ``metrics.jsonl``: one JSON object per logged training step (``step``,
-``loss``, the unweighted terms, ``lr``, ``seconds``) and per in-training evaluation.
+"""The run's log, ``metrics.jsonl``: one JSON object a line per logged training step (``step``,
+``epoch``, ``lr``, ``loss``, the unweighted terms, ``seconds``) and per in-training evaluation
+(``{'step', 'eval': metrics}``), with the same scalars in TensorBoard (``tb/``, when tensorboard is
+installed). Only rank 0 writes it (`RunLog`).
 
-`hgeo.train.loop` writes it; the experiment worker, the learning curves, the overfit benchmarks
-and the tests read it through these functions.
+The experiment worker, the learning curves, the overfit benchmarks and the tests read it through
+`training_rows`, `logged` and `median_step_seconds`.
 """
 
 from __future__ import annotations
@@ -12,6 +14,54 @@ import statistics
 from pathlib import Path
 
 METRICS_FILE = 'metrics.jsonl'
+
+
+def _tensorboard(path: Path):
+    try:
+        from torch.utils.tensorboard import SummaryWriter
+    except Exception:  # noqa: BLE001 - tensorboard is optional
+        return None
+    try:
+        return SummaryWriter(str(path))
+    except Exception:  # noqa: BLE001
+        return None
+
+
+class RunLog:
+    """`out/metrics.jsonl` (appended to) and `out/tb/`.
+
+    Raises:
+        OSError: `metrics.jsonl` cannot be opened.
+    """
+
+    def __init__(self, out: Path):
+        self.file = open(out / METRICS_FILE, 'a')  # noqa: SIM115 - closed by close()
+        self.tb = _tensorboard(out / 'tb')
+
+    def _line(self, rec: dict) -> None:
+        self.file.write(json.dumps(rec) + '\n')
+        self.file.flush()
+
+    def train(self, rec: dict) -> None:
+        """One logged step `{'step', 'epoch', 'lr', 'loss', ...}`: a line and its `train/` scalars."""
+        self._line(rec)
+        if self.tb:
+            for k, v in rec.items():
+                if k not in ('step', 'epoch'):
+                    self.tb.add_scalar(f'train/{k}', v, rec['step'])
+
+    def eval(self, step: int, metrics: dict) -> None:
+        """One in-training evaluation: `{'step', 'eval': metrics}` and its float metrics as `eval/` scalars."""
+        self._line({'step': step, 'eval': metrics})
+        if self.tb:
+            for k, v in metrics.items():
+                if isinstance(v, float):
+                    self.tb.add_scalar(f'eval/{k}', v, step)
+
+    def close(self) -> None:
+        self.file.close()
+        if self.tb:
+            self.tb.close()
 
 
 def training_rows(run) -> list[dict]:
