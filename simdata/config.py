@@ -585,6 +585,11 @@ class RigConfig:
         pose_jitter_deg: per-camera pose-angle std, degrees (``Rig.jittered``; 0 = none).
         pose_jitter_m: per-camera lever-arm std, metres.
         intrinsics_jitter: per-segment relative focal-length std.
+        calibration_yaw_deg / calibration_pitch_deg / calibration_lever_arm_m: extrinsic error of
+            the *written* calibration only (``Rig.miscalibrated``): every camera's yaw and pitch are
+            written off by exactly this many degrees (seeded signs), its lever arm by this many
+            metres (a seeded horizontal direction); the render and the ground truth keep the true
+            rig, as a miscalibrated real rig would. 0 (the default) writes the true calibration.
     """
 
     image_size: tuple[int, int] = (1600, 900)
@@ -592,6 +597,9 @@ class RigConfig:
     pose_jitter_deg: float = 0.0
     pose_jitter_m: float = 0.0
     intrinsics_jitter: float = 0.0
+    calibration_yaw_deg: float = 0.0
+    calibration_pitch_deg: float = 0.0
+    calibration_lever_arm_m: float = 0.0
 
     @classmethod
     def read(cls, t: _Table) -> RigConfig:
@@ -602,7 +610,10 @@ class RigConfig:
         return cls((size[0], size[1]), t.get_str("cameras", "nuscenes", CAMERA_RIGS),
                    float(t.get_number("pose_jitter_deg", 0.0, 0.0, 5.0)),
                    float(t.get_number("pose_jitter_m", 0.0, 0.0, 0.5)),
-                   float(t.get_number("intrinsics_jitter", 0.0, 0.0, 0.2)))
+                   float(t.get_number("intrinsics_jitter", 0.0, 0.0, 0.2)),
+                   float(t.get_number("calibration_yaw_deg", 0.0, 0.0, 10.0)),
+                   float(t.get_number("calibration_pitch_deg", 0.0, 0.0, 10.0)),
+                   float(t.get_number("calibration_lever_arm_m", 0.0, 0.0, 1.0)))
 
     def make_rig(self, rng: np.random.Generator | None = None, scale: float = 1.0, cameras: str | None = None):
         """The rig ``cameras`` (default: ``self.cameras``) at ``image_size * scale`` (see ``Rig.named``,
@@ -614,6 +625,12 @@ class RigConfig:
             rig = rig.jittered(rng, rotation_deg=self.pose_jitter_deg, translation_m=self.pose_jitter_m,
                                focal_frac=self.intrinsics_jitter)
         return rig
+
+    def written_rig(self, rig, rng: np.random.Generator):
+        """The rig whose calibration is written: ``rig`` itself, or ``rig.miscalibrated`` by the
+        ``calibration_*`` errors (drawn from ``rng``)."""
+        return rig.miscalibrated(rng, yaw_deg=self.calibration_yaw_deg, pitch_deg=self.calibration_pitch_deg,
+                                 lever_arm_m=self.calibration_lever_arm_m)
 
 
 @dataclass(frozen=True)

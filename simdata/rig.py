@@ -310,6 +310,33 @@ class Rig:
             cams.append(Camera(cam.name, K, T, cam.width, cam.height))
         return Rig(tuple(cams))
 
+    def miscalibrated(self, rng: np.random.Generator, *, yaw_deg: float = 0.0, pitch_deg: float = 0.0,
+                      lever_arm_m: float = 0.0) -> Rig:
+        """This rig as a wrong calibration would describe it (what is written, not what is rendered).
+
+        Per camera: the pose is turned by exactly ``+-yaw_deg`` about the camera's vertical (y) axis
+        and ``+-pitch_deg`` about its horizontal (x) axis, applied on the camera side
+        (``ego_SE3_cam @ R``), the signs seeded; the lever arm moves ``lever_arm_m`` metres in a
+        seeded horizontal direction of the ego frame. The draws do not depend on the magnitudes, so
+        one seed gives the same signs and directions at every magnitude. All zero returns ``self``.
+
+        Args:
+            rng: the segment's generator (its own stream).
+            yaw_deg / pitch_deg: angle errors, degrees.
+            lever_arm_m: translation error, metres.
+        """
+        if yaw_deg == 0.0 and pitch_deg == 0.0 and lever_arm_m == 0.0:
+            return self
+        cams = []
+        for cam in self.cameras:
+            signs = rng.choice([-1.0, 1.0], size=2)
+            heading = rng.uniform(0.0, 2 * math.pi)
+            T = cam.ego_SE3_cam.copy()
+            T[:3, :3] = T[:3, :3] @ _rot_xyz(np.radians([signs[1] * pitch_deg, signs[0] * yaw_deg, 0.0]))
+            T[:3, 3] = T[:3, 3] + lever_arm_m * np.array([math.cos(heading), math.sin(heading), 0.0])
+            cams.append(Camera(cam.name, cam.K.copy(), T, cam.width, cam.height))
+        return Rig(tuple(cams))
+
     def scaled(self, scale: float) -> Rig:
         """The rig at ``round(W * scale) x round(H * scale)``: K scaled by ``W' / W`` on both axes
         (pixels stay square), principal point at the new image centre. ``scale == 1`` returns ``self``."""

@@ -39,6 +39,9 @@ from simdata.sdmap import write_sdmap
 
 #: the segment seed's sub-stream for the rig jitter (independent of the network, drive and look)
 RIG_STREAM = 1
+#: the sub-stream of the written calibration's error (``[rig] calibration_*``)
+CALIBRATION_STREAM = 2
+CALIBRATION_KEYS = ("calibration_yaw_deg", "calibration_pitch_deg", "calibration_lever_arm_m")
 
 
 def segment_inputs(job: GenerateJob, cfg, index: int):
@@ -53,6 +56,9 @@ def segment_inputs(job: GenerateJob, cfg, index: int):
     rig = subset_rig_name(job.subset, cfg.rig.cameras)
     if rig != "nuscenes":  # recorded so that --resume under another rig rebuilds the segment
         expected["rig"] = rig
+    calibration = {k: getattr(cfg.rig, k) for k in CALIBRATION_KEYS if getattr(cfg.rig, k)}
+    if calibration:  # likewise for a written calibration error
+        expected["calibration_error"] = calibration
     return seg_id, seed, params, expected
 
 
@@ -99,14 +105,18 @@ def _start_renderer(job: GenerateJob, cfg, net_path: Path, roadmap, rig, seed: i
     return renderer, renderer.rig, world_footprints(renderer.world)
 
 
-def _write_frame(seg_dir: Path, job: GenerateJob, seg_id: str, ego, roadmap, rig, renderer, footprints) -> None:
-    """Render (images written on a background thread), annotate and write one frame."""
+def _write_frame(seg_dir: Path, job: GenerateJob, seg_id: str, ego, roadmap, rig, renderer, footprints,
+                 written=None) -> None:
+    """Render (images written on a background thread), annotate and write one frame.
+
+    ``written``: the rig whose calibration goes into the frame JSON (default ``rig``, the rendered one).
+    """
     visibility = None
     if renderer is not None:
         renderer.write_async(seg_dir, ego.timestamp, renderer.render_frame(ego))
         visibility = renderer.te_visibility(ego, rig.front.name)  # occluded traffic elements are dropped
     ann = annotate(roadmap, ego, rig, visibility=visibility)
-    sensor = rig.sensor_block(lambda cam, ts=ego.timestamp: layout.image_path(job.split, seg_id, ts, cam))
+    sensor = (written or rig).sensor_block(lambda cam, ts=ego.timestamp: layout.image_path(job.split, seg_id, ts, cam))
     for cam, effects in (renderer.camera_metadata() if renderer is not None else {}).items():
         sensor[cam]["camera_effects"] = effects  # a varied look's exposure, white balance, noise, ...
     # the BEV road-structure raster: the rendered marking geometry when rendering, else the annotation
@@ -146,9 +156,10 @@ def build_segment(job: GenerateJob, index: int, previous: dict | None = None) ->
                                cameras=subset_rig_name(job.subset, cfg.rig.cameras))
         write_sdmap(tmp, net_path)  # the release's sdmap.json, from the SUMO network
         renderer, rig, footprints = _start_renderer(job, cfg, net_path, roadmap, rig, seed)
+        written = cfg.rig.written_rig(rig, np.random.default_rng([seed, CALIBRATION_STREAM]))
         rss = []  # RSS after the first and the last frame: the check that memory does not grow with frames
         for frames, ego in enumerate(ego_frames, 1):  # nothing per frame is kept
-            _write_frame(tmp, job, seg_id, ego, roadmap, rig, renderer, footprints)
+            _write_frame(tmp, job, seg_id, ego, roadmap, rig, renderer, footprints, written)
             if frames == 1 or frames == len(ego_frames):
                 rss.append(_current_rss_mib())
         if renderer is not None:
