@@ -420,8 +420,14 @@ def add_experiment(sub) -> None:
     add(sub)
 
 
+def add_sweep(sub) -> None:
+    from hgeo.sweep.cli import add_sweep as add
+
+    add(sub)
+
+
 SUBCOMMANDS = (add_score, add_train, add_eval, add_diagnose, add_summary, add_prior, add_oracle, add_segmenter,
-               add_experiment)
+               add_experiment, add_sweep)
 
 
 def build_parser() -> argparse.ArgumentParser:

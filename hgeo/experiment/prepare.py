@@ -44,26 +44,49 @@ LANE_STRIDE = 20  # 201-point JSON centerlines -> 11 points, as hgeo.data.datase
 SEGMENTER_CONFIG = Path(__file__).resolve().parents[2] / 'configs' / 'segmenter.toml'
 
 
+def simdata_generate(scene: str, out: Path, split: str, segments: int, frames: int, seed: int, *,
+                     workers: int = 1, progress: bool = False, where: str = '', cwd=None) -> None:
+    """`simdata generate --resume` of `segments` x `frames` of `scene` into `out`/`split` (the command
+    line: hgeo uses simdata's public interface only).
+
+    Args:
+        where: what the error names (a protocol or sweep key).
+        cwd: the working folder of simdata (relative `scene` and `out` are taken from there).
+
+    Raises:
+        ProtocolError: simdata failed; its last error line and the command to reproduce it.
+    """
+    cmd = [sys.executable, '-m', 'simdata.cli', 'generate', scene, '--out', str(out), '--split', split,
+           '--segments', str(segments), '--frames', str(frames), '--seed', str(seed), '--workers', str(workers),
+           '--resume']
+    if not progress:
+        cmd.append('--quiet')
+    quiet = None if progress else subprocess.PIPE  # with progress, simdata's bar and errors reach the terminal
+    proc = subprocess.run(cmd, check=False, stdout=quiet, stderr=quiet, text=True, cwd=cwd, env=_simdata_env())
+    if proc.returncode != 0:
+        lines = [line for line in (proc.stderr or '').splitlines() if line.strip()]
+        why = lines[-1] if lines else f'exit status {proc.returncode}'
+        raise ProtocolError(f'{where}: simdata generate failed: {why} (command: simdata {" ".join(cmd[4:])})')
+
+
+def _simdata_env() -> dict:
+    """The environment with this tree's `simdata` first on the path (simdata may run in another folder)."""
+    import os
+
+    root = str(Path(__file__).resolve().parents[2])
+    path = os.environ.get('PYTHONPATH', '')
+    return dict(os.environ, PYTHONPATH=root + (os.pathsep + path if path else ''))
+
+
 def generate_split(protocol: Protocol, name: str, data: Path, workers: int = 1, progress: bool = False) -> None:
-    """`simdata generate --resume` of one protocol split into `data` (the command line: hgeo uses
-    simdata's public interface only).
+    """`simdata_generate` of one protocol split into `data`.
 
     Raises:
         ProtocolError: simdata failed; its last error line and the command to reproduce it.
     """
     s = protocol.splits[name]
-    cmd = [sys.executable, '-m', 'simdata.cli', 'generate', s.scene_path, '--out', str(data), '--split',
-           SIMDATA_SPLIT[name], '--segments', str(s.segments), '--frames', str(s.frames), '--seed', str(s.seed),
-           '--workers', str(workers), '--resume']
-    if not progress:
-        cmd.append('--quiet')
-    quiet = None if progress else subprocess.PIPE  # with progress, simdata's bar and errors reach the terminal
-    proc = subprocess.run(cmd, check=False, stdout=quiet, stderr=quiet, text=True)
-    if proc.returncode != 0:
-        lines = [line for line in (proc.stderr or '').splitlines() if line.strip()]
-        why = lines[-1] if lines else f'exit status {proc.returncode}'
-        raise ProtocolError(f'experiment.splits.{name}: simdata generate failed: {why} '
-                            f'(command: simdata {" ".join(cmd[4:])})')
+    simdata_generate(s.scene_path, data, SIMDATA_SPLIT[name], s.segments, s.frames, s.seed, workers=workers,
+                     progress=progress, where=f'experiment.splits.{name}')
 
 
 def network_hashes(data: Path, split: str) -> dict:
