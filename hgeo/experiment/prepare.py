@@ -61,10 +61,19 @@ def simdata_generate(scene: str, out: Path, split: str, segments: int, frames: i
            '--resume']
     if not progress:
         cmd.append('--quiet')
-    quiet = None if progress else subprocess.PIPE  # with progress, simdata's bar and errors reach the terminal
-    proc = subprocess.run(cmd, check=False, stdout=quiet, stderr=quiet, text=True, cwd=cwd, env=_simdata_env())
-    if proc.returncode != 0:
-        lines = [line for line in (proc.stderr or '').splitlines() if line.strip()]
+    # stderr is read either way (its last line is the error); with progress it is passed on as it comes
+    proc = subprocess.Popen(cmd, stdout=None if progress else subprocess.DEVNULL, stderr=subprocess.PIPE,
+                            cwd=cwd, env=_simdata_env())
+    tail = b''
+    while chunk := proc.stderr.read1(4096):
+        if progress:
+            sys.stderr.write(chunk.decode(errors='replace'))
+            sys.stderr.flush()
+        tail = (tail + chunk)[-16384:]
+    proc.stderr.close()
+    if proc.wait() != 0:
+        lines = [line.strip() for line in tail.decode(errors='replace').replace('\r', '\n').splitlines()]
+        lines = [line for line in lines if line]
         why = lines[-1] if lines else f'exit status {proc.returncode}'
         raise ProtocolError(f'{where}: simdata generate failed: {why} (command: simdata {" ".join(cmd[4:])})')
 

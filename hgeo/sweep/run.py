@@ -206,6 +206,11 @@ def run_sweep(sweep: Sweep, data, out, preds: list[Predictor], *, echo=print, pr
         raise SweepError(f'{sweep.path}: sweep.factor.key: eval.oracle_noise moves the oracle\'s lanes; it scores '
                          'only --oracle, not a checkpoint')
     check_prepared(sweep, data)
+    if any(not p.is_oracle for p in preds):
+        for name in sorted(set(sweep.set_names)):
+            if not any((data / name / SPLIT).glob('*/image')):
+                raise SweepError(f'--ckpt: {data / name} has no rendered images (its scene sets render.enabled = '
+                                 'false): a checkpoint needs the cameras; score it with --oracle alone')
     curves: dict = {}
     counts = {'scored': 0, 'reused': 0}
     from tqdm import tqdm
