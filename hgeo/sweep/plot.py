@@ -1,7 +1,8 @@
 """The sweep's figure: DET_l, TOP_ll, DET_t and OLS against the factor, one line per predictor.
 
 Each point is the mean over the set's segments with its 95 % t-interval (a band); a value scored on
-one segment has no band.
+one segment has no band. DET_t, TOP_lt and OLS are not measured on segments without traffic
+elements (`hgeo.sweep.run.TE_METRICS`); a panel none of whose segments has one says so.
 """
 
 from __future__ import annotations
@@ -34,6 +35,11 @@ def figure(report: dict, path) -> None:
             color = colors[k % len(colors)]
             ax.plot(x, y, marker='o', ms=3, color=color, label=name)
             ax.fill_between(x, lo, hi, color=color, alpha=0.2, lw=0)
+        if not any(p[metric]['n'] for pred in report['predictors'].values() for p in pred['points']):
+            ax.text(0.5, 0.5, 'not measured:\nno segment has\ntraffic elements', ha='center', va='center',
+                    transform=ax.transAxes, fontsize=8, color='0.4')
+        xs = factor['axis']
+        ax.set_xlim(min(xs) - 0.05 * (max(xs) - min(xs) or 1), max(xs) + 0.05 * (max(xs) - min(xs) or 1))
         ax.set_title(metric, fontsize=9)
         ax.set_xlabel(factor['label'], fontsize=8)
         ax.set_ylim(-0.02, 1.02)

@@ -8,9 +8,11 @@
 A predictor is a checkpoint (`hgeo.train.evaluate.evaluate`, the evaluation of `hgeo eval`) or the
 oracle (`hgeo.metrics.oracle.oracle_submission`, the ground truth as a submission, `hgeo oracle`).
 A score is reused while its key is unchanged: the sha256 of the checkpoint file (or "oracle"), of
-the set's `manifest.json` and of the evaluation settings. Each point of a curve is the mean over the
-set's segments (each with its own segment seed) of that segment's metric, with the 95 % t-interval
-of `hgeo.experiment.stats.t_interval`; the pooled metric over all frames is stored beside it.
+the set's `manifest.json`, the evaluation settings and `SCORE_VERSION`. Each point of a curve is the
+mean over the set's segments (each with its own segment seed) of that segment's metric, with the
+95 % t-interval of `hgeo.experiment.stats.t_interval`; the pooled metric over all frames is stored
+beside it. A segment with no traffic element in its ground truth has no DET_t, TOP_lt or OLS
+(`TE_METRICS`).
 """
 
 from __future__ import annotations
@@ -29,6 +31,8 @@ from simdata.files import atomic_write_json, sha256_file
 
 METRICS = ('DET_l', 'TOP_ll', 'DET_t', 'TOP_lt', 'OLS')
 ORACLE = 'oracle'
+#: part of every score key: raise it when what a score record holds changes, so old records are redone
+SCORE_VERSION = 1
 
 
 @dataclass(frozen=True)
@@ -94,7 +98,7 @@ def evaluation(sweep: Sweep, index: int) -> dict:
 def score_key(predictor: Predictor, set_dir: Path, ev: dict) -> str:
     """sha256 (16 hex digits) of what a score depends on: the predictor, the set and the evaluation."""
     manifest = set_dir / 'manifest.json'
-    parts = [predictor.sha256, sha256_file(manifest) if manifest.exists() else '', ev]
+    parts = [SCORE_VERSION, predictor.sha256, sha256_file(manifest) if manifest.exists() else '', ev]
     return hashlib.sha256(json.dumps(parts, sort_keys=True).encode()).hexdigest()[:16]
 
 
@@ -117,15 +121,24 @@ def _with_prior(predictor: Predictor, miou: float, folder: Path) -> Path:
     return path
 
 
+#: the metrics a segment without ground-truth traffic elements does not have (nothing to find or link)
+TE_METRICS = ('DET_t', 'TOP_lt', 'OLS')
+
+
 def _by_segment(gt: dict, sub: dict) -> dict:
-    """`{segment id: metrics}`: the submission scored on each segment's frames alone."""
+    """`{segment id: metrics}`: the submission scored on each segment's frames alone. A segment
+    without traffic elements in its GT (a straight road) has NaN for `TE_METRICS`: the metric would
+    give it 1 or 0 for nothing to find, which is no measurement."""
     from hgeo.metrics import evaluate_centerline
 
     out = {}
     for seg in sorted({t[1] for t in gt}):
         g = {t: f for t, f in gt.items() if t[1] == seg}
         s = {**sub, 'results': {t: r for t, r in sub['results'].items() if t in g}}
-        out[seg] = {k: float(v) for k, v in evaluate_centerline(g, s, split=SPLIT).items()}
+        m = {k: float(v) for k, v in evaluate_centerline(g, s, split=SPLIT).items()}
+        if not any(f['annotation']['traffic_element'] for f in g.values()):
+            m |= dict.fromkeys(TE_METRICS, math.nan)
+        out[seg] = m
     return out
 
 

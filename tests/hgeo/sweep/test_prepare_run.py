@@ -111,7 +111,11 @@ def test_oracle_noise_gives_the_frechet_step(prepared, sweep_dir):
     assert det == pytest.approx([1.0, 1.0, 2 / 3, 1 / 3, 0.0], abs=1e-6)
     pooled = [p['pooled']['DET_l'] for p in rep['predictors']['oracle']['points']]
     assert pooled == pytest.approx(det, abs=1e-6)
-    assert [p['DET_t']['mean'] for p in rep['predictors']['oracle']['points']] == pytest.approx([1.0] * 5)
+    for p in rep['predictors']['oracle']['points']:  # a straight road has no traffic element: no DET_t per segment
+        assert p['DET_t']['n'] == 0 and p['pooled']['DET_t'] == 1.0
+        pooled = p['pooled']  # OLS = (DET_l + DET_t + sqrt(TOP_ll) + sqrt(TOP_lt)) / 4, with TOP_lt = 0
+        assert p['OLS']['n'] == 0 and pooled['TOP_lt'] == 0.0
+        assert pooled['OLS'] == pytest.approx((pooled['DET_l'] + 1 + pooled['TOP_ll'] ** 0.5) / 4)
     ckpt = sweep_dir / 'fake.pt'
     ckpt.write_bytes(b'not used')
     with pytest.raises(SweepError, match=r'eval\.oracle_noise .* scores only --oracle'):
