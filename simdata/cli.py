@@ -2,6 +2,7 @@
 
     simdata generate SCENE --out DIR --frames N --segments S --seed K --split train|val|test [--no-render]
                      [--workers W | --ray [ADDRESS]] [--resume | --overwrite] [--only-segment I]
+    simdata check SCENE [SCENE ...]
     simdata collect DIR
     simdata validate DIR
     simdata stats DIR [--out PNG]
@@ -53,6 +54,15 @@ def _cmd_generate(args) -> int:
         ids = ", ".join(f"{f.segment_id} (seed {f.seed})" for f in summary.failures)
         print(f"simdata: {len(summary.failures)} segments failed: {ids}", file=sys.stderr)
         return 1
+    return 0
+
+
+def _cmd_check(args) -> int:
+    from simdata.config import load_scene
+
+    for scene in args.scenes:
+        cfg = load_scene(scene)  # a ConfigError is the one-line error of main
+        print(f"{scene}: ok ({cfg.name}, {cfg.family})")
     return 0
 
 
@@ -139,6 +149,10 @@ def build_parser() -> argparse.ArgumentParser:
                         "what this run does not make (refused otherwise)")
     g.add_argument("--quiet", action="store_true", help="no progress bar")
     g.set_defaults(func=_cmd_generate)
+
+    k = sub.add_parser("check", help="read scene presets with the scene reader; the first bad key is the error")
+    k.add_argument("scenes", nargs="+", help="preset names or .toml paths")
+    k.set_defaults(func=_cmd_check)
 
     c = sub.add_parser("collect", help="rebuild data_dict and the .pkl collections from manifest.json")
     c.add_argument("dir")

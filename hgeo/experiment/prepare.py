@@ -63,7 +63,7 @@ def simdata_generate(scene: str, out: Path, split: str, segments: int, frames: i
         cmd.append('--quiet')
     # stderr is read either way (its last line is the error); with progress it is passed on as it comes
     proc = subprocess.Popen(cmd, stdout=None if progress else subprocess.DEVNULL, stderr=subprocess.PIPE,
-                            cwd=cwd, env=_simdata_env())
+                            cwd=cwd, env=simdata_env())
     tail = b''
     while chunk := proc.stderr.read1(4096):
         if progress:
@@ -78,7 +78,7 @@ def simdata_generate(scene: str, out: Path, split: str, segments: int, frames: i
         raise ProtocolError(f'{where}: simdata generate failed: {why} (command: simdata {" ".join(cmd[4:])})')
 
 
-def _simdata_env() -> dict:
+def simdata_env() -> dict:
     """The environment with this tree's `simdata` first on the path (simdata may run in another folder)."""
     import os
 

@@ -69,26 +69,55 @@ def check_prepared(sweep: Sweep, data: Path) -> None:
                              f'(its set.json differs): prepare it again with hgeo sweep prepare')
 
 
+def check_scenes(sweep: Sweep, data: Path, names: list[str]) -> None:
+    """Read every set's `scene.toml` with simdata's scene reader (`simdata check`) before any is generated.
+
+    Raises:
+        SweepError: the reader's one-line error, prefixed with the sweep file and the value it came from.
+    """
+    import subprocess
+    import sys
+
+    from hgeo.experiment.prepare import simdata_env
+
+    paths = [f'{name}/scene.toml' for name in names]
+    proc = subprocess.run([sys.executable, '-m', 'simdata.cli', 'check', *paths], cwd=data, env=simdata_env(),
+                          capture_output=True, text=True, check=False)
+    if proc.returncode == 0:
+        return
+    lines = [line.strip() for line in proc.stderr.splitlines() if line.strip()]
+    why = lines[-1].removeprefix('simdata: error: ') if lines else f'simdata check: exit status {proc.returncode}'
+    bad = next((n for n in names if why.startswith(f'{n}/scene.toml')), None)
+    if sweep.factor.evaluation or bad is None:
+        raise SweepError(f'{sweep.path}: sweep.base / sweep.set: {why}')
+    raise SweepError(f'{sweep.path}: sweep.factor.values[{sweep.set_names.index(bad)}]: {why}')
+
+
 def prepare(sweep: Sweep, data, workers: int | None = None, echo=print, progress: bool = False) -> dict:
     """Generate (or resume) every set of `sweep` under `data`; write and return `DATA/sweep.json`.
+
+    Every set's scene is read by simdata's scene reader before the first is generated.
 
     Raises:
         SweepError: a folder holds a set of another sweep, or simdata refused a set's scene (its
             one-line error, naming the key, prefixed with the sweep file and value).
     """
     data = Path(data)
-    sets: dict = {}
-    for i, name in enumerate(sweep.set_names):
-        if name in sets:
-            continue
+    first = {name: sweep.set_names.index(name) for name in sweep.set_names}  # set -> its first value
+    for name, i in first.items():
         set_dir = data / name
-        record = set_record(sweep, i)
         marker = set_dir / 'set.json'
-        if marker.exists() and json.loads(marker.read_text()) != record:
+        if marker.exists() and json.loads(marker.read_text()) != set_record(sweep, i):
             raise SweepError(f'--out: {set_dir} holds a set of another sweep (its set.json differs): '
                              'prepare into another folder')
         set_dir.mkdir(parents=True, exist_ok=True)
         atomic_write(set_dir / 'scene.toml', scene_text(sweep, i).encode())
+    check_scenes(sweep, data, list(first))
+    sets: dict = {}
+    for name, i in first.items():
+        set_dir = data / name
+        record = set_record(sweep, i)
+        marker = set_dir / 'set.json'
         what = 'every value' if sweep.factor.evaluation else json.dumps(sweep.factor.values[i])
         echo(f'{name} ({what}): simdata generate scene.toml --segments {sweep.segments} --frames {sweep.frames} '
              f'--seed {sweep.seed}')

@@ -245,3 +245,13 @@ def test_every_command_fails_in_one_line_naming_the_file_or_key(tiny_dataset, tm
     _one_line_error(capsys, ["collect", str(tmp_path / "nowhere")], "manifest.json")
     _one_line_error(capsys, ["preview", str(tmp_path / "nowhere"), "--out", png], "no data_dict")
     assert main(["validate", str(root)]) == 0  # every file restored
+
+
+def test_check_reads_scenes_with_the_scene_reader(tmp_path, capsys):
+    assert main(["check", "tiny", "crossroad"]) == 0
+    assert "tiny: ok (tiny, crossroad)" in capsys.readouterr().out
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[traffic]\nvehicles = -1\n")
+    assert main(["check", "tiny", str(bad)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err == f"simdata: error: {bad}: traffic.vehicles: expected an integer or [min, max] in [0, 1000], got -1"

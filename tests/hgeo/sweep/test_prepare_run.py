@@ -125,10 +125,11 @@ def test_oracle_noise_gives_the_frechet_step(prepared, sweep_dir):
 def test_a_bad_scene_value_is_simdata_s_one_line_error(sweep_dir, capsys):
     path = write_sweep(sweep_dir, 'bad_value', 'key = "traffic.vehicles"\nvalues = [2, -1]\n')
     rc = main(['sweep', 'prepare', '--sweep', str(path), '--out', str(sweep_dir / 'bad_value' / 'data')])
-    err = capsys.readouterr().err.strip().splitlines()[-1]  # simdata's own output comes before it
-    assert rc == 2
-    assert err.startswith(f'hgeo sweep prepare: {path}: sweep.factor.values[1]: simdata generate failed')
-    assert 'traffic.vehicles: expected an integer or [min, max] in [0, 1000], got -1' in err
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and '\n' not in err
+    assert err == (f'hgeo sweep prepare: {path}: sweep.factor.values[1]: v1/scene.toml: traffic.vehicles: '
+                   'expected an integer or [min, max] in [0, 1000], got -1')
+    assert not (sweep_dir / 'bad_value' / 'data' / 'v0' / 'val').exists()  # checked before any generation
 
 
 def test_cli_run_needs_prepared_data_and_something_to_score(prepared, sweep_dir, capsys):
