@@ -56,7 +56,7 @@ def generate_args(scene, out, *, split: str = "train", segments: int = 1, frames
 
 def generate(scene, out, *, split: str = "train", segments: int = 1, frames: int | None = None, seed: int = 0,
              workers: int = 1, render: bool = True, resume: bool = True, sets: dict | None = None,
-             progress: bool = False) -> Path:
+             progress: bool = False, cwd=None) -> Path:
     """``simdata generate SCENE --out OUT ...`` in a child process; returns ``out``.
 
     Args:
@@ -64,8 +64,9 @@ def generate(scene, out, *, split: str = "train", segments: int = 1, frames: int
         frames: frames per segment (None: the preset's ``frames.count``).
         resume: keep the finished segments of a run made from the same inputs (``--resume``).
         sets: scene overrides, ``{dotted key: value}`` (``{"road.lanes": 2}``).
-        progress: show simdata's progress bar and messages (otherwise its output is kept quiet
-            and only its last error line is reported).
+        progress: show simdata's progress bar and messages as they come (otherwise its output is
+            kept quiet); its last error line is reported either way.
+        cwd: simdata's working folder (a relative ``scene`` and ``out`` are taken from there).
 
     Raises:
         GenerateCommandError: simdata exited with an error (a bad scene, a failed segment).
@@ -74,13 +75,24 @@ def generate(scene, out, *, split: str = "train", segments: int = 1, frames: int
                          render=render, resume=resume, sets=sets)
     if not progress:
         args.append("--quiet")
-    quiet = None if progress else subprocess.PIPE
-    # the child imports the simdata this process runs (a source tree, not another installed copy)
-    path = os.pathsep.join(p for p in (str(SOURCE_ROOT), os.environ.get("PYTHONPATH", "")) if p)
-    proc = subprocess.run([sys.executable, "-m", "simdata.cli", *args], check=False, stdout=quiet, stderr=quiet,
-                          text=True, env={**os.environ, "PYTHONPATH": path})
-    if proc.returncode != 0:
-        lines = [line for line in (proc.stderr or "").splitlines() if line.strip()]
-        why = lines[-1] if lines else f"exit status {proc.returncode}"
-        raise GenerateCommandError(why, "simdata " + " ".join(args))
+    proc = subprocess.Popen([sys.executable, "-m", "simdata.cli", *args], stdout=None if progress else subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, cwd=cwd, env=simdata_env())
+    tail = b""
+    while chunk := proc.stderr.read1(4096):
+        if progress:
+            sys.stderr.write(chunk.decode(errors="replace"))
+            sys.stderr.flush()
+        tail = (tail + chunk)[-16384:]
+    proc.stderr.close()
+    if proc.wait() != 0:
+        lines = [line.strip() for line in tail.decode(errors="replace").replace("\r", "\n").splitlines()]
+        lines = [line for line in lines if line]
+        raise GenerateCommandError(lines[-1] if lines else f"exit status {proc.returncode}", "simdata " + " ".join(args))
     return Path(out)
+
+
+def simdata_env() -> dict:
+    """This process's environment with the simdata it runs first on the path, so that a child process
+    (in any folder) runs the same code, a source tree rather than another installed copy."""
+    path = os.pathsep.join(p for p in (str(SOURCE_ROOT), os.environ.get("PYTHONPATH", "")) if p)
+    return {**os.environ, "PYTHONPATH": path}

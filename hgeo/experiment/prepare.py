@@ -36,24 +36,39 @@ from pathlib import Path
 
 from hgeo.experiment.protocol import SIMDATA_SPLIT, SPLITS, Protocol, ProtocolError, data_hash
 from simdata.files import atomic_write_json
-from simdata.invoke import GenerateCommandError, generate
+from simdata.invoke import GenerateCommandError, generate, simdata_env  # noqa: F401 - simdata_env: hgeo.sweep
 
 LANE_STRIDE = 20  # 201-point JSON centerlines -> 11 points, as hgeo.data.dataset
 
 
+def simdata_generate(scene: str, out: Path, split: str, segments: int, frames: int, seed: int, *,
+                     workers: int = 1, progress: bool = False, where: str = '', cwd=None) -> None:
+    """`simdata generate --resume` of `segments` x `frames` of `scene` into `out`/`split`
+    (`simdata.invoke.generate`: the command line, so hgeo uses simdata's public interface only).
+
+    Args:
+        where: what the error names (a protocol or sweep key).
+        cwd: the working folder of simdata (relative `scene` and `out` are taken from there).
+
+    Raises:
+        ProtocolError: simdata failed; its last error line and the command to reproduce it.
+    """
+    try:
+        generate(scene, out, split=split, segments=segments, frames=frames, seed=seed, workers=workers,
+                 progress=progress, cwd=cwd)
+    except GenerateCommandError as e:
+        raise ProtocolError(f'{where}: {e}') from None
+
+
 def generate_split(protocol: Protocol, name: str, data: Path, workers: int = 1, progress: bool = False) -> None:
-    """`simdata generate --resume` of one protocol split into `data` (`simdata.invoke.generate`: the
-    command line, so hgeo uses simdata's public interface only).
+    """`simdata_generate` of one protocol split into `data`.
 
     Raises:
         ProtocolError: simdata failed; its last error line and the command to reproduce it.
     """
     s = protocol.splits[name]
-    try:
-        generate(s.scene_path, data, split=SIMDATA_SPLIT[name], segments=s.segments, frames=s.frames, seed=s.seed,
-                 workers=workers, progress=progress)
-    except GenerateCommandError as e:
-        raise ProtocolError(f'experiment.splits.{name}: {e}') from None
+    simdata_generate(s.scene_path, data, SIMDATA_SPLIT[name], s.segments, s.frames, s.seed, workers=workers,
+                     progress=progress, where=f'experiment.splits.{name}')
 
 
 def network_hashes(data: Path, split: str) -> dict:
