@@ -122,7 +122,7 @@ def override(table: dict, overrides: dict[str, Any]) -> dict:
         for i, part in enumerate(parts[:-1]):
             node = node.setdefault(part, {})
             if not isinstance(node, dict):
-                raise ConfigError(f"--set {key}: {'.'.join(parts[:i + 1])} is not a table, got {show(node)}")
+                raise ConfigError(f"{key}: {'.'.join(parts[:i + 1])} is a value, not a table (got {show(node)})")
         node[parts[-1]] = copy.deepcopy(value)
     return out
 

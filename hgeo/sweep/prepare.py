@@ -1,6 +1,6 @@
 """`hgeo sweep prepare`: one held-out set per factor value, generated through simdata.
 
-    DATA/v<i>/scene.toml    the base scene with the fixed keys and value i applied (`overrides.apply`)
+    DATA/v<i>/scene.toml    the base scene with the fixed keys and value i applied (`simdata.tomlconfig.override`)
     DATA/v<i>/set.json      what the set is (scene overrides, segments, frames, seed), written last
     DATA/v<i>/val/...       `simdata generate` of that scene (split val), run inside DATA/v<i>
     DATA/base/...           the one set of an evaluation factor (`eval.*`), every value scores it
@@ -21,9 +21,9 @@ from pathlib import Path
 
 from hgeo.experiment.prepare import network_hashes, simdata_generate
 from hgeo.experiment.protocol import ProtocolError
-from hgeo.sweep.overrides import apply
 from hgeo.sweep.sweepfile import Sweep, SweepError
 from simdata.files import atomic_write, atomic_write_json
+from simdata.tomlconfig import override
 
 SPLIT = 'val'
 
@@ -36,7 +36,7 @@ def scene_text(sweep: Sweep, index: int) -> str:
 
     base = tomllib.loads(sweep.base.read_text())
     try:
-        table = apply(base, sweep.scene_overrides(index))
+        table = override(base, sweep.scene_overrides(index))
     except ValueError as e:
         raise SweepError(f'{sweep.path}: sweep.factor.values[{index}]: {e} in {sweep.base}') from None
     head = f'# {sweep.base.name} with {json.dumps(sweep.scene_overrides(index), sort_keys=True)} (hgeo sweep {sweep.name})\n'

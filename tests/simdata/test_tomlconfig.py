@@ -58,7 +58,7 @@ def test_override_sets_dotted_keys_on_a_copy():
     out = override(table, {'road.lanes': [1, 3], 'rig.image_size': [64, 36], 'scene.name': 'y'})
     assert out == {'road': {'lanes': [1, 3]}, 'scene': {'name': 'y'}, 'rig': {'image_size': [64, 36]}}
     assert table == {'road': {'lanes': 2}, 'scene': {'name': 'x'}}  # the input is left alone
-    with pytest.raises(ConfigError, match=r'^--set road\.lanes\.x: road\.lanes is not a table, got 2$'):
+    with pytest.raises(ConfigError, match=r'^road\.lanes\.x: road\.lanes is a value, not a table \(got 2\)$'):
         override(table, {'road.lanes.x': 1})
     assert unflatten({'a.b': 1, 'a.c': 2}) == {'a': {'b': 1, 'c': 2}}
 

@@ -7,10 +7,10 @@ import re
 
 import pytest
 
-from hgeo.sweep.overrides import apply
 from hgeo.sweep.prepare import scene_text
 from hgeo.sweep.sweepfile import EVAL_KEYS, SWEEP_DIR, SweepError, load_sweep
 from simdata.config import load_scene
+from simdata.tomlconfig import override as apply
 
 from .conftest import HEAD, write_sweep
 
