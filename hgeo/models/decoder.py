@@ -18,6 +18,9 @@ reference point P_r and the previous layer's first, middle and last points, or g
 [GAL when l is in ``gal.layers``: GAL reads this layer's points, then the heads are re-run on the
 GAL-updated queries, so the layer's logits, points and topology all come from the same queries] ->
 lane-lane similarity logits, fused adjacency (``TopologyFusion``) and lane-TE logits.
+
+The layer loop itself (layers, GAL, per-point refinement) is ``hgeo.models.decoder_core.run_layers``,
+shared with the lane-segment decoder; ``_CenterlineSteps`` holds this decoder's parts of it.
 """
 
 from __future__ import annotations
@@ -26,8 +29,16 @@ import torch
 from torch import nn
 
 from .config import ModelConfig
-from .coords import bev_cell_uv, inverse_sigmoid, to_meters
-from .deformable import BEVDeformableAttention
+from .coords import bev_cell_uv, to_meters
+from .decoder_core import (
+    REF_EPS,
+    bev_deformable,
+    decoder_layers,
+    group_mask,
+    identical_init,
+    refine_points,
+    run_layers,
+)
 from .denoising import DenoisingQueries
 from .gal import GAL
 from .gcl import GADHeads
@@ -35,42 +46,6 @@ from .positional import SinePosEmbed
 from .topology import LaneGCN, LaneSimilarity, LaneTEGCN, LaneTETopology, TopologyFusion
 
 N_REFS = 4  # P_r and the previous layer's first, middle and last points
-
-
-class DecoderLayer(nn.Module):
-    """Post-norm DETR decoder layer: self-attn, cross-attn, FFN; ``q_pos`` added to the attention queries
-    (and to the keys of global attention). With ``deformable`` the cross-attention samples ``mem`` around
-    ``refs`` (``BEVDeformableAttention``) instead of attending to every position."""
-
-    def __init__(self, dim: int, heads: int, ffn: int, dropout: float,
-                 deformable: BEVDeformableAttention | None = None) -> None:
-        super().__init__()
-        self.self_attn = nn.MultiheadAttention(dim, heads, dropout=dropout, batch_first=True)
-        self.cross_attn = deformable if deformable is not None else nn.MultiheadAttention(
-            dim, heads, dropout=dropout, batch_first=True)
-        self.deformable = deformable is not None
-        self.ffn = nn.Sequential(nn.Linear(dim, ffn), nn.ReLU(inplace=True), nn.Linear(ffn, dim))
-        self.n1, self.n2, self.n3 = nn.LayerNorm(dim), nn.LayerNorm(dim), nn.LayerNorm(dim)
-
-    def forward(self, q, q_pos, mem, mem_pos, refs=None, self_mask=None):
-        """``self_mask (Lq, Lq)`` bool, True where a query may not attend (query groups), or None."""
-        x = q + q_pos
-        q = self.n1(q + self.self_attn(x, x, q, attn_mask=self_mask, need_weights=False)[0])
-        if self.deformable:
-            c = self.cross_attn(q + q_pos, mem, refs)
-        else:
-            c = self.cross_attn(q + q_pos, mem + mem_pos, mem, need_weights=False)[0]
-        q = self.n2(q + c)
-        return self.n3(q + self.ffn(q))
-
-
-def group_mask(sizes: tuple[int, ...], device=None) -> torch.Tensor | None:
-    """Block-diagonal self-attention mask of query groups: (sum(sizes), sum(sizes)) bool, True where a
-    query of one group would attend to another group; None for a single group."""
-    if len(sizes) < 2:
-        return None
-    gid = torch.cat([torch.full((n,), i, device=device) for i, n in enumerate(sizes)])
-    return gid[:, None] != gid[None, :]
 
 
 class LaneDecoder(nn.Module):
@@ -86,13 +61,8 @@ class LaneDecoder(nn.Module):
         ref[:, :2].uniform_(-1.5, 1.5)  # logits of the initial reference (u, v); w = 0.5 (z = mid of z_range)
         self.ref = nn.Parameter(ref)
         n_refs = K if self.refine else N_REFS
-
-        def cross():
-            if cfg.cross_attention != "deformable":
-                return None
-            return BEVDeformableAttention(D, cfg.num_heads, n_refs, cfg.deform_points, (cfg.bev_h, cfg.bev_w))
-
-        self.layers = nn.ModuleList(DecoderLayer(D, cfg.num_heads, cfg.ffn_dim, cfg.dropout, cross()) for _ in range(L))
+        self.layers = decoder_layers(D, cfg.num_heads, cfg.ffn_dim, cfg.dropout, L, cfg.cross_attention,
+                                     bev_deformable(D, cfg.num_heads, n_refs, cfg.deform_points, (cfg.bev_h, cfg.bev_w)))
         self.cls = nn.ModuleList(nn.Linear(D, 1) for _ in range(L))
         for c in self.cls:
             nn.init.constant_(c.bias, -2.0)
@@ -129,8 +99,7 @@ class LaneDecoder(nn.Module):
             out["center"] = p_c
         else:
             delta = self.reg[l](q).view(B, Q, self.cfg.num_points, 3)
-            base = p_r[:, :, None, :] if refs is None else refs
-            out["points"] = torch.sigmoid(delta + inverse_sigmoid(base))
+            out["points"] = refine_points(delta, p_r[:, :, None, :] if refs is None else refs)
         return out
 
     def _refs(self, p_r: torch.Tensor, prev: torch.Tensor | None) -> torch.Tensor:
@@ -162,7 +131,7 @@ class LaneDecoder(nn.Module):
             q = torch.cat([q[:, :Q] + self.seed_content(feat), q[:, Q:]], 1)
             seeded = torch.cat([seeds.detach(), torch.full_like(seeds[..., :1], 0.5)], -1)
             p_r = torch.cat([seeded, p_r[:, Q:]], 1)
-        refs = p_r[:, :, None, :].expand(-1, -1, K, -1) if self.refine else None  # identical init
+        refs = identical_init(p_r, K) if self.refine else None
         groups = self.groups
         if denoise is not None:
             n = denoise.refs.shape[1] // self.cfg.denoise.groups  # the padded GT slots: one group per noised copy
@@ -171,49 +140,60 @@ class LaneDecoder(nn.Module):
             dn_refs = denoise.refs.to(refs.dtype)
             refs = torch.cat([refs, dn_refs], 1)
             p_r = torch.cat([p_r, dn_refs.mean(2)], 1)
-        mask = group_mask(groups, bev.device)
-        Qm = sum(self.groups)  # the one-to-one and one-to-many queries
-        outs: list[dict] = []
-        A = lt = prev = None
-        for l, layer in enumerate(self.layers):
-            if A is not None:
-                q = torch.cat([self.te_gcn[l - 1](self.gcn[l - 1](q[:, :Q], A), te_q, lt), q[:, Q:]], 1)
-            p_c = None
-            if self.cfg.gcl.gad:
-                p_c = self.gad[l].center(q, p_r)
-                q_pos = self.center_pos(p_c)
-            elif not self.refine:
-                q_pos = self.query_pos[None].expand(B, -1, -1)
-            if self.refine:
-                point_pos = self.point_pos(refs[..., :2].flatten(-2))
-                q_pos = point_pos if p_c is None else q_pos + point_pos
-                att_refs = refs[..., :2]
-            else:
-                att_refs = self._refs(p_r, prev)
-            q = layer(q, q_pos, bev, bev_pos, att_refs, mask)
-            pred = self._heads(l, q, p_r, p_c, refs)
-            if self.gal is not None and str(l + 1) in self.gal:
-                if prior_bev is None:
-                    raise ValueError("GAL is enabled but the batch has no prior_bev")
-                q = self.gal[str(l + 1)](q, q_pos, pred["points"], prior_bev)
-                pred = self._heads(l, q, p_r, p_c, refs)
-            prev = pred["points"].detach()
-            p_r = (p_c if p_c is not None else pred["points"].mean(2)).detach().clamp(1e-3, 1 - 1e-3)
-            if self.refine:
-                refs = prev.clamp(1e-3, 1 - 1e-3)
-            if len(groups) > 1:  # the one-to-one queries first, then the one-to-many group, then denoising
-                extra = {}
-                if len(self.groups) > 1:
-                    extra |= {"o2m_logits": pred["logits"][:, Q:Qm], "o2m_points": pred["points"][:, Q:Qm]}
-                if denoise is not None:
-                    extra |= {"dn_logits": pred["logits"][:, Qm:], "dn_points": pred["points"][:, Qm:]}
-                pred = {k: v[:, :Q] for k, v in pred.items()} | extra
-            qm = q[:, :Q]
-            pred["sim"] = self.similarity[l](qm)
-            pred["topology"], A = self.fusion(pred["sim"], to_meters(pred["points"], self.cfg))
-            pred["lt"] = lt = self.lt_topology(qm, te_q)
-            outs.append(pred)
+        steps = _CenterlineSteps(self, p_r, te_q, groups)
+        outs, q = run_layers(self.layers, steps, q, bev, bev_pos, refs=refs, mask=group_mask(groups, bev.device),
+                             gal=self.gal, prior_bev=prior_bev)
         return outs, q[:, :Q]
+
+
+class _CenterlineSteps:
+    """``LaneDecoder``'s parts of the shared loop (``hgeo.models.decoder_core.DecoderSteps``) for one
+    forward pass: the lane and lane-TE GCNs before a layer, GAD's centre and the query position, the
+    heads, and after a layer the next single reference P_r, the query groups split off and the topology."""
+
+    def __init__(self, dec: LaneDecoder, p_r: torch.Tensor, te_q: torch.Tensor, groups: tuple[int, ...]) -> None:
+        self.dec, self.p_r, self.te_q, self.groups = dec, p_r, te_q, groups
+        self.A = self.lt = self.prev = self.p_c = None
+        self.Q, self.Qm = dec.groups[0], sum(dec.groups)  # the one-to-one, and with the one-to-many queries
+
+    def enter(self, l: int, q: torch.Tensor) -> torch.Tensor:
+        if self.A is None:
+            return q
+        Q, dec = self.Q, self.dec
+        return torch.cat([dec.te_gcn[l - 1](dec.gcn[l - 1](q[:, :Q], self.A), self.te_q, self.lt), q[:, Q:]], 1)
+
+    def position(self, l: int, q: torch.Tensor, refs: torch.Tensor | None):
+        dec, cfg = self.dec, self.dec.cfg
+        self.p_c = q_pos = None
+        if cfg.gcl.gad:
+            self.p_c = dec.gad[l].center(q, self.p_r)
+            q_pos = dec.center_pos(self.p_c)
+        elif not dec.refine:
+            q_pos = dec.query_pos[None].expand(q.shape[0], -1, -1)
+        if dec.refine:
+            point_pos = dec.point_pos(refs[..., :2].flatten(-2))
+            return (point_pos if q_pos is None else q_pos + point_pos), refs[..., :2]
+        return q_pos, dec._refs(self.p_r, self.prev)
+
+    def heads(self, l: int, q: torch.Tensor, refs: torch.Tensor | None) -> dict:
+        return self.dec._heads(l, q, self.p_r, self.p_c, refs)
+
+    def leave(self, l: int, q: torch.Tensor, pred: dict) -> dict:
+        dec, Q, Qm = self.dec, self.Q, self.Qm
+        self.prev = pred["points"].detach()
+        self.p_r = (self.p_c if self.p_c is not None else pred["points"].mean(2)).detach().clamp(REF_EPS, 1 - REF_EPS)
+        if len(self.groups) > 1:  # the one-to-one queries first, then the one-to-many group, then denoising
+            extra = {}
+            if len(dec.groups) > 1:
+                extra |= {"o2m_logits": pred["logits"][:, Q:Qm], "o2m_points": pred["points"][:, Q:Qm]}
+            if len(self.groups) > len(dec.groups):
+                extra |= {"dn_logits": pred["logits"][:, Qm:], "dn_points": pred["points"][:, Qm:]}
+            pred = {k: v[:, :Q] for k, v in pred.items()} | extra
+        qm = q[:, :Q]
+        pred["sim"] = dec.similarity[l](qm)
+        pred["topology"], self.A = dec.fusion(pred["sim"], to_meters(pred["points"], dec.cfg))
+        pred["lt"] = self.lt = dec.lt_topology(qm, self.te_q)
+        return pred
 
 
 def seeds_to_cells(uv: torch.Tensor, h: int, w: int) -> torch.Tensor:

@@ -6,7 +6,7 @@ import torch
 from torch import nn
 
 from .config import ModelConfig
-from .decoder import DecoderLayer
+from .decoder_core import DecoderLayer
 from .positional import grid_sine_2d
 
 
