@@ -95,13 +95,50 @@ class GCLConfig:
 
 @dataclass(frozen=True)
 class MatcherCosts:
-    """Hungarian matching cost weights (lane points L1 in normalised BEV coordinates)."""
+    """Hungarian matching cost weights (lane points L1 in normalised BEV coordinates). ``segment_cls`` /
+    ``segment_pts``: the lane-segment model's (its category's focal cost; the L1 over the centerline
+    and both boundaries)."""
 
     lane_cls: float = 1.5
     lane_pts: float = 5.0
     te_cls: float = 1.0
     te_l1: float = 5.0
     te_giou: float = 2.0
+    segment_cls: float = 1.5
+    segment_pts: float = 5.0
+
+
+#: the lane-segment categories of the devkit's lane-segment task, in logit order
+SEGMENT_CATEGORIES = ("lane_segment", "ped_crossing")
+#: left / right laneline types of ``-ls.json``
+LINE_TYPES = ("none", "solid", "dashed")
+#: points of every curve of a lane segment (``-ls.json``: arc-length resampled)
+SEGMENT_POINTS = 10
+
+
+@dataclass(frozen=True)
+class LaneSegmentConfig:
+    """The lane-segment model (``ModelConfig.task = "lanesegment"``, LaneSegNet).
+
+    Attributes:
+        boundary_points: indices of the points of each boundary that the lane attention samples
+            around (LaneSegNet: 0, 3, 6, 9 of both boundaries, 8 reference points; heads-to-regions:
+            each attention head takes its share of them).
+        geometric_topology: TopoLogic's geometric term (centerline end-to-start distance) fused with the
+            similarity into the predicted TOP_lsls adjacency; off: the similarity alone.
+        gcn: the fused adjacency drives a lane GCN before every decoder layer after the first.
+    """
+
+    boundary_points: tuple[int, ...] = (0, 3, 6, 9)
+    geometric_topology: bool = True
+    gcn: bool = True
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "boundary_points", tuple(int(i) for i in self.boundary_points))
+        bad = [i for i in self.boundary_points if not 0 <= i < SEGMENT_POINTS]
+        if bad or not self.boundary_points:
+            raise ValueError(f"lanesegment.boundary_points must be indices 0..{SEGMENT_POINTS - 1}, "
+                             f"got {list(self.boundary_points)}")
 
 
 @dataclass(frozen=True)
@@ -115,7 +152,8 @@ class LossWeights:
     earlier decoder layers. TopoLogic weighs both topology losses 5 (``configs/base.toml``). ``bev_seg``
 weighs the auxiliary BEV centerline loss (only when ``ModelConfig.bev_seg`` is on). ``o2m`` multiplies
     the ``lane_cls`` / ``lane_pts`` weights for the one-to-many branch's ``o2m_*`` losses, ``dn`` for the
-    denoising queries' ``dn_*`` losses.
+    denoising queries' ``dn_*`` losses. ``ls_*`` weigh the lane-segment model's losses of the same names
+    (``hgeo.models.segment_criterion``); ``aux`` multiplies them for its earlier layers too.
     """
 
     lane_cls: float = 1.5
@@ -131,6 +169,11 @@ weighs the auxiliary BEV centerline loss (only when ``ModelConfig.bev_seg`` is o
     bev_seg: float = 1.0
     o2m: float = 1.0
     dn: float = 1.0
+    ls_category: float = 1.5
+    ls_centerline: float = 5.0
+    ls_boundary: float = 5.0
+    ls_line_type: float = 0.1
+    ls_topology: float = 1.0
 
 
 @dataclass(frozen=True)
@@ -212,6 +255,8 @@ class BackboneConfig:
 BEV_INPUTS = ("cameras", "prior", "cameras+prior")
 #: the values of ``ModelConfig.decoder`` and ``ModelConfig.query_init``
 DECODERS = ("topologic", "refine")
+#: the values of ``ModelConfig.task``
+TASKS = ("centerline", "lanesegment")
 QUERY_INITS = ("learned", "bev_topk")
 
 
@@ -267,6 +312,11 @@ class ModelConfig:
             feature at the seed cell.
         one_to_many: the training-only one-to-many branch (``OneToManyConfig``).
         denoise: the training-only polyline denoising queries (``DenoiseConfig``).
+        task: ``centerline`` (``TopoModel``: centerlines, traffic elements, TOP_ll / TOP_lt) or
+            ``lanesegment`` (``hgeo.models.lanesegment.SegmentModel``, LaneSegNet: lane segments and
+            pedestrian crossings, TOP_lsls; ``lanesegment`` holds its settings). The lane-segment model
+            needs ``decoder = "refine"`` and ``num_points = 10``, and has no traffic-element head.
+        lanesegment: the lane-segment model's settings (``LaneSegmentConfig``).
         num_cams: camera views the model takes (one learned embedding each): 6 for subset_B, 7 for
             subset_A. None (the default) follows ``len(data.cameras)`` (``resolved``), and 6
             (``views``) where no camera list is known.
@@ -285,6 +335,8 @@ class ModelConfig:
     sca_points: int = 2
     decoder_layers: int = 3
     decoder: str = "topologic"
+    task: str = "centerline"
+    lanesegment: LaneSegmentConfig = field(default_factory=LaneSegmentConfig)
     query_init: str = "learned"
     one_to_many: OneToManyConfig = field(default_factory=OneToManyConfig)
     denoise: DenoiseConfig = field(default_factory=DenoiseConfig)
@@ -325,6 +377,10 @@ class ModelConfig:
             raise ValueError(f"cross_attention must be 'deformable' or 'global', got {self.cross_attention!r}")
         if self.decoder not in DECODERS:
             raise ValueError(f"decoder must be one of {', '.join(repr(v) for v in DECODERS)}, got {self.decoder!r}")
+        if self.task not in TASKS:
+            raise ValueError(f"task must be one of {', '.join(repr(v) for v in TASKS)}, got {self.task!r}")
+        if self.task == "lanesegment":
+            self._check_lanesegment()
         if self.query_init not in QUERY_INITS:
             raise ValueError(f"query_init must be one of {', '.join(repr(v) for v in QUERY_INITS)}, got {self.query_init!r}")
         if self.query_init == "bev_topk" and not self.bev_seg:
@@ -338,6 +394,20 @@ class ModelConfig:
             raise ValueError(f"bev_input must be one of {', '.join(repr(v) for v in BEV_INPUTS)}, got {self.bev_input!r}")
         if self.num_points < 2 or self.decoder_layers < 1 or self.bev_layers < 0 or self.deform_points < 1:
             raise ValueError("num_points >= 2, decoder_layers >= 1, bev_layers >= 0, deform_points >= 1 required")
+
+    def _check_lanesegment(self) -> None:
+        if self.decoder != "refine" or self.num_points != SEGMENT_POINTS:
+            raise ValueError(f"task = 'lanesegment' needs decoder = 'refine' and num_points = {SEGMENT_POINTS} (the "
+                             f"-ls.json curves), got decoder = {self.decoder!r}, num_points = {self.num_points}")
+        unsupported = [k for k, on in (("one_to_many.queries", self.one_to_many.queries), ("denoise.groups",
+                       self.denoise.groups), ("bev_seg", self.bev_seg), ("query_init = 'bev_topk'",
+                       self.query_init != "learned")) if on]
+        if unsupported:
+            raise ValueError(f"task = 'lanesegment' does not support {unsupported[0]}")
+        n_refs = 2 * len(self.lanesegment.boundary_points)
+        if n_refs % self.num_heads and self.num_heads % n_refs:
+            raise ValueError(f"lanesegment.boundary_points gives {n_refs} reference points: num_heads ({self.num_heads}) "
+                             "and that count must divide one another (heads-to-regions)")
 
     @property
     def x_range(self) -> tuple[float, float]:

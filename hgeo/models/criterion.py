@@ -37,6 +37,9 @@ from .matcher import HungarianMatcher, box_cxcywh_to_xyxy, generalized_box_iou, 
 BASE_KEYS = ("lane_cls", "lane_pts", "te_cls", "te_l1", "te_giou", "topo_ll", "topo_lt", "center", "gcl", "bev_seg",
              "o2m_lane_cls", "o2m_lane_pts", "dn_lane_cls", "dn_lane_pts")
 AUX_KEYS = ("lane_cls", "lane_pts", "topo_ll", "topo_lt", "o2m_lane_cls", "o2m_lane_pts", "dn_lane_cls", "dn_lane_pts")
+#: the lane-segment model's loss keys (``hgeo.models.segment_criterion``), each weighed by the LossWeights field
+#: of its name; ``center`` and ``gcl`` as above
+SEGMENT_KEYS = ("ls_category", "ls_centerline", "ls_boundary", "ls_line_type", "ls_topology")
 #: loss key -> LossWeights field (the paper's alpha and beta)
 WEIGHT_OF = {"center": "alpha", "gcl": "beta"}
 
@@ -61,7 +64,10 @@ def softmax_focal(logits: torch.Tensor, targets: torch.Tensor, gamma: float) -> 
 
 
 def loss_names(cfg: ModelConfig) -> tuple[str, ...]:
-    """The exact keys ``Criterion`` returns for ``cfg``."""
+    """The exact keys ``Criterion`` (or, for ``task = "lanesegment"``, ``SegmentCriterion``) returns for ``cfg``."""
+    if cfg.task == "lanesegment":
+        return SEGMENT_KEYS + ("center", "gcl") + tuple(
+            f"aux{k}_{n}" for k in range(cfg.decoder_layers - 1) for n in SEGMENT_KEYS)
     aux = tuple(f"aux{k}_{n}" for k in range(cfg.decoder_layers - 1) for n in AUX_KEYS)
     return BASE_KEYS + aux
 
@@ -210,46 +216,58 @@ class Criterion(nn.Module):
                 sigmoid_focal(topo_lt, t_lt, a, g) / t_lt.sum().clamp(min=1))
 
     def _gcl(self, outputs, lanes, lane_valid, lm) -> torch.Tensor:
-        """Query groups: a matched query takes its GT lane's group; an unmatched query the group of the
-        nearest GT lane (lane L1 in normalised coordinates; ``gcl.unmatched = "nearest_gt"``) or of its
-        own shape (``"own_geometry"``). ``gcl.groups = "random"`` permutes the GT groups first (same
-        sizes). Anchors = matched queries. The per-frame sums are averaged over the batch."""
-        z = outputs["gcl_embed"]
-        scores = outputs["lane_logits"].detach().sigmoid()
-        pts_m = outputs["lane_points"].detach()
-        pts = to_normalized(pts_m, self.cfg)
-        gcfg = self.cfg.gcl
-        total = z.sum() * 0.0
-        for b, (pi, gi) in enumerate(lm):
-            if pi.numel() == 0:
-                continue
-            gt_groups = group_lanes(lanes[b], lane_valid[b], gcfg)
-            cols = lane_valid[b].nonzero().flatten()
-            if gcfg.groups == "random":
-                gt_groups[cols] = gt_groups[cols][torch.randperm(len(cols)).to(cols.device)]
-            if gcfg.unmatched == "own_geometry":
-                q_groups = assign_by_geometry(pts_m[b], lanes[b, cols], gt_groups[cols], gcfg)
-            else:
-                d = lane_point_l1(pts[b], to_normalized(lanes[b, cols], self.cfg))  # (Q, n)
-                q_groups = gt_groups[cols[d.argmin(1)]]
-            q_groups[pi.to(z.device)] = gt_groups[gi.to(z.device)]
-            s, _ = info_nce(z[b], q_groups, scores[b], pi.to(z.device), gcfg.score_threshold, gcfg.temperature)
-            total = total + s
-        return total / max(len(lm), 1)
+        return group_contrastive(outputs["gcl_embed"], outputs["lane_logits"], outputs["lane_points"], lanes,
+                                 lane_valid, lm, self.cfg)
+
+
+def group_contrastive(z: torch.Tensor, logits: torch.Tensor, points_m: torch.Tensor, lanes: torch.Tensor,
+                      lane_valid: torch.Tensor, matches: list, cfg: ModelConfig) -> torch.Tensor:
+    """The GCL term of a batch: the per-frame group InfoNCE sums (``info_nce``), averaged over the frames.
+
+    Query groups: a matched query takes its GT lane's group; an unmatched query the group of the
+    nearest GT lane (lane L1 in normalised coordinates; ``gcl.unmatched = "nearest_gt"``) or of its
+    own shape (``"own_geometry"``). ``gcl.groups = "random"`` permutes the GT groups first (same
+    sizes). Anchors = matched queries. The lane-segment model passes its centerlines as the lanes.
+
+    Shape:
+        - z: :math:`(B, Q, Dz)`; logits: :math:`(B, Q)` (the scores of the threshold ``gcl.score_threshold``);
+          points_m: :math:`(B, Q, K, 3)` metres; lanes: :math:`(B, N, K, 3)` metres; lane_valid: :math:`(B, N)`.
+    """
+    scores = logits.detach().sigmoid()
+    pts_m = points_m.detach()
+    pts = to_normalized(pts_m, cfg)
+    gcfg = cfg.gcl
+    total = z.sum() * 0.0
+    for b, (pi, gi) in enumerate(matches):
+        if pi.numel() == 0:
+            continue
+        gt_groups = group_lanes(lanes[b], lane_valid[b], gcfg)
+        cols = lane_valid[b].nonzero().flatten()
+        if gcfg.groups == "random":
+            gt_groups[cols] = gt_groups[cols][torch.randperm(len(cols)).to(cols.device)]
+        if gcfg.unmatched == "own_geometry":
+            q_groups = assign_by_geometry(pts_m[b], lanes[b, cols], gt_groups[cols], gcfg)
+        else:
+            d = lane_point_l1(pts[b], to_normalized(lanes[b, cols], cfg))  # (Q, n)
+            q_groups = gt_groups[cols[d.argmin(1)]]
+        q_groups[pi.to(z.device)] = gt_groups[gi.to(z.device)]
+        s, _ = info_nce(z[b], q_groups, scores[b], pi.to(z.device), gcfg.score_threshold, gcfg.temperature)
+        total = total + s
+    return total / max(len(matches), 1)
 
 
 def total_loss(losses: dict[str, torch.Tensor], weights: LossWeights) -> torch.Tensor:
     """sum_k w_k * losses[k]: base keys use the field of the same name, except ``center`` (``alpha``) and
     ``gcl`` (``beta``), the paper's names; ``aux{k}_<name>`` (``AUX_KEYS``) use ``<name>`` times
-    ``weights.aux``; ``o2m_<name>`` / ``dn_<name>`` use ``<name>`` times ``weights.o2m`` / ``weights.dn``. Unknown keys raise ``KeyError``."""
+    ``weights.aux`` (``AUX_KEYS`` and the lane-segment model's ``SEGMENT_KEYS``); ``o2m_<name>`` / ``dn_<name>`` use ``<name>`` times ``weights.o2m`` / ``weights.dn``. Unknown keys raise ``KeyError``."""
     total = None
     for name, value in losses.items():
         base, w = name, 1.0
         if name.startswith("aux"):
             base, w = name.split("_", 1)[1], weights.aux
-            if base not in AUX_KEYS:
+            if base not in AUX_KEYS + SEGMENT_KEYS:
                 raise KeyError(f"no weight for loss {name!r}")
-        elif name not in BASE_KEYS:
+        elif name not in BASE_KEYS + SEGMENT_KEYS:
             raise KeyError(f"no weight for loss {name!r}")
         for branch in ("o2m", "dn"):
             if base.startswith(branch + "_"):

@@ -77,9 +77,9 @@ def decoder_layers(dim: int, heads: int, ffn: int, dropout: float, layers: int, 
         for _ in range(layers))
 
 
-def bev_deformable(dim: int, heads: int, n_refs: int, n_points: int, bev_hw: tuple[int, int]):
-    """A factory of ``BEVDeformableAttention`` modules for ``decoder_layers``."""
-    return lambda: BEVDeformableAttention(dim, heads, n_refs, n_points, bev_hw)
+def bev_deformable(dim: int, heads: int, n_refs: int, n_points: int, bev_hw: tuple[int, int], regions: bool = False):
+    """A factory of ``BEVDeformableAttention`` modules for ``decoder_layers`` (``regions``: heads-to-regions)."""
+    return lambda: BEVDeformableAttention(dim, heads, n_refs, n_points, bev_hw, regions)
 
 
 def refine_points(delta: torch.Tensor, refs: torch.Tensor) -> torch.Tensor:

@@ -1,4 +1,6 @@
-"""The model a config describes: ``build_model(model_cfg) -> (model, criterion, loss weights)``.
+"""The model a config describes: ``build_model(model_cfg) -> (model, criterion, loss weights)``, and
+the data it reads: ``build_dataset(cfg, root, split)`` and ``collate_fn(cfg)`` (centerline frames, or
+lane-segment frames for ``model.task = "lanesegment"``).
 
 Training (`hgeo.train.loop`) builds it from the run's config, `hgeo.train.checkpoint.load_model`
 from the config stored in a checkpoint; tests pass a stand-in factory with the same signature.
@@ -10,7 +12,14 @@ from pathlib import Path
 
 
 def build_model(model_cfg):
-    """(model, criterion, loss weights) of the real model."""
+    """(model, criterion, loss weights) of the real model: ``TopoModel``, or ``SegmentModel`` for
+    ``model.task = "lanesegment"``."""
+    if model_cfg.task == "lanesegment":
+        from hgeo.models.lanesegment import SegmentModel
+        from hgeo.models.segment_criterion import SegmentCriterion
+        from hgeo.models.segment_matcher import SegmentMatcher
+        model = SegmentModel(model_cfg, backbone=_backbone(model_cfg))
+        return model, SegmentCriterion(SegmentMatcher(model_cfg), model_cfg), model_cfg.loss_weights
     from hgeo.models import Criterion, HungarianMatcher, TopoModel
     model = TopoModel(model_cfg, backbone=_backbone(model_cfg))
     criterion = Criterion(HungarianMatcher(model_cfg), model_cfg)
@@ -40,3 +49,22 @@ def _backbone(model_cfg):
 
 #: frozen segmenter features per checkpoint file (path, mtime, size), shared by the models built in this process
 _FEATURE_STORES: dict = {}
+
+
+def build_dataset(cfg, root, split: str, **kwargs):
+    """The dataset of ``split`` that the run config ``cfg``'s model reads: ``OpenLaneDataset`` or, for
+    ``model.task = "lanesegment"``, ``LaneSegmentDataset``. ``kwargs`` go to the dataset."""
+    if cfg.model.task == "lanesegment":
+        from hgeo.data.segment_dataset import LaneSegmentDataset
+        return LaneSegmentDataset(root, split, cfg.data, **kwargs)
+    from hgeo.data import OpenLaneDataset
+    return OpenLaneDataset(root, split, cfg.data, **kwargs)
+
+
+def collate_fn(cfg):
+    """The collate function of ``build_dataset``'s samples: ``collate`` or ``collate_segments``."""
+    if cfg.model.task == "lanesegment":
+        from hgeo.data.segment_batch import collate_segments
+        return collate_segments
+    from hgeo.data import collate
+    return collate

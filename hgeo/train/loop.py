@@ -123,16 +123,16 @@ class MemoryCache(torch.utils.data.Dataset):
 
 
 def _datasets(cfg, data_root, split):
-    from hgeo.data import OpenLaneDataset
+    from hgeo.train.factory import build_dataset
     try:
-        return OpenLaneDataset(data_root, split, cfg.data)
+        return build_dataset(cfg, data_root, split)
     except (FileNotFoundError, ValueError) as e:
         raise TrainingError(f'cannot read the {split} split of {data_root}: {e}') from None
 
 
-def _collate():
-    from hgeo.data import collate
-    return collate
+def _collate(cfg):
+    from hgeo.train.factory import collate_fn
+    return collate_fn(cfg)
 
 
 def _tensorboard(path: Path):
@@ -462,7 +462,7 @@ def _loop(run: _Run, state: TrainState, ds, sampler: EpochSampler, per_epoch: in
     """Steps from `state.step` to `end`: log, checkpoint and evaluate at their intervals."""
     tc, dist = run.cfg.train, run.dist
     cuda = state.device.type == 'cuda'
-    loader_kw = {'batch_size': tc.batch_size, 'sampler': sampler, 'collate_fn': _collate(), 'num_workers': tc.num_workers,
+    loader_kw = {'batch_size': tc.batch_size, 'sampler': sampler, 'collate_fn': _collate(run.cfg), 'num_workers': tc.num_workers,
                  'pin_memory': cuda, 'drop_last': False}
     if tc.num_workers > 0:
         loader_kw['persistent_workers'] = False

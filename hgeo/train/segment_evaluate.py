@@ -1,0 +1,92 @@
+"""Run a lane-segment checkpoint over a split, write the official lane-segment submission and score it
+(`hgeo.metrics.evaluate_lanesegment`: AP_ls, AP_ped, mAP, TOP_lsls and the rest)."""
+
+from __future__ import annotations
+
+import glob
+import os
+import pickle
+from pathlib import Path
+
+import torch
+
+from hgeo.train.evaluate import EvaluationError, drop_cameras, parse_cams
+from hgeo.train.segment_submission import to_segment_submission
+from hgeo.train.submission import submission
+from simdata.files import atomic_write, atomic_write_json
+
+
+def segment_gt(data_root, split: str, subset: str = '') -> dict:
+    """`{token: frame}` lane-segment GT of `split`: the collection `data_dict_{subset}_{split}_lanesegnet.pkl`
+    (any subset's when `subset` is empty), else the `-ls.json` files of the dataset folder."""
+    from hgeo.metrics import GroundTruthError, load_ground_truth
+    paths = sorted(glob.glob(os.path.join(data_root, f'data_dict_{subset or "*"}_{split}_lanesegnet.pkl')))
+    try:
+        return load_ground_truth(paths[0] if paths else str(data_root), 'lanesegment', split=split)
+    except GroundTruthError as e:
+        raise EvaluationError(str(e)) from None
+
+
+@torch.no_grad()
+def predict_segments(model, loader, device, drop_cams=(), score_threshold: float = 0.0, progress: bool = True,
+                     cameras=()) -> dict:
+    """Per-frame lane-segment submission results `{token: {'predictions': ...}}` of `model` over `loader`."""
+    from tqdm import tqdm
+    results = {}
+    for batch in tqdm(loader, desc='eval', disable=not progress, leave=False):
+        batch = drop_cameras(batch, drop_cams, cameras).to(device)
+        results.update(to_segment_submission(model(batch), batch, score_threshold))
+    return results
+
+
+def evaluate_segments(ckpt, data_root, *, split: str = 'val', drop_cams=(), out=None, batch_size: int = 1,
+                      score_threshold: float = 0.0, progress: bool = True, device: str | None = None,
+                      model_factory=None, subset: str = '') -> dict:
+    """Score lane-segment checkpoint `ckpt` on `data_root`'s `split`.
+
+    Writes `<out stem>.pkl` (the submission) next to `out` (metrics JSON) when `out` is given.
+
+    Returns:
+        {'AP_ls', 'AP_ped', 'mAP', 'TOP_lsls', 'DET_a', 'DET_t', 'TOP_lste', 'UniScore', 'frames', 'step',
+        'split', 'drop_cams', 'checkpoint', 'git_revision'}.
+
+    Raises:
+        EvaluationError: no checkpoint, not a lane-segment model, an unreadable split or GT, or a
+            malformed submission; one line.
+    """
+    from hgeo.metrics import SubmissionError, evaluate_lanesegment
+    from hgeo.train.checkpoint import load_model
+    from hgeo.train.factory import build_dataset, collate_fn
+
+    if not Path(ckpt).exists():
+        raise EvaluationError(f'no checkpoint at {ckpt}')
+    device = device or ('cuda' if torch.cuda.is_available() else 'cpu')
+    model, cfg, state = load_model(ckpt, device, model_factory)
+    if cfg.model.task != 'lanesegment':
+        raise EvaluationError(f'{ckpt}: model.task is {cfg.model.task!r}; the lane-segment benchmark needs a '
+                              "model trained with model.task = 'lanesegment'")
+    gt = segment_gt(data_root, split, subset or cfg.data.subset)
+    try:
+        ds = build_dataset(cfg, data_root, split, subset=subset or None)
+    except (FileNotFoundError, ValueError, KeyError) as e:
+        raise EvaluationError(f'cannot read split {split!r} of {data_root}: {e}') from None
+    if len(ds.cameras) != cfg.model.views:
+        raise EvaluationError(f'{ckpt}: the model takes {cfg.model.views} cameras (model.num_cams), the frames '
+                              f'of {data_root} have {len(ds.cameras)} ({", ".join(ds.cameras)})')
+    drop_cams = parse_cams(drop_cams, ds.cameras) if isinstance(drop_cams, str) else tuple(drop_cams)
+    loader = torch.utils.data.DataLoader(ds, batch_size=batch_size, shuffle=False, collate_fn=collate_fn(cfg))
+    results = predict_segments(model, loader, device, drop_cams, score_threshold, progress, ds.cameras)
+    results = {t: r for t, r in results.items() if t in gt}
+    sub = submission(results)
+    try:
+        metrics = evaluate_lanesegment({t: gt[t] for t in results}, sub, split=split)
+    except SubmissionError as e:
+        raise EvaluationError(f'malformed submission: {e}') from None
+    metrics = {k: float(v) for k, v in metrics.items()}
+    metrics.update(frames=len(results), step=int(state['step']), split=split, drop_cams=list(drop_cams),
+                   checkpoint=str(ckpt), git_revision=state.get('git_revision'))
+    if out:
+        out = Path(out)
+        atomic_write(out.with_suffix('.pkl'), pickle.dumps(sub))
+        atomic_write_json(out, metrics, indent=2, allow_nan=True)
+    return metrics
