@@ -12,7 +12,7 @@ from typing import Any
 
 import torch
 
-from hgeo.data.batch import Batch, collate
+from hgeo.data.batch import collate
 
 
 @dataclass(frozen=True)
@@ -85,8 +85,8 @@ def collate_segments(samples: list[dict[str, Any]]) -> SegmentBatch:
         n = s["segments"].shape[0]
         segments[b, :n] = torch.as_tensor(s["segments"], dtype=torch.float32)
         valid[b, :n] = True
-        for k in ints:
-            ints[k][b, :n] = torch.as_tensor(s[k], dtype=torch.int64)
+        for k, column in ints.items():
+            column[b, :n] = torch.as_tensor(s[k], dtype=torch.int64)
         topo[b, :n, :n] = torch.as_tensor(s["topology_lsls"], dtype=torch.float32)
     return SegmentBatch(images=cams.images, intrinsics=cams.intrinsics, ego_SE3_cam=cams.ego_SE3_cam,
                         prior_bev=cams.prior_bev, prior_cams=cams.prior_cams, segments=segments, segment_valid=valid,

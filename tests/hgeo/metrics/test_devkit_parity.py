@@ -91,3 +91,40 @@ def test_out_of_range_attribute_and_category_are_accepted_like_the_devkit(harnes
     ours = harness.ours('centerline', gt, sub)
     for key, value in metrics.items():
         assert ours[key] == pytest.approx(value, abs=1e-6), key
+
+
+def test_a_lane_segment_model_submission_is_accepted_by_the_devkit(harness, tmp_path):
+    """`hgeo eval --benchmark lanesegment`'s submission of a small lane-segment model on a tiny GT set
+    (its first queries set to the GT, 0.3 m off, the others untrained): the devkit scores it, and the
+    same as `hgeo.metrics`."""
+    import torch
+
+    from hgeo.data.segments import segment_targets
+    from hgeo.models.config import tiny_config
+    from hgeo.models.lanesegment import SegmentModel
+    from hgeo.train.segment_submission import to_segment_submission
+    from tests.hgeo.models.segment_fixtures import fake_segment_batch
+    from tests.hgeo.train.test_segment_submission import gt_frames
+
+    torch.manual_seed(0)
+    batch = fake_segment_batch()
+    with torch.no_grad():
+        out = SegmentModel(tiny_config(task='lanesegment', decoder='refine', num_points=10)).eval()(batch)
+    gt = {('val', t[1], t[2]): f for t, f in gt_frames(batch.tokens).items()}
+    for b, frame in enumerate(gt.values()):
+        tg = segment_targets(frame['annotation'], 8)
+        n = len(tg['segments'])
+        out['segment_points'][b, :n] = torch.from_numpy(tg['segments']) + torch.tensor([0.0, 0.3, 0.0])
+        out['segment_logits'][b, torch.arange(n), torch.from_numpy(tg['segment_labels'])] = 4.0
+        out['topology_lsls'][b, 0, 1] = 4.0
+    results = {('val', t[1], t[2]): r for t, r in to_segment_submission(out, batch).items()}
+    sub = dict(harness.SUBMISSION_META, results=results)
+    gp, pp = tmp_path / 'gt.pkl', tmp_path / 'pred.pkl'
+    gp.write_bytes(pickle.dumps(gt))
+    pp.write_bytes(pickle.dumps(sub))
+    dev = harness.run_devkit(DEVKIT_PYTHON, [('model', 'lanesegment', str(gp), str(pp), 'default')], str(tmp_path), 1)
+    metrics = dev['model']['metrics']
+    ours = harness.ours('lanesegment', gt, sub)
+    assert metrics['AP_ls'] > 0 and metrics['AP_ped'] > 0 and metrics['TOP_lsls'] > 0, metrics
+    for key, value in metrics.items():
+        assert ours[key] == pytest.approx(value, abs=1e-6), key
