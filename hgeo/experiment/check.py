@@ -62,7 +62,7 @@ def compare(current: dict, stored: dict, rows: list[str] | None = None) -> tuple
         old = stored['rows'][row]
         new = current['rows'].get(row)
         keys = [(f'{split}.{m}', old[split][m], (new or {}).get(split, {}).get(m)) for split in EVAL_SPLITS
-                for m in METRICS] + [('params', old['params'], (new or {}).get('params'))]
+                for m in stored.get('metrics', METRICS)] + [('params', old['params'], (new or {}).get('params'))]
         for key, s_old, s_new in keys:
             if not s_old.get('n'):
                 continue

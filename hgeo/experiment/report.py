@@ -7,7 +7,8 @@
     RESULTS/<table>.png    bars with 95 % CI whiskers per row and metric; with missing views, the drop
                            of DET_l and OLS with each camera dropped, per row
 
-Columns: DET_l, TOP_ll, DET_t, TOP_lt, OLS (OpenLane-V2 centerline metrics on the held-out split),
+Columns: DET_l, TOP_ll, DET_t, TOP_lt, OLS (OpenLane-V2 centerline metrics on the held-out split; for a
+table of lane-segment rows, `model.task = "lanesegment"`, AP_ls, AP_ped, mAP and TOP_lsls, `hgeo.experiment.tasks`),
 #params, train s/step (median logged step time), eval ms/frame (`hgeo eval` wall time per frame, data
 loading and scoring included). Held-out val also shows two continuous diagnostics beside them
 (`hgeo.diagnostics.summary_columns`, not OpenLane-V2 metrics): the median over GT lanes of the
@@ -25,12 +26,15 @@ from hgeo.diagnostics import SUMMARY_COLUMNS
 from hgeo.experiment.protocol import Protocol
 from hgeo.experiment.run import CAMERAS, EVAL_SPLITS, run_dir, run_spec
 from hgeo.experiment.stats import paired_difference, t_interval, verdict
+from hgeo.experiment.tasks import METRICS as TASK_METRICS
+from hgeo.experiment.tasks import VERDICT_METRICS as TASK_VERDICT_METRICS
+from hgeo.experiment.tasks import task_of
 from simdata.files import atomic_write, atomic_write_json
 
-METRICS = ('DET_l', 'TOP_ll', 'DET_t', 'TOP_lt', 'OLS')
+METRICS = TASK_METRICS['centerline']
 COSTS = ('params', 'train_s_per_step', 'eval_ms_per_frame')
 COST_TITLES = {'params': '#params', 'train_s_per_step': 'train s/step', 'eval_ms_per_frame': 'eval ms/frame'}
-VERDICT_METRICS = ('DET_l', 'OLS')
+VERDICT_METRICS = TASK_VERDICT_METRICS['centerline']
 #: the continuous diagnostics of held-out val, each with whether higher is better
 DIAGNOSTICS = dict(zip(SUMMARY_COLUMNS, (False, True), strict=True))
 DIAGNOSTIC_TITLES = {'median_matched_frechet_m': 'median Fréchet m', 'recall_3m': 'recall@3m'}
@@ -86,6 +90,8 @@ def build(protocol: Protocol, table_name: str, runs, seeds: int | None = None) -
     table = protocol.table(table_name)
     found, missing = load_runs(protocol, table_name, runs, seeds)
     base_runs = found[table.baseline]
+    task = task_of(run_spec(protocol, table, table.baseline, 0)['config'])
+    metrics, diagnostics = TASK_METRICS[task], DIAGNOSTICS if task == 'centerline' else {}
     rows = {}
     for name, row in table.rows.items():
         r = found[name]
@@ -93,7 +99,7 @@ def build(protocol: Protocol, table_name: str, runs, seeds: int | None = None) -
                  'runs': {str(s): m for s, m in sorted(r.items())}}
         for split in EVAL_SPLITS:
             entry[split] = {}
-            columns = {m: True for m in METRICS} | (DIAGNOSTICS if split == 'val' else {})
+            columns = {m: True for m in metrics} | (diagnostics if split == 'val' else {})
             for metric, higher_is_better in columns.items():
                 def get(m, split=split, metric=metric):
                     return m['scores'][split]['all'][metric]
@@ -105,7 +111,8 @@ def build(protocol: Protocol, table_name: str, runs, seeds: int | None = None) -
         rows[name] = entry
     return {'table': table_name, 'protocol': protocol.name, 'protocol_file': protocol.path.name,
             'protocol_hash': protocol.hash, 'git_revision': git_revision(), 'baseline': table.baseline,
-            'confidence': 0.95, 'missing_views': table.missing_views, 'rows': rows,
+            'confidence': 0.95, 'missing_views': table.missing_views, 'task': task, 'metrics': list(metrics),
+            'verdict_metrics': list(TASK_VERDICT_METRICS[task]), 'rows': rows,
             'missing_runs': missing}
 
 
@@ -166,6 +173,9 @@ def markdown(report: dict) -> str:
     """The report as Markdown: val table with costs and verdicts, ood table, missing-view table."""
     base = report['baseline']
     rows = report['rows']
+    metrics = report.get('metrics', METRICS)
+    verdicts = report.get('verdict_metrics', VERDICT_METRICS)
+    diagnostics = DIAGNOSTICS if report.get('task', 'centerline') == 'centerline' else {}
     lines = [f'# {report["table"]}', '',
              (f'Protocol `{report["protocol"]}` (`{report["protocol_file"]}`, sha256 {report["protocol_hash"][:12]}), '
              f'git {report["git_revision"]}. Mean [95 % t-interval] over seeds; '
@@ -175,18 +185,18 @@ def markdown(report: dict) -> str:
         lines += ['Missing runs (not finished or failed): '
                   + ', '.join(f'{r} seed {s}' for r, s in report['missing_runs']), '']
     for split, title in (('val', 'Held-out val'), ('ood', 'Out-of-distribution val')):
-        head = ['row', 'seeds', *METRICS]
+        head = ['row', 'seeds', *metrics]
         if split == 'val':
-            head += [DIAGNOSTIC_TITLES[c] for c in DIAGNOSTICS] + [COST_TITLES[c] for c in COSTS]
-        for m in VERDICT_METRICS:
+            head += [DIAGNOSTIC_TITLES[c] for c in diagnostics] + [COST_TITLES[c] for c in COSTS]
+        for m in verdicts:
             head += [f'Δ {m}', f'verdict {m}']
         lines += [f'## {title}', '', '| ' + ' | '.join(head) + ' |', '|' + '---|' * len(head)]
         for name, r in rows.items():
-            cells = [f'`{name}`', str(len(r['seeds']))] + [_cell(r[split][m]) for m in METRICS]
+            cells = [f'`{name}`', str(len(r['seeds']))] + [_cell(r[split][m]) for m in metrics]
             if split == 'val':
-                cells += [_cell(r[split][c]) if r[split].get(c, {}).get('n') else '–' for c in DIAGNOSTICS]
+                cells += [_cell(r[split][c]) if r[split].get(c, {}).get('n') else '–' for c in diagnostics]
                 cells += [_cost_cell(r[c], c) for c in COSTS]
-            for m in VERDICT_METRICS:
+            for m in verdicts:
                 cells += _diff_cells(r[split][m], name == base)
             lines.append('| ' + ' | '.join(cells) + ' |')
         lines.append('')
@@ -217,12 +227,13 @@ def figure(report: dict, path) -> None:
     import matplotlib.pyplot as plt
 
     rows = list(report['rows'])
-    n_panels = len(METRICS)
+    metrics = report.get('metrics', METRICS)
+    n_panels = len(metrics)
     mv = report['missing_views']
     fig, axes = plt.subplots(2 if mv else 1, n_panels if not mv else max(n_panels, 2),
                              figsize=(3.2 * n_panels, 3.4 * (2 if mv else 1)), squeeze=False)
     colors = plt.rcParams['axes.prop_cycle'].by_key()['color']
-    for ax, metric in zip(axes[0], METRICS, strict=False):
+    for ax, metric in zip(axes[0], metrics, strict=False):
         means, err_lo, err_hi = [], [], []
         for name in rows:
             s = report['rows'][name]['val'][metric]

@@ -24,8 +24,6 @@ from pathlib import Path
 from hgeo.diagnostics import SUMMARY_COLUMNS
 from simdata.files import atomic_write, atomic_write_json
 
-METRICS = ('DET_l', 'TOP_ll', 'DET_t', 'TOP_lt', 'OLS')
-
 
 def _train(cfg, data: str, train_dir: Path, untrained: bool) -> int:
     """Train (or resume) into `train_dir`; the step of its `last.pt`."""
@@ -77,11 +75,15 @@ def data_segmenter(cfg, data):
 
 
 def run_one(run_dir: Path, data: str) -> dict:
-    """Train and score the run described by `run_dir/run.json`; returns (and writes) its metrics."""
+    """Train and score the run described by `run_dir/run.json`; returns (and writes) its metrics (the
+    metrics of its `model.task`, `hgeo.experiment.tasks`)."""
     from hgeo.config import Config
-    from hgeo.train.evaluate import evaluate
+    from hgeo.experiment.tasks import METRICS as TASK_METRICS
+    from hgeo.experiment.tasks import evaluate_run, task_of
 
     spec = json.loads((run_dir / 'run.json').read_text())
+    task = task_of(spec['config'])
+    metric_names = TASK_METRICS[task]
     cfg = data_segmenter(Config.from_flat(spec['config'], str(run_dir / 'run.json')), data)
     train_dir = run_dir / 'train'
     t0 = time.perf_counter()
@@ -95,18 +97,19 @@ def run_one(run_dir: Path, data: str) -> dict:
         fresh = not out.exists()
         if fresh:
             t = time.perf_counter()
-            m = evaluate(ckpt, data, split=ev['simdata_split'], drop_cams=tuple(ev['drop']), out=out,
-                         progress=False)
+            m = evaluate_run(task, ckpt, data, split=ev['simdata_split'], drop_cams=tuple(ev['drop']), out=out,
+                             progress=False)
             m['ms_per_frame'] = 1000 * (time.perf_counter() - t) / max(1, m['frames'])
         else:
             m = json.loads(out.read_text())
-        if (ev['split'], ev['condition']) == ('val', 'all') and not set(SUMMARY_COLUMNS) <= m.keys():
+        if (task == 'centerline' and (ev['split'], ev['condition']) == ('val', 'all')
+                and not set(SUMMARY_COLUMNS) <= m.keys()):
             m |= _summary_columns(ckpt, data, ev['simdata_split'], out.with_suffix('.pkl'), cfg.data.subset)
             fresh = True
         if fresh:
             atomic_write_json(out, m, indent=2, allow_nan=True)
         scores.setdefault(ev['split'], {})[ev['condition']] = (
-            {k: m[k] for k in METRICS} | {k: m[k] for k in SUMMARY_COLUMNS if k in m} | {'frames': m['frames']})
+            {k: m[k] for k in metric_names} | {k: m[k] for k in SUMMARY_COLUMNS if k in m} | {'frames': m['frames']})
         if ev['condition'] == 'all':
             eval_ms.append(m['ms_per_frame'])
     metrics = {
@@ -141,8 +144,9 @@ def main(argv=None) -> int:
         import traceback
         traceback.print_exc()  # into the run's log.txt; the runner reports error.txt's one line
         return 1
-    print(f'run {args.run_dir}: step {m["step"]}, ' + ', '.join(
-        f'{k} {m["scores"].get("val", {}).get("all", {}).get(k, float("nan")):.4f}' for k in METRICS))
+    val = m['scores'].get('val', {}).get('all', {})
+    names = [k for k in val if k != 'frames' and k not in SUMMARY_COLUMNS]
+    print(f'run {args.run_dir}: step {m["step"]}, ' + ', '.join(f'{k} {val.get(k, float("nan")):.4f}' for k in names))
     return 0
 
 

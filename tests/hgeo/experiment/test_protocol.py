@@ -103,7 +103,8 @@ def test_splits_are_held_out_and_rendered_at_the_model_size(name):
 
 def test_cpu_tables_are_the_papers():
     p = load_protocol('cpu')
-    assert set(p.tables) == {'core', 'gal_position', 'loss_weights', 'gad_cl', 'controls', 'missing_views', 'decoder'}
+    assert set(p.tables) == {'core', 'gal_position', 'loss_weights', 'gad_cl', 'controls', 'missing_views', 'decoder',
+                             'ls_core', 'ls_gal_position'}
     decoder = p.tables['decoder'].rows
     assert decoder['refine'].config['model.decoder'] == 'refine' and decoder['untrained'].untrained
     assert p.seeds >= 3 and p.tables['missing_views'].missing_views
@@ -113,6 +114,23 @@ def test_cpu_tables_are_the_papers():
                    if n.startswith('beta'))
     assert betas == [0.001, 0.01, 0.1, 1.0]
     assert [r.config['model.gal.layers'] for n, r in p.tables['gal_position'].rows.items() if n != 'baseline'] \
+        == [[1], [3], [5], [1, 3, 5]]
+
+
+def test_cpu_lane_segment_tables_build_lane_segment_models():
+    """ls_core and ls_gal_position: every row a valid lane-segment run config; the GAL / GCL switches."""
+    from hgeo.config import Config
+
+    p = load_protocol('cpu')
+    for table in ('ls_core', 'ls_gal_position'):
+        for name, row in p.tables[table].rows.items():
+            cfg = Config.from_flat(row.config)
+            assert cfg.model.task == 'lanesegment' and cfg.model.decoder == 'refine', (table, name)
+    core = p.tables['ls_core'].rows
+    assert not core['ls_baseline'].config['model.gal.enabled'] and not core['ls_baseline'].config['model.gcl.gad']
+    assert core['ls_gal_gcl'].config['model.gal.enabled'] and core['ls_gal_gcl'].config['model.gcl.contrastive']
+    assert core['ls_untrained'].untrained
+    assert [r.config['model.gal.layers'] for n, r in p.tables['ls_gal_position'].rows.items() if n != 'ls_baseline'] \
         == [[1], [3], [5], [1, 3, 5]]
 
 
