@@ -132,3 +132,29 @@ def test_summary_columns_beside_the_metrics_and_dashes_without_them(tmp_path):
     moved, checked = compare(report, stored)
     assert moved == [] and checked == 2 * 11
     assert '| `baseline` | 3 |' in markdown(stored)
+
+
+def test_a_lane_segment_table_reports_the_lane_segment_metrics(tmp_path):
+    """ls_core's rows are lane-segment runs: the report's columns and verdicts are AP_ls, AP_ped, mAP,
+    TOP_lsls (no centerline diagnostics)."""
+    protocol = load_protocol('configs/experiments/cpu_ls_reduced.toml')
+    table = protocol.table('ls_core')
+    ap = {'ls_baseline': [0.10, 0.12, 0.11], 'ls_gal': [0.20, 0.23, 0.21]}
+    for row in table.rows:
+        for seed in range(3):
+            spec = run_spec(protocol, table, row, seed)
+            path = run_dir(tmp_path / 'runs', 'ls_core', row, seed)
+            atomic_write_json(path / 'run.json', spec)
+            v = ap.get(row, [0.0, 0.0, 0.0])[seed]
+            score = {'AP_ls': v, 'AP_ped': v / 2, 'mAP': 0.75 * v, 'TOP_lsls': v / 4, 'frames': 30}
+            atomic_write_json(path / 'metrics.json', {
+                'row': row, 'seed': seed, 'config_hash': spec['config_hash'], 'step': 3, 'params': 1000,
+                'train_s_per_step': 0.1, 'eval_ms_per_frame': 5.0, 'scores': {'val': {'all': score}, 'ood': {'all': score}}})
+    report = build(protocol, 'ls_core', tmp_path / 'runs', seeds=3)
+    assert report['task'] == 'lanesegment' and report['metrics'] == ['AP_ls', 'AP_ped', 'mAP', 'TOP_lsls']
+    assert report['rows']['ls_gal']['val']['AP_ls']['verdict'] == 'better'
+    assert 'recall_3m' not in report['rows']['ls_gal']['val']
+    _json, md, png = write(report, tmp_path / "results")
+    text = md.read_text()
+    assert '| row | seeds | AP_ls | AP_ped | mAP | TOP_lsls |' in text and 'verdict mAP' in text and 'DET_l' not in text
+    assert png.stat().st_size > 0
