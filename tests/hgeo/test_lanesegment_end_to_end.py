@@ -18,7 +18,7 @@ from tests.hgeo.test_end_to_end import pinned, scenes  # noqa: F401 - the shared
 ROOT = Path(__file__).resolve().parents[2]
 CONFIG = ROOT / 'configs' / 'lanesegment_tiny.toml'
 
-AP_LS_GAIN = 0.1  # trained AP_ls - untrained AP_ls
+AP_LS_GAIN = 0.3  # trained AP_ls - untrained AP_ls (measured: 0.78 against 0.0 at seed 0, 1 thread)
 POINTS_FALL = 2.0  # first / last logged centerline (and boundary) loss
 
 
