@@ -272,3 +272,7 @@ class Config(Tables):
 
     def __post_init__(self):
         object.__setattr__(self, 'model', self.model.resolved(self.data))
+        if self.model.task == 'lanesegment' and self.train.eval_interval:
+            raise ValueError("train.eval_interval: the in-training evaluation scores centerline models only; with "
+                             "model.task = 'lanesegment' set it to 0 and score checkpoints with "
+                             "`hgeo eval --benchmark lanesegment`")

@@ -1,5 +1,5 @@
 """The model a config describes: ``build_model(model_cfg) -> (model, criterion, loss weights)``, and
-the data it reads: ``build_dataset(cfg, root, split)`` and ``collate_fn(cfg)`` (centerline frames, or
+the data it reads: ``build_dataset(cfg, root, split)`` and ``collate_fn(model_cfg)`` (centerline frames, or
 lane-segment frames for ``model.task = "lanesegment"``).
 
 Training (`hgeo.train.loop`) builds it from the run's config, `hgeo.train.checkpoint.load_model`
@@ -61,9 +61,10 @@ def build_dataset(cfg, root, split: str, **kwargs):
     return OpenLaneDataset(root, split, cfg.data, **kwargs)
 
 
-def collate_fn(cfg):
-    """The collate function of ``build_dataset``'s samples: ``collate`` or ``collate_segments``."""
-    if cfg.model.task == "lanesegment":
+def collate_fn(model_cfg):
+    """The collate function of ``build_dataset``'s samples for the model config ``model_cfg``
+    (``ModelConfig``; None, a model without one: centerline batches): ``collate`` or ``collate_segments``."""
+    if getattr(model_cfg, "task", "centerline") == "lanesegment":
         from hgeo.data.segment_batch import collate_segments
         return collate_segments
     from hgeo.data import collate

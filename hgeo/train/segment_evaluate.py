@@ -74,7 +74,7 @@ def evaluate_segments(ckpt, data_root, *, split: str = 'val', drop_cams=(), out=
         raise EvaluationError(f'{ckpt}: the model takes {cfg.model.views} cameras (model.num_cams), the frames '
                               f'of {data_root} have {len(ds.cameras)} ({", ".join(ds.cameras)})')
     drop_cams = parse_cams(drop_cams, ds.cameras) if isinstance(drop_cams, str) else tuple(drop_cams)
-    loader = torch.utils.data.DataLoader(ds, batch_size=batch_size, shuffle=False, collate_fn=collate_fn(cfg))
+    loader = torch.utils.data.DataLoader(ds, batch_size=batch_size, shuffle=False, collate_fn=collate_fn(cfg.model))
     results = predict_segments(model, loader, device, drop_cams, score_threshold, progress, ds.cameras)
     results = {t: r for t, r in results.items() if t in gt}
     sub = submission(results)
