@@ -1,6 +1,6 @@
 """Segmenter checkpoints: ``{"kind", "model", "config", "step", "classes", "class_weights", "git_revision"}``.
 
-Written atomically with ``torch.save`` and read with ``hgeo.train.weights.load_checkpoint``
+Written atomically with ``torch.save`` and read with ``hgeo.checkpoint_file.load_checkpoint``
 (``weights_only=True``: tensors, containers, numbers and strings, no code runs). Nothing
 time-dependent is stored, so the same data, config and seed give the same bytes.
 ``checkpoint_sha256`` is the file's hash, part of the learned prior's cache key.
@@ -16,7 +16,10 @@ from pathlib import Path
 
 import torch
 
+from hgeo.checkpoint_file import git_revision, load_checkpoint
+from hgeo.dataformat import atomic_write
 from hgeo.segmenter.config import SEG_CLASSES, SegmenterConfig
+from hgeo.segmenter.model import UNet
 
 KIND = "hgeo-segmenter"
 
@@ -27,9 +30,6 @@ class SegCheckpointError(ValueError):
 
 def save(path: Path, model: torch.nn.Module, cfg: SegmenterConfig, step: int, class_weights: list[float]) -> None:
     """Atomically write a segmenter checkpoint to ``path``."""
-    from hgeo.dataformat import atomic_write
-    from hgeo.train.weights import git_revision
-
     state = {"kind": KIND, "model": model.state_dict(), "config": cfg.flat(), "step": int(step),
              "classes": list(SEG_CLASSES), "class_weights": [float(w) for w in class_weights],
              "git_revision": git_revision()}
@@ -44,9 +44,6 @@ def load(path) -> tuple[torch.nn.Module, SegmenterConfig, dict]:
     Raises:
         SegCheckpointError: no file, not a weights_only checkpoint, or not a segmenter's (one line).
     """
-    from hgeo.segmenter.model import UNet
-    from hgeo.train.weights import load_checkpoint
-
     path = Path(path)
     if not path.is_file():
         raise SegCheckpointError(f"no segmenter checkpoint at {path}")

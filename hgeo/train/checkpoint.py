@@ -2,9 +2,8 @@
 
 A checkpoint is loaded with ``torch.load(weights_only=True)``: tensors, containers, numbers and
 strings only, so a hostile file cannot run code. What we write needs nothing else (the numpy
-RNG state is stored as plain ints); checkpoints written before that hold the numpy state as an
-array, and load through the allow-list `NUMPY_RNG_GLOBALS` (numpy's array reconstruction only).
-Anything else is refused with one line that says how to convert a file one trusts:
+RNG state is stored as plain ints). Anything else (a checkpoint holding the numpy RNG state as an
+array, numpy scalars) is refused with one line that says how to convert a file one trusts:
 
     python -m hgeo.train.checkpoint --convert OLD.pt NEW.pt
 """
@@ -23,8 +22,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from hgeo.train.weights import (  # noqa: F401 - re-exported: the checkpoint API in one place
-    NUMPY_RNG_GLOBALS,
+from hgeo.checkpoint_file import (  # re-exported: the checkpoint API in one place
     CheckpointError,
     git_revision,
     load_checkpoint,

@@ -1,4 +1,4 @@
-"""Checkpoints load with weights_only=True: a hostile file runs nothing, older files load or say how to convert."""
+"""Checkpoints load with weights_only=True: a hostile file runs nothing, other files say how to convert."""
 
 import json
 import os
@@ -55,13 +55,16 @@ def test_a_saved_checkpoint_needs_no_allow_list_and_restores_the_rng(tmp_path):
     assert _draws() == expected
 
 
-def test_an_older_checkpoint_with_a_numpy_rng_array_still_loads(tmp_path):
+def test_a_numpy_rng_array_gets_the_convert_hint_and_convert_restores_the_rng(tmp_path):
     old = _state()
-    old['rng']['numpy'] = np.random.get_state()  # what checkpoints held before: a uint32 array
-    path = tmp_path / 'old.pt'
+    old['rng']['numpy'] = np.random.get_state()  # a uint32 array: not allowed by weights_only
+    path, new = tmp_path / 'old.pt', tmp_path / 'new.pt'
     torch.save(old, path)
+    with pytest.raises(CheckpointError, match=r'if the file is your own, convert it'):
+        load_checkpoint(path)
+    convert_checkpoint(path, new)
     expected = _draws()
-    state = load_checkpoint(path)
+    state = load_checkpoint(new)
     set_rng_state(state['rng'])
     assert _draws() == expected and state['step'] == 5
 

@@ -1,8 +1,8 @@
 """Reading a torch checkpoint file safely, and the git revision stored in every checkpoint.
 
 ``load_checkpoint`` uses ``torch.load(weights_only=True)``: tensors, containers, numbers and strings
-only, so a hostile file cannot run code. Checkpoints written before the numpy RNG state was stored as
-plain ints load through the allow-list ``NUMPY_RNG_GLOBALS`` (numpy's array reconstruction only).
+only, so a hostile file cannot run code. Anything else is refused with one line naming the global
+and the command that converts a file one trusts (``python -m hgeo.train.checkpoint --convert``).
 Both the topology model's checkpoints (``hgeo.train.checkpoint``) and the segmenter's
 (``hgeo.segmenter.checkpoint``) are read through here.
 """
@@ -14,16 +14,7 @@ import re
 import subprocess
 from pathlib import Path
 
-import numpy as np
 import torch
-
-try:  # numpy >= 2
-    from numpy._core.multiarray import _reconstruct
-except ImportError:  # numpy 1.x
-    from numpy.core.multiarray import _reconstruct
-
-#: what the numpy RNG state of an older checkpoint needs (an array of uint32), and nothing more
-NUMPY_RNG_GLOBALS = [_reconstruct, np.ndarray, np.dtype, type(np.dtype(np.uint32))]
 
 
 class CheckpointError(ValueError):
@@ -61,13 +52,12 @@ def load_checkpoint(path) -> dict:
     Raises:
         FileNotFoundError: no file at ``path``.
         CheckpointError: one line naming the file: it holds something other than tensors,
-            containers, numbers, strings and the numpy RNG state (with how to convert it if it
-            is trusted), or it is not a checkpoint at all.
+            containers, numbers and strings (with how to convert it if it is trusted), or it is
+            not a checkpoint at all.
     """
     path = Path(path)
     try:
-        with torch.serialization.safe_globals(NUMPY_RNG_GLOBALS):
-            state = torch.load(path, map_location='cpu', weights_only=True)
+        state = torch.load(path, map_location='cpu', weights_only=True)
     except FileNotFoundError:
         raise
     except pickle.UnpicklingError as e:
