@@ -5,7 +5,7 @@
 For each preset (flat: ``crossroad`` and ``t_junction`` with ``grade = 0``; graded: ``straight``
 and ``curve`` with their preset grades, ``crossroad`` forced to a 4 % grade) the script renders
 ``--segments`` x ``--frames`` frames with ``simdata generate`` at ``--size``, runs
-``hgeo.prior_cli.compute`` with ``prior.source = "gt"`` (cells inside the IPM range that some
+``hgeo.prior_score.compute`` with ``prior.source = "gt"`` (cells inside the IPM range that some
 camera images), and prints per class the IoU summed over all frames, on the covered cells and on
 the cells some camera actually sees (``iou_observed``: vehicles and poles in front removed).
 ``-`` means the class never appeared.
@@ -19,7 +19,7 @@ import tempfile
 from pathlib import Path
 
 from hgeo.data import DataConfig, PriorConfig
-from hgeo.prior_cli import compute
+from hgeo.prior_score import compute
 from simdata.generate import GenerateJob, generate
 
 ROOT = Path(__file__).resolve().parents[1]

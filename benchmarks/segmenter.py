@@ -8,7 +8,7 @@
 2. The segmenter (unless ``--ckpt``): ``configs/segmenter.toml`` trained on the train split into
    ``OUT/seg``; train time from its ``train.json``.
 3. Perspective IoU per class on val (``hgeo.segmenter.evaluate``), with ms per camera image.
-4. BEV IoU on the same val frames, with ``hgeo prior``'s scoring (``hgeo.prior_cli.compute``:
+4. BEV IoU on the same val frames, with ``hgeo prior``'s scoring (``hgeo.prior_score.compute``:
    covered cells, and cells some camera actually sees), for ``source = gt`` (the oracle: maps
    from the rendered labels) and ``source = learned``; ms per frame of each prior (6 cameras, IPM
    included). The goal is a learned divider and road-boundary BEV IoU of at least 80 % of the
@@ -72,7 +72,7 @@ def generate(out: Path) -> tuple[Path, float]:
 
 
 def bev(data: Path, cfg) -> tuple[dict, float]:
-    from hgeo.prior_cli import compute
+    from hgeo.prior_score import compute
 
     t0 = time.perf_counter()
     res = compute(data, cfg, ["val"], write_cache=False, log=lambda *_: None)

@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+from pathlib import Path
 
 from hgeo.cli_errors import OneLineParser, fail, positive_int
 
@@ -394,18 +395,58 @@ def oracle(args) -> int:
 
 
 def add_prior(sub) -> None:
+    from hgeo.data.config import PRIOR_SOURCES, PriorConfig
+
+    p = sub.add_parser("prior", help="cache IPM road-structure priors of a dataset and score them vs the BEV raster")
+    p.add_argument("dir", type=Path, help="dataset folder (simdata generate --out)")
+    p.add_argument("--out", type=Path, default=None, help="folder for prior_iou.json and prior_compare.png "
+                                                          "(default DIR/prior_report)")
+    p.add_argument("--split", action="append", default=None, help="split(s) to process (default: all)")
+    p.add_argument("--source", choices=PRIOR_SOURCES, default="noisy",
+                   help="prior source, as data.prior.source (default noisy; none: zeros, needs no rendering)")
+    p.add_argument("--target-miou", type=float, default=PriorConfig.target_miou)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--classes", default=",".join(PriorConfig.classes), help="comma-separated categories")
+    p.add_argument("--z0", type=float, default=0.0)
+    p.add_argument("--segmenter", default="", help="--source learned: segmenter checkpoint (hgeo segmenter train's "
+                                                  "SEG/last.pt)")
+    p.add_argument("--subset", default="", help="the data_dict_{SUBSET} index to read (default: the one subset "
+                                                "whose index the folder holds)")
+    p.add_argument("--no-cache", action="store_true", help="score only, write no prior/*.npz")
+    p.set_defaults(func=run_prior)
+
+
+def run_prior(args: argparse.Namespace) -> int:
+    from hgeo.data.config import DataConfig, PriorConfig
+    from hgeo.prior_score import compute, unrendered
+
     try:
-        from hgeo.prior_cli import add_prior as add
-        from hgeo.prior_cli import run_prior
-    except ImportError as e:
-        reason = str(e)
-        p = sub.add_parser('prior', help='precompute road-structure priors (unavailable)')
-        p.set_defaults(func=lambda args: _fail('prior', f'unavailable: {reason}'))
-        return
-    parser = add(sub)
-    parser = parser if parser is not None else sub.choices.get('prior')
-    if parser is not None and parser.get_default('func') is None:
-        parser.set_defaults(func=run_prior)
+        cfg = DataConfig(z0=args.z0, subset=args.subset,
+                         prior=PriorConfig(source=args.source, target_miou=args.target_miou, seed=args.seed,
+                                           classes=tuple(args.classes.split(",")), segmenter=args.segmenter))
+        if cfg.prior.source == "learned":
+            from hgeo.segmenter.predict import Segmenter
+            Segmenter.load(cfg.prior.segmenter)  # a missing or foreign checkpoint: one line, before any work
+    except (ValueError, OSError) as e:
+        print(f"hgeo prior: {' '.join(str(e).split())}", file=sys.stderr)
+        return 2
+    problem = unrendered(args.dir, args.split, cfg.prior.source, cfg.subset)
+    if problem:
+        print(f"hgeo prior: {problem}", file=sys.stderr)
+        return 2
+    out = args.out or args.dir / "prior_report"
+    print(f"hgeo prior: {args.dir} source={cfg.prior.source}")
+    try:
+        res = compute(args.dir, cfg, args.split, out, write_cache=not args.no_cache)
+    except (OSError, ValueError, KeyError) as e:
+        print(f"hgeo prior: {' '.join(str(e).split()) or type(e).__name__}", file=sys.stderr)
+        return 2
+    if not res["scored_frames"]:
+        print(f"{res['frames']} frames cached; none has a reference raster (bev/ or info/*-ls.json) to score "
+              f"against; wrote {out}/prior_iou.json")
+        return 0
+    print(f"{res['frames']} frames; wrote {out}/prior_iou.json, {out}/prior_compare.png")
+    return 0
 
 
 def add_segmenter(sub) -> None:

@@ -195,12 +195,12 @@ def prior_configs(protocol: Protocol, data) -> list:
 
 
 def cache_priors(protocol: Protocol, data: Path, echo=print, progress: bool = False) -> list[dict]:
-    """Write the prior cache (`hgeo.prior_cli.cache_priors`: `{split}/{seg}/prior/{key}/{ts}.npz`) of
+    """Write the prior cache (`hgeo.prior_score.cache_priors`: `{split}/{seg}/prior/{key}/{ts}.npz`) of
     every split for each of `prior_configs`; frames whose cache is valid are kept. A config whose
-    prior the data cannot give (`hgeo.prior_cli.unrendered`: no rendered `semantic/` for `gt`) is
+    prior the data cannot give (`hgeo.prior_score.unrendered`: no rendered `semantic/` for `gt`) is
     left out with a line saying why."""
-    from hgeo.prior_cli import cache_priors as write_cache
-    from hgeo.prior_cli import unrendered
+    from hgeo.prior_score import cache_priors as write_cache
+    from hgeo.prior_score import unrendered
 
     splits = [SIMDATA_SPLIT[name] for name in SPLITS]
     done = []

@@ -379,7 +379,7 @@ def test_the_oracle_prior_of_each_rig_on_the_synthetic_data(release):
     """Where the labels exist (the synthetic set), the gt prior lands on the BEV raster in both rigs:
     subset_A's portrait front camera is warped beside the landscape ones."""
     from hgeo.data import DataConfig, PriorConfig
-    from hgeo.prior_cli import compute
+    from hgeo.prior_score import compute
 
     res = compute(release.syn, DataConfig(prior=PriorConfig(source="gt")), write_cache=False, log=lambda *_: None)
     assert res["frames"] == res["scored_frames"] == 3 and res["subset"] == release.subset

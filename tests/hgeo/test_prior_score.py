@@ -6,7 +6,7 @@ import torch
 
 from hgeo.data.config import DataConfig
 from hgeo.ipm import bev_cell_centers, camera_coverage, ground_homography
-from hgeo.prior_cli import _pool_any, observed_cells
+from hgeo.prior_score import _pool_any, observed_cells
 
 
 def _front_cam():

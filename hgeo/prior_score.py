@@ -1,4 +1,4 @@
-"""``hgeo prior DIR [--out]``: cache the IPM road-structure maps of a dataset and score them.
+"""The IPM road-structure prior of a dataset, cached and scored (what ``hgeo prior DIR [--out]`` runs).
 
 For every frame of every split (or ``--split``) the BEV prior (``OpenLaneDataset.compute_prior``)
 is written atomically to ``DIR/{split}/{seg}/prior/{ts}.npz`` (``prior_cams`` the per-camera warps
@@ -17,16 +17,14 @@ vehicle or pole in front: `observed_cells`), which separates IPM geometry from o
 
 from __future__ import annotations
 
-import argparse
 import io
 import json
-import sys
 from pathlib import Path
 
 import numpy as np
 import torch
 
-from hgeo.data.config import PRIOR_SOURCES, DataConfig, PriorConfig
+from hgeo.data.config import DataConfig
 
 #: raster channels of simdata's BEV raster (``bev/{ts}.png``), in order
 RASTER_CHANNELS = ("divider", "road_boundary", "ped_crossing", "stop_line")
@@ -298,58 +296,6 @@ def compute(root: Path, cfg: DataConfig, splits: list[str] | None = None, out: P
     return res
 
 
-def add_prior(sub) -> argparse.ArgumentParser:
-    """Register ``hgeo prior`` on an argparse subparsers object."""
-    p = sub.add_parser("prior", help="cache IPM road-structure priors of a dataset and score them vs the BEV raster")
-    p.add_argument("dir", type=Path, help="dataset folder (simdata generate --out)")
-    p.add_argument("--out", type=Path, default=None, help="folder for prior_iou.json and prior_compare.png "
-                                                          "(default DIR/prior_report)")
-    p.add_argument("--split", action="append", default=None, help="split(s) to process (default: all)")
-    p.add_argument("--source", choices=PRIOR_SOURCES, default="noisy",
-                   help="prior source, as data.prior.source (default noisy; none: zeros, needs no rendering)")
-    p.add_argument("--target-miou", type=float, default=PriorConfig.target_miou)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--classes", default=",".join(PriorConfig.classes), help="comma-separated categories")
-    p.add_argument("--z0", type=float, default=0.0)
-    p.add_argument("--segmenter", default="", help="--source learned: segmenter checkpoint (hgeo segmenter train's "
-                                                  "SEG/last.pt)")
-    p.add_argument("--subset", default="", help="the data_dict_{SUBSET} index to read (default: the one subset "
-                                                "whose index the folder holds)")
-    p.add_argument("--no-cache", action="store_true", help="score only, write no prior/*.npz")
-    p.set_defaults(func=run_prior)
-    return p
-
-
-def run_prior(args: argparse.Namespace) -> int:
-    try:
-        cfg = DataConfig(z0=args.z0, subset=args.subset,
-                         prior=PriorConfig(source=args.source, target_miou=args.target_miou, seed=args.seed,
-                                           classes=tuple(args.classes.split(",")), segmenter=args.segmenter))
-        if cfg.prior.source == "learned":
-            from hgeo.segmenter.predict import Segmenter
-            Segmenter.load(cfg.prior.segmenter)  # a missing or foreign checkpoint: one line, before any work
-    except (ValueError, OSError) as e:
-        print(f"hgeo prior: {' '.join(str(e).split())}", file=sys.stderr)
-        return 2
-    problem = unrendered(args.dir, args.split, cfg.prior.source, cfg.subset)
-    if problem:
-        print(f"hgeo prior: {problem}", file=sys.stderr)
-        return 2
-    out = args.out or args.dir / "prior_report"
-    print(f"hgeo prior: {args.dir} source={cfg.prior.source}")
-    try:
-        res = compute(args.dir, cfg, args.split, out, write_cache=not args.no_cache)
-    except (OSError, ValueError, KeyError) as e:
-        print(f"hgeo prior: {' '.join(str(e).split()) or type(e).__name__}", file=sys.stderr)
-        return 2
-    if not res["scored_frames"]:
-        print(f"{res['frames']} frames cached; none has a reference raster (bev/ or info/*-ls.json) to score "
-              f"against; wrote {out}/prior_iou.json")
-        return 0
-    print(f"{res['frames']} frames; wrote {out}/prior_iou.json, {out}/prior_compare.png")
-    return 0
-
-
 def unrendered(root: Path, splits: list[str] | None, source: str, subset: str = "") -> str | None:
     """Why ``root`` cannot give ``source`` priors (no index, a split missing, a segment without the
     images, no semantic class table), or None."""
@@ -385,14 +331,3 @@ def _has_classes(root: Path) -> bool:
         return semantic_classes(root) is not None
     except ValueError:
         return False
-
-
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="hgeo")
-    add_prior(ap.add_subparsers(dest="cmd", required=True))
-    args = ap.parse_args(argv)
-    return args.func(args)
-
-
-if __name__ == "__main__":
-    sys.exit(main())
