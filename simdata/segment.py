@@ -91,7 +91,7 @@ def _start_renderer(job: GenerateJob, cfg, net_path: Path, roadmap, rig, seed: i
     """
     if not (job.render and cfg.render.enabled):
         return None, rig, None
-    from simdata.render.segment import SegmentRenderer
+    from simdata.render.segment_renderer import SegmentRenderer
 
     renderer = SegmentRenderer(net_path, roadmap, rig, cfg.render, threads=job.render_threads, seed=seed,
                                appearance=cfg.appearance)

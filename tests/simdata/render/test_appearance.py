@@ -98,7 +98,7 @@ def test_te_visibility_full_when_clear_and_drops_when_a_truck_is_in_front(tiny_s
 
 def test_segment_renderer_async_write_matches_sync(tiny_scene, tmp_path):
     from simdata.config import RenderConfig
-    from simdata.render.segment import SegmentRenderer
+    from simdata.render.segment_renderer import SegmentRenderer
 
     sr = SegmentRenderer(tiny_scene.net_path, tiny_scene.roadmap, Rig.nuscenes(96, 54),
                          RenderConfig(enabled=True, spp=1, max_depth=1), threads=2, seed=3)
