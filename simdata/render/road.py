@@ -23,7 +23,7 @@ from simdata.roadmap.paint import (
     STOP_LINE_WIDTH,
     left_normals,
     marking_lines,
-    offset_polyline,
+    shift_along_normals,
 )
 
 BOUNDARY_BAND_HEIGHT = 0.04  # the raised band beside a road boundary: low, so that it hides little of the road
@@ -78,10 +78,10 @@ def boundary_bands(roadmap: RoadMap, road_union) -> tuple[np.ndarray, np.ndarray
         pts = densify_polyline(area.points, 1.0)
         if len(pts) < 2:
             continue
-        probe = offset_polyline(pts, BOUNDARY_BAND_WIDTH)[len(pts) // 2]
+        probe = shift_along_normals(pts, BOUNDARY_BAND_WIDTH)[len(pts) // 2]
         side = -1.0 if keep_out is not None and keep_out.contains(Point(*probe[:2])) else 1.0
-        band = Polygon(np.vstack([offset_polyline(pts, side * 0.02)[:, :2],
-                                  offset_polyline(pts, side * (BOUNDARY_BAND_WIDTH + 0.02))[::-1, :2]])).buffer(0)
+        band = Polygon(np.vstack([shift_along_normals(pts, side * 0.02)[:, :2],
+                                  shift_along_normals(pts, side * (BOUNDARY_BAND_WIDTH + 0.02))[::-1, :2]])).buffer(0)
         if keep_out is not None:
             band = band.difference(keep_out)
         if band.is_empty:

@@ -14,7 +14,7 @@ from scipy.spatial import cKDTree
 from shapely.geometry import LineString, Point
 
 from simdata.render.meshes import box_between, concat, oriented_box
-from simdata.roadmap.paint import left_normals, offset_polyline
+from simdata.roadmap.paint import left_normals, shift_along_normals
 
 BUILDING_SETBACK, TREE_SETBACK = 12.0, 5.0  # metres from the nearest road / sidewalk point
 SCATTER_MARGIN = 80.0   # buildings / trees are scattered this far around the road bounding box
@@ -191,7 +191,7 @@ def walls(rng, boundaries: list[np.ndarray], road_union, count: int = 8) -> tupl
             continue
         off = float(rng.uniform(5.0, 7.0))
         for side in (off, -off):
-            line = offset_polyline(run, side)
+            line = shift_along_normals(run, side)
             if road_union is None or road_union.distance(LineString(line[:, :2])) > 3.0:
                 break
         else:

@@ -86,8 +86,9 @@ def _opposite_left_borders(lanes) -> set[int]:
     return out
 
 
-def offset_polyline(points: np.ndarray, d: float) -> np.ndarray:
-    """The polyline moved ``d`` metres to its left (horizontal)."""
+def shift_along_normals(points: np.ndarray, d: float) -> np.ndarray:
+    """The polyline moved ``d`` metres to its left along its unit vertex normals (``left_normals``; not
+    mitred, unlike ``simdata.roadmap.polyline.offset_polyline``), z kept."""
     return points + np.column_stack([left_normals(points) * d, np.zeros(len(points))])
 
 
@@ -123,7 +124,7 @@ def marking_lines(roadmap: RoadMap) -> dict[str, list[np.ndarray]]:
                 seen.add(key)
                 d = 0.5 * (DOUBLE_YELLOW_GAP + DOUBLE_YELLOW_WIDTH)
                 dense = densify_polyline(line)
-                out["double_yellow"] += [offset_polyline(dense, d), offset_polyline(dense, -d)]
+                out["double_yellow"] += [shift_along_normals(dense, d), shift_along_normals(dense, -d)]
                 continue
             if kind == LanelineType.NONE:
                 continue
@@ -134,7 +135,7 @@ def marking_lines(roadmap: RoadMap) -> dict[str, list[np.ndarray]]:
             if kind == LanelineType.SOLID:
                 edge = shared[key[:-1]] < 2
                 inset = (EDGE_LINE_INSET if side == "right" else -EDGE_LINE_INSET) if edge else 0.0
-                out["solid_white"].append(offset_polyline(densify_polyline(line), inset))
+                out["solid_white"].append(shift_along_normals(densify_polyline(line), inset))
             else:
                 out["dashed_white"] += dashes(line)
     return out
