@@ -34,12 +34,14 @@ from simdata.bev_raster import X_RANGE, Y_RANGE, raster_resolution, rasterize, r
 from simdata.files import atomic_write, atomic_write_json, read_json
 from simdata.layout import (
     DEFAULT_SUBSET,
+    DEPTH_SCALE,
     MANIFEST,
     bev_path,
     camera_path,
     data_dict_path,
     info_path,
     ls_info_path,
+    png16_to_depth,
     prior_path,
     segment_dir,
 )
@@ -50,15 +52,6 @@ FRONT_CAMERAS = ("CAM_FRONT", "ring_front_center")
 #: index files of the official repository that name no subset of their own
 EXAMPLE_INDEXES = ("data_dict_sample.json", "data_dict_example.json")
 _COLLECTION = re.compile(r"data_dict_(?P<subset>.+)_(?P<split>[^_]+)\.pkl")
-
-#: depth PNG units per metre
-DEPTH_SCALE = 1000.0
-
-
-def png16_to_depth(png: np.ndarray) -> np.ndarray:
-    """(h, w) uint16 millimetres -> float32 metres (0 stays 0: no hit)."""
-    return png.astype(np.float32) / DEPTH_SCALE
-
 
 def read_depth(seg_dir: Path, timestamp: str, camera: str) -> np.ndarray | None:
     """(h, w) float32 z-depth in metres of one camera of one frame; None when the file is missing."""

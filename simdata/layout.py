@@ -6,7 +6,7 @@ Layout (``DATA`` is ``--out``)::
     DATA/{split}/{segment}/info/{ts}-ls.json       lane-segment benchmark frame
     DATA/{split}/{segment}/image/{CAM}/{ts}.jpg    rendered RGB (when rendering)
     DATA/{split}/{segment}/semantic/{CAM}/{ts}.png semantic class ids (uint8)
-    DATA/{split}/{segment}/depth/{CAM}/{ts}.png    camera z in millimetres (uint16)
+    DATA/{split}/{segment}/depth/{CAM}/{ts}.png    camera z in millimetres (uint16: `depth_to_png16`)
     DATA/{split}/{segment}/bev/{ts}.png            BEV road-structure raster (`simdata.bev_raster`)
     DATA/{split}/{segment}/prior/{ts}.npz          IPM prior cache (written by `hgeo prior`)
     DATA/{split}/{segment}/prior/{key}/{ts}.npz    IPM prior cache of one prior config (`hgeo experiment
@@ -29,6 +29,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
+
 DEFAULT_SUBSET = "subset_B"
 MANIFEST = "manifest.json"
 #: per-segment record (inputs and frame count), written last before the segment is renamed into place
@@ -40,6 +42,19 @@ SDMAP = "sdmap.json"
 PRIOR_DIR = "prior"
 #: the rendered camera products: (folder, file extension)
 CAMERA_PRODUCTS = {"rgb": ("image", ".jpg"), "semantic": ("semantic", ".png"), "depth": ("depth", ".png")}
+DEPTH_SCALE = 1000.0  # depth PNG units per metre
+DEPTH_MAX = 65535
+
+
+def depth_to_png16(depth: np.ndarray) -> np.ndarray:
+    """Metres (float, 0 = no hit) -> uint16 millimetres (0 = no hit, saturating)."""
+    mm = np.rint(np.nan_to_num(depth, nan=0.0) * DEPTH_SCALE)
+    return np.clip(mm, 0, DEPTH_MAX).astype(np.uint16)
+
+
+def png16_to_depth(png: np.ndarray) -> np.ndarray:
+    """(h, w) uint16 millimetres -> float32 metres (0 stays 0: no hit)."""
+    return png.astype(np.float32) / DEPTH_SCALE
 
 
 def segment_dir(root: Path | str, split: str, segment: str) -> Path:

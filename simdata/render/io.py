@@ -16,11 +16,9 @@ import cv2
 import numpy as np
 
 from simdata.files import atomic_write
-from simdata.layout import camera_paths
+from simdata.layout import camera_paths, depth_to_png16
 
 JPEG_QUALITY = 90
-DEPTH_SCALE = 1000.0  # PNG units per metre
-DEPTH_MAX = 65535
 
 
 def encode_image(ext: str, image: np.ndarray, params=()) -> bytes:
@@ -29,17 +27,6 @@ def encode_image(ext: str, image: np.ndarray, params=()) -> bytes:
     if not ok:
         raise RuntimeError(f"OpenCV could not encode a {ext} image of shape {image.shape}")
     return buf.tobytes()
-
-
-def depth_to_png16(depth: np.ndarray) -> np.ndarray:
-    """Metres (float, 0 = no hit) -> uint16 millimetres (0 = no hit, saturating)."""
-    mm = np.rint(np.nan_to_num(depth, nan=0.0) * DEPTH_SCALE)
-    return np.clip(mm, 0, DEPTH_MAX).astype(np.uint16)
-
-
-def png16_to_depth(png: np.ndarray) -> np.ndarray:
-    """uint16 millimetres -> float32 metres."""
-    return png.astype(np.float32) / DEPTH_SCALE
 
 
 def camera_image_paths(seg_dir: Path, timestamp: int, cam: str) -> dict[str, Path]:

@@ -15,7 +15,7 @@ import pytest
 
 from simdata.config import SCENES_DIR
 from simdata.generate import GenerateJob, generate
-from simdata.render.io import png16_to_depth
+from simdata.layout import png16_to_depth
 
 ROAD_NAMES = ("road", "lane_divider_dashed", "lane_divider_solid", "ped_crossing", "stop_line", "vehicle")
 W, H = 192, 108

@@ -9,8 +9,9 @@ import pytest
 
 from simdata.frame import project_traffic_element
 from simdata.geometry import inverse_se3, resample_polyline, transform_points
+from simdata.layout import png16_to_depth
 from simdata.records import EgoFrame, TECategory
-from simdata.render.io import camera_image_paths, png16_to_depth, write_camera_images
+from simdata.render.io import camera_image_paths, write_camera_images
 from simdata.render.overlay import overlay_png
 from simdata.render.renderer import Renderer
 from simdata.rig import Rig
