@@ -32,6 +32,7 @@ from .bev_targets import centerline_cells
 from .config import LossWeights, ModelConfig
 from .coords import to_normalized
 from .gcl import assign_by_geometry, group_lanes, info_nce
+from .inputs import batch_field
 from .matcher import HungarianMatcher, box_cxcywh_to_xyxy, generalized_box_iou, lane_point_l1
 
 BASE_KEYS = ("lane_cls", "lane_pts", "te_cls", "te_l1", "te_giou", "topo_ll", "topo_lt", "center", "gcl", "bev_seg",
@@ -39,10 +40,6 @@ BASE_KEYS = ("lane_cls", "lane_pts", "te_cls", "te_l1", "te_giou", "topo_ll", "t
 AUX_KEYS = ("lane_cls", "lane_pts", "topo_ll", "topo_lt", "o2m_lane_cls", "o2m_lane_pts", "dn_lane_cls", "dn_lane_pts")
 #: loss key -> LossWeights field (the paper's alpha and beta)
 WEIGHT_OF = {"center": "alpha", "gcl": "beta"}
-
-
-def _field(batch: Any, name: str):
-    return batch[name] if isinstance(batch, dict) else getattr(batch, name)
 
 
 def sigmoid_focal(logits: torch.Tensor, targets: torch.Tensor, alpha: float, gamma: float) -> torch.Tensor:
@@ -103,8 +100,8 @@ class Criterion(nn.Module):
         # matching and losses run in float32 whatever precision the forward ran in (AMP): cdist has no
         # bfloat16 kernel, and focal / GIoU terms lose too much in half precision
         outputs = _float32(outputs)
-        lanes, lane_valid = _field(batch, "lanes"), _field(batch, "lane_valid")
-        te_boxes, te_labels, te_valid = _field(batch, "te_boxes"), _field(batch, "te_labels"), _field(batch, "te_valid")
+        lanes, lane_valid = batch_field(batch, "lanes"), batch_field(batch, "lane_valid")
+        te_boxes, te_labels, te_valid = batch_field(batch, "te_boxes"), batch_field(batch, "te_labels"), batch_field(batch, "te_valid")
         dev = outputs["lane_logits"].device
         zero = outputs["lane_logits"].sum() * 0.0
         n_lanes = lane_valid.sum().clamp(min=1).to(zero.dtype)
@@ -195,7 +192,7 @@ class Criterion(nn.Module):
     def _topology(self, topo_ll, topo_lt, batch, lm, tm) -> tuple[torch.Tensor, torch.Tensor]:
         """Focal losses of lane-lane and lane-TE logits against the GT pairs of the matched queries."""
         dev = topo_ll.device
-        gt_ll, gt_lt = _field(batch, "topology_ll"), _field(batch, "topology_lt")
+        gt_ll, gt_lt = batch_field(batch, "topology_ll"), batch_field(batch, "topology_lt")
         t_ll = torch.zeros_like(topo_ll)
         t_lt = torch.zeros_like(topo_lt)
         for b, (pi, gi) in enumerate(lm):

@@ -22,12 +22,9 @@ from torch import nn
 
 from .config import GCLConfig
 from .coords import inverse_sigmoid
+from .mlp import mlp
 
 CURVED, STRAIGHT_1, STRAIGHT_2 = 0, 1, 2
-
-
-def _mlp(i: int, h: int, o: int) -> nn.Sequential:
-    return nn.Sequential(nn.Linear(i, h), nn.ReLU(inplace=True), nn.Linear(h, o))
 
 
 class GADHeads(nn.Module):
@@ -36,8 +33,8 @@ class GADHeads(nn.Module):
     def __init__(self, dim: int, num_points: int) -> None:
         super().__init__()
         self.num_points = num_points
-        self.cen = _mlp(dim, dim, 3)
-        self.ins = _mlp(dim, dim, num_points * 3)
+        self.cen = mlp(dim, dim, 3)
+        self.ins = mlp(dim, dim, num_points * 3)
         nn.init.zeros_(self.cen[-1].weight)
         nn.init.zeros_(self.cen[-1].bias)
 
@@ -58,7 +55,7 @@ class ProjectionHead(nn.Module):
 
     def __init__(self, dim: int, proj_dim: int) -> None:
         super().__init__()
-        self.mlp = _mlp(dim, dim, proj_dim)
+        self.mlp = mlp(dim, dim, proj_dim)
 
     def forward(self, q: torch.Tensor) -> torch.Tensor:
         return F.normalize(self.mlp(q), dim=-1)

@@ -9,6 +9,7 @@ from scipy.optimize import linear_sum_assignment
 
 from .config import ModelConfig
 from .coords import to_normalized
+from .inputs import batch_field
 
 Match = tuple[torch.Tensor, torch.Tensor]
 
@@ -75,10 +76,6 @@ def _assign_valid(cost: torch.Tensor, valid: torch.Tensor) -> list[Match]:
 def _lsa(cost: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     r, c = linear_sum_assignment(cost.detach().cpu().double().numpy())
     return torch.as_tensor(r, dtype=torch.long), torch.as_tensor(c, dtype=torch.long)
-
-
-def _field(batch: Any, name: str):
-    return batch[name] if isinstance(batch, dict) else getattr(batch, name)
 
 
 class HungarianMatcher:
@@ -149,7 +146,7 @@ class HungarianMatcher:
     @torch.no_grad()
     def __call__(self, outputs: dict, batch: Any) -> dict[str, list[Match]]:
         return {
-            "lanes": self.match_lanes(outputs["lane_logits"], outputs["lane_points"], _field(batch, "lanes"), _field(batch, "lane_valid")),
-            "tes": self.match_tes(outputs["te_logits"], outputs["te_boxes"], _field(batch, "te_boxes"),
-                                  _field(batch, "te_labels"), _field(batch, "te_valid")),
+            "lanes": self.match_lanes(outputs["lane_logits"], outputs["lane_points"], batch_field(batch, "lanes"), batch_field(batch, "lane_valid")),
+            "tes": self.match_tes(outputs["te_logits"], outputs["te_boxes"], batch_field(batch, "te_boxes"),
+                                  batch_field(batch, "te_labels"), batch_field(batch, "te_valid")),
         }

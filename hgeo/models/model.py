@@ -14,12 +14,9 @@ from .decoder import LaneDecoder, topk_seeds
 from .denoising import DenoisingQueries
 from .gcl import ProjectionHead
 from .heads import TEHead
+from .inputs import batch_field
 
 Outputs = dict[str, Any]
-
-
-def _field(batch: Any, name: str):
-    return batch[name] if isinstance(batch, dict) else getattr(batch, name)
 
 
 class TopoModel(nn.Module):
@@ -59,7 +56,7 @@ class TopoModel(nn.Module):
     def forward(self, batch: Any, denoise: DenoisingQueries | None = None) -> Outputs:
         """``denoise``: the training step's noised GT lanes (``hgeo.models.denoising.noised_lanes``) or None;
         the forward never reads targets itself."""
-        images = _field(batch, "images")
+        images = batch_field(batch, "images")
         B, C, _, H, W = images.shape
         tokens = batch.get("tokens") if isinstance(batch, dict) else getattr(batch, "tokens", None)
         keys = None if tokens is None else [(tuple(t), c) for t in tokens for c in range(C)]
@@ -67,11 +64,11 @@ class TopoModel(nn.Module):
         feats = feats.view(B, C, *feats.shape[1:])
         bev = None
         if self.cfg.bev_input != "prior":
-            bev = self.bev_encoder(feats, _field(batch, "intrinsics"), _field(batch, "ego_SE3_cam"), (H, W))
+            bev = self.bev_encoder(feats, batch_field(batch, "intrinsics"), batch_field(batch, "ego_SE3_cam"), (H, W))
         if self.prior_embed is not None:
-            emb = self.prior_embed(_field(batch, "prior_bev"))
+            emb = self.prior_embed(batch_field(batch, "prior_bev"))
             bev = emb if bev is None else bev + emb
-        prior = _field(batch, "prior_bev") if self.cfg.gal.enabled else None
+        prior = batch_field(batch, "prior_bev") if self.cfg.gal.enabled else None
         te_logits, te_boxes, te_q = self.te_head(feats[:, 0])
         bev_seg = self.bev_seg_head(bev).view(B, self.cfg.bev_h, self.cfg.bev_w) if self.bev_seg_head is not None else None
         seeds = topk_seeds(bev_seg, self.cfg.num_queries) if self.cfg.query_init == "bev_topk" else None

@@ -25,10 +25,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from .coords import inverse_sigmoid
-
-
-def _mlp(i: int, h: int, o: int) -> nn.Sequential:
-    return nn.Sequential(nn.Linear(i, h), nn.ReLU(inplace=True), nn.Linear(h, o))
+from .mlp import mlp
 
 
 def _softplus_inv(y: float) -> float:
@@ -59,8 +56,8 @@ class LaneSimilarity(nn.Module):
 
     def __init__(self, dim: int) -> None:
         super().__init__()
-        self.src = _mlp(dim, dim, dim)
-        self.dst = _mlp(dim, dim, dim)
+        self.src = mlp(dim, dim, dim)
+        self.dst = mlp(dim, dim, dim)
         self.pair = PairMLP(dim)
 
     def forward(self, q: torch.Tensor) -> torch.Tensor:
@@ -122,8 +119,8 @@ class LaneTETopology(nn.Module):
 
     def __init__(self, dim: int) -> None:
         super().__init__()
-        self.lane = _mlp(dim, dim, dim)
-        self.te = _mlp(dim, dim, dim)
+        self.lane = mlp(dim, dim, dim)
+        self.te = mlp(dim, dim, dim)
         self.pair = PairMLP(dim)
 
     def forward(self, lane_q: torch.Tensor, te_q: torch.Tensor) -> torch.Tensor:
