@@ -369,6 +369,33 @@ def slice_polyline(points: np.ndarray, s_start: float, s_end: float) -> np.ndarr
 # --------------------------------------------------------------------------- polygons
 
 
+def distance_to_polyline(points: np.ndarray, line: np.ndarray) -> np.ndarray:
+    """Distance of each point to the polyline ``line`` (to the nearest point of its segments).
+
+    Args:
+        points: the points, in 2-D or 3-D.
+        line: the polyline, in the points' dimension; one point: the distance to it.
+
+    Returns:
+        The distances.
+
+    Shape:
+        - points: :math:`(N, D)`, line: :math:`(M, D)` with M >= 1 -> :math:`(N,)`
+
+    Raises:
+        ValueError: the shapes do not match (shown).
+    """
+    points, line = np.asarray(points, dtype=np.float64), np.asarray(line, dtype=np.float64)
+    if points.ndim != 2 or line.ndim != 2 or points.shape[1] != line.shape[1] or len(line) == 0:
+        raise ValueError(f"points (N, D) and line (M >= 1, D) expected, got {points.shape} and {line.shape}")
+    if len(line) == 1:
+        return np.linalg.norm(points - line[0], axis=1)
+    a, ab = line[:-1], np.diff(line, axis=0)
+    t = np.einsum("nmk,mk->nm", points[:, None] - a[None], ab) / np.maximum(np.einsum("mk,mk->m", ab, ab), 1e-12)
+    closest = a[None] + np.clip(t, 0.0, 1.0)[..., None] * ab[None]
+    return np.linalg.norm(points[:, None] - closest, axis=2).min(axis=1)
+
+
 def _z_from_ring(xy: np.ndarray, ring: np.ndarray) -> np.ndarray:
     """z for each 2-D point, interpolated on the nearest segment of the 3-D ring."""
     a, b = ring[:-1], ring[1:]

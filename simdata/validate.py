@@ -35,6 +35,7 @@ import numpy as np
 
 from simdata import safe_pickle
 from simdata.files import sha256_file
+from simdata.geometry import distance_to_polyline
 from simdata.layout import camera_path, collection_path, info_paths, sdmap_path
 from simdata.records import AreaCategory, LanelineType, TEAttribute, TECategory
 from simdata.rig import Rig
@@ -389,15 +390,12 @@ def check_sdmap(rep: Report, seg_dir: Path, poses: list) -> None:
     if not roads:
         rep.add(path, "no road polyline")
         return
-    a = np.concatenate([r[:-1] for r in roads])
-    ab = np.concatenate([np.diff(r, axis=0) for r in roads])
     for k, pose in enumerate(poses):
         try:
-            xy = np.asarray(pose["translation"], dtype=float)[:2]
+            xy = np.asarray(pose["translation"], dtype=float)[None, :2]
         except (KeyError, TypeError, ValueError, IndexError):
             continue  # reported by the frame check
-        t = np.clip(((xy - a) * ab).sum(-1) / np.maximum((ab * ab).sum(-1), 1e-12), 0.0, 1.0)
-        gap = float(np.linalg.norm(a + t[:, None] * ab - xy, axis=1).min())
+        gap = min(float(distance_to_polyline(xy, np.asarray(r, dtype=float)[:, :2])[0]) for r in roads)
         if gap > SDMAP_EGO_TOL:
             rep.add(path, f"frame {k} of the segment: the ego is {gap:.1f} m from every SD road (more than "
                           f"{SDMAP_EGO_TOL} m; the SD map must be in the global frame of the poses)")

@@ -22,6 +22,8 @@ import numpy as np
 import shapely
 from tqdm import tqdm
 
+from simdata.geometry import distance_to_polyline
+
 from .ap import ap_area
 from .detection import detection_ap
 from .distances import CHUNK_PAIRS, chamfer_from_distances, coord_major, point_distances
@@ -68,21 +70,9 @@ def _dense(line: np.ndarray, step: float = DIVIDER_STEP) -> np.ndarray:
     return resample(xy, max(2, int(np.ceil(length / step)) + 1))
 
 
-def _distance_to_polyline(points: np.ndarray, line: np.ndarray) -> np.ndarray:
-    """Distance of each (x, y) point to the polyline `line` (m, 2), m >= 1."""
-    a, b = line[:-1], line[1:]
-    if len(a) == 0:
-        return np.sqrt(np.sum((points - line[0]) ** 2, axis=1))
-    ab = b - a
-    denom = np.maximum(np.sum(ab * ab, axis=1), 1e-12)
-    t = np.clip(np.einsum('nmk,mk->nm', points[:, None] - a[None], ab) / denom, 0.0, 1.0)
-    closest = a[None] + t[..., None] * ab[None]
-    return np.sqrt(np.sum((points[:, None] - closest) ** 2, axis=2)).min(axis=1)
-
-
 def _covered(samples: np.ndarray, line: np.ndarray, tol: float = DIVIDER_TOL) -> float:
     """Fraction of `samples` within `tol` of polyline `line`."""
-    return float(np.mean(_distance_to_polyline(samples, line) < tol))
+    return float(np.mean(distance_to_polyline(samples, line) < tol))
 
 
 def divider_lines(frame: dict) -> list:

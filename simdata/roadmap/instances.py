@@ -36,6 +36,7 @@ import numpy as np
 from simdata.geometry import (
     dedupe_polyline,
     densify_polyline,
+    distance_to_polyline,
     polyline_length,
     resample_polyline,
     slice_polyline,
@@ -166,14 +167,6 @@ def build_layer(lanes: tuple[Lane, ...], edges, split_on_type: bool = False) -> 
     )
 
 
-def _distance_to_polyline(points: np.ndarray, line: np.ndarray) -> np.ndarray:
-    """3-D distance of each of ``points`` (N, 3) to the polyline ``line`` (M, 3), M >= 2."""
-    a, ab = line[:-1], np.diff(line, axis=0)
-    t = np.einsum("nmk,mk->nm", points[:, None] - a[None], ab) / np.maximum(np.einsum("mk,mk->m", ab, ab), 1e-12)
-    closest = a[None] + np.clip(t, 0.0, 1.0)[..., None] * ab[None]
-    return np.linalg.norm(points[:, None] - closest, axis=2).min(axis=1)
-
-
 def fit_error(line: np.ndarray, n: int = SEGMENT_POINTS) -> float:
     """Metres: the farthest point of ``line`` from its ``n``-point even resampling (the vertices of
     the resampling lie on the line, so this is their Hausdorff distance).
@@ -184,7 +177,7 @@ def fit_error(line: np.ndarray, n: int = SEGMENT_POINTS) -> float:
     line = np.asarray(line, dtype=np.float64)
     if polyline_length(line) == 0.0:
         return 0.0
-    return float(_distance_to_polyline(densify_polyline(line, FIT_SAMPLE), resample_polyline(line, n)).max())
+    return float(distance_to_polyline(densify_polyline(line, FIT_SAMPLE), resample_polyline(line, n)).max())
 
 
 def _arc_at(line: np.ndarray, point: np.ndarray) -> float:

@@ -234,3 +234,26 @@ class TestClipPolygon:
             clip_polygon_to_rect(np.zeros((4, 3)), XR, YR)
         with pytest.raises(ValueError, match=r"\(N, 3\)"):
             clip_polygon_to_rect(np.zeros((4, 2)), XR, YR)
+
+
+@settings(max_examples=50, deadline=None)
+@given(st.lists(st.tuples(st.floats(-50, 50), st.floats(-50, 50)), min_size=1, max_size=6),
+       st.lists(st.tuples(st.floats(-60, 60), st.floats(-60, 60)), min_size=1, max_size=5))
+def test_distance_to_polyline_is_shapelys(line, points):
+    from shapely.geometry import Point
+
+    from simdata.geometry import distance_to_polyline
+
+    line, points = np.array(line), np.array(points)
+    ref = LineString(line) if len(line) > 1 else Point(line[0])
+    expected = [ref.distance(Point(p)) for p in points]
+    np.testing.assert_allclose(distance_to_polyline(points, line), expected, atol=1e-6)
+
+
+def test_distance_to_polyline_in_3d_and_bad_shapes():
+    from simdata.geometry import distance_to_polyline
+
+    line = np.array([[0.0, 0.0, 0.0], [10.0, 0.0, 0.0]])
+    np.testing.assert_allclose(distance_to_polyline(np.array([[5.0, 3.0, 4.0], [-3.0, 0.0, 4.0]]), line), [5.0, 5.0])
+    with pytest.raises(ValueError, match=r"\(1, 2\) and \(2, 3\)"):
+        distance_to_polyline(np.zeros((1, 2)), line)
