@@ -24,13 +24,14 @@ from pathlib import Path
 import numpy as np
 import sumolib
 
+from simdata.bev_raster import X_RANGE, Y_RANGE
 from simdata.drive import is_feature
 from simdata.generate import GenerateJob, generate
 from simdata.manifest import load_manifest, split_segments
 from simdata.stats import dataset_stats
 
 PRESETS = ("crossroad", "t_junction", "roundabout", "grid", "random", "highway_merge", "fork")
-CROP = ((-51.2, 51.2), (-25.6, 25.6))
+CROP = (X_RANGE, Y_RANGE)
 BEHIND_X = -25.0
 
 

@@ -30,7 +30,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from simdata.bev_raster import X_RANGE, Y_RANGE, raster_resolution, rasterize, read_bev
+from simdata.bev_raster import CHANNELS, X_RANGE, Y_RANGE, raster_resolution, rasterize, read_bev
 from simdata.files import atomic_write, atomic_write_json, read_json
 from simdata.layout import (
     DEFAULT_SUBSET,
@@ -47,6 +47,20 @@ from simdata.layout import (
 )
 from simdata.safe_paths import check_name
 
+#: the BEV crop, (x_half, y_half) metres: x in [-51.2, 51.2] (forward), y in [-25.6, 25.6] (left)
+BEV_RANGE = (X_RANGE[1], Y_RANGE[1])
+#: the road-structure categories of the BEV raster, in its channel order: the prior's default
+#: classes, what a learned segmenter predicts (its first four outputs)
+PRIOR_CLASSES = CHANNELS
+#: every prior category -> the semantic class names (``manifest.json`` ``semantic_classes``) that make it up
+CATEGORY_SOURCES: dict[str, tuple[str, ...]] = {
+    "divider": ("lane_divider_dashed", "lane_divider_solid"),
+    "divider_dashed": ("lane_divider_dashed",),
+    "divider_solid": ("lane_divider_solid",),
+    "road_boundary": ("road_boundary",),
+    "ped_crossing": ("ped_crossing",),
+    "stop_line": ("stop_line",),
+}
 #: the front camera of each OpenLane-V2 subset (subset_B: nuScenes, subset_A: Argoverse 2)
 FRONT_CAMERAS = ("CAM_FRONT", "ring_front_center")
 #: index files of the official repository that name no subset of their own
@@ -227,7 +241,7 @@ def semantic_classes(root: Path | str) -> dict[str, int] | None:
                            "labels") from None
 
 
-__all__ = ["DEFAULT_SUBSET", "DEPTH_SCALE", "FRONT_CAMERAS", "X_RANGE", "Y_RANGE", "DataIndex", "DatasetError",
+__all__ = ["BEV_RANGE", "CATEGORY_SOURCES", "DEFAULT_SUBSET", "DEPTH_SCALE", "FRONT_CAMERAS", "PRIOR_CLASSES", "X_RANGE", "Y_RANGE", "DataIndex", "DatasetError",
            "atomic_write", "atomic_write_json", "bev_path", "camera_path", "data_dict_path", "frame_cameras",
            "info_path", "ls_info_path", "png16_to_depth", "prior_path", "raster_resolution", "rasterize", "read_bev",
            "read_depth", "read_index", "read_json", "read_json_index", "segment_dir", "semantic_classes", "split_cameras",

@@ -25,9 +25,9 @@ import numpy as np
 import torch
 
 from hgeo.data.config import DataConfig
+from hgeo.dataformat import PRIOR_CLASSES
 
 #: raster channels of simdata's BEV raster (``bev/{ts}.png``), in order
-RASTER_CHANNELS = ("divider", "road_boundary", "ped_crossing", "stop_line")
 FINE = 4  # reference raster pixels per BEV cell side without a bev/ PNG (0.128 m at the default grid)
 
 
@@ -59,7 +59,7 @@ def reference_bev(root: Path, token: tuple[str, str, str], cfg: DataConfig) -> n
     png = bev_path(segment_dir(root, split, seg), ts)
     if png.exists():
         arr = read_bev(png)
-        layers = {k: _crop_raster(arr[i] > 0, cfg) for i, k in enumerate(RASTER_CHANNELS)}
+        layers = {k: _crop_raster(arr[i] > 0, cfg) for i, k in enumerate(PRIOR_CLASSES)}
     else:
         path = ls_info_path(segment_dir(root, split, seg), ts)
         if not path.exists():
@@ -67,7 +67,7 @@ def reference_bev(root: Path, token: tuple[str, str, str], cfg: DataConfig) -> n
         ls = json.loads(path.read_text())
         (bx, by), res = cfg.bev_range, cfg.cell_size[0] / FINE
         arr = rasterize(ls.get("annotation") or {}, resolution=res, x_range=(-bx, bx), y_range=(-by, by))
-        layers = {k: _pool_any(arr[i] > 0, cfg) for i, k in enumerate(RASTER_CHANNELS)}
+        layers = {k: _pool_any(arr[i] > 0, cfg) for i, k in enumerate(PRIOR_CLASSES)}
     H, W = cfg.bev_size
     cats = {"divider_dashed": "divider", "divider_solid": "divider"}
     return np.stack([layers.get(cats.get(c, c), np.zeros((H, W), bool)) for c in cfg.prior.classes])

@@ -53,10 +53,10 @@ from simdata.layout import bev_path
 from simdata.roadmap.paint import BOUNDARY_BAND_WIDTH, MARKING_WIDTH, STOP_LINE_WIDTH
 from simdata.semantics import SemanticClass
 
-CHANNELS = ("divider", "boundary", "ped_crossing", "stop_line")
-LINE_WIDTHS = {"divider": MARKING_WIDTH, "boundary": BOUNDARY_BAND_WIDTH, "stop_line": STOP_LINE_WIDTH}
+CHANNELS = ("divider", "road_boundary", "ped_crossing", "stop_line")
+LINE_WIDTHS = {"divider": MARKING_WIDTH, "road_boundary": BOUNDARY_BAND_WIDTH, "stop_line": STOP_LINE_WIDTH}
 RESOLUTION = 0.128          # m/px
-X_RANGE = (-51.2, 51.2)     # m, ego x (forward)
+X_RANGE = (-51.2, 51.2)     # m, ego x (forward): the BEV crop of the annotation and the raster
 Y_RANGE = (-25.6, 25.6)     # m, ego y (left)
 
 
@@ -120,7 +120,7 @@ def annotation_footprints(lanesegment_annotation: dict) -> dict[int, object]:
     crossings = [shapely.Polygon(np.asarray(a["points"], np.float64)[:, :2]).buffer(0)
                  for a in areas if int(a["category"]) == 1 and len(a["points"]) >= 3]
     return {0: _lines(dividers, LINE_WIDTHS["divider"]),
-            1: _lines([a["points"] for a in areas if int(a["category"]) == 2], LINE_WIDTHS["boundary"]),
+            1: _lines([a["points"] for a in areas if int(a["category"]) == 2], LINE_WIDTHS["road_boundary"]),
             2: unary_union(crossings) if crossings else None,
             3: _lines([s["points"] for s in ann.get("stop_line", [])], LINE_WIDTHS["stop_line"])}
 

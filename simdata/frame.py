@@ -40,6 +40,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from simdata.bev_raster import X_RANGE, Y_RANGE
 from simdata.geometry import (
     Piece,
     clip_polygon_to_rect,
@@ -281,8 +282,8 @@ def _check_unique(*groups: list[dict]) -> None:
         raise RuntimeError("annotate: id collision within a frame")
 
 
-def annotate(roadmap: RoadMap, ego: EgoFrame, rig: Rig, *, x_range=(-51.2, 51.2),
-             y_range=(-25.6, 25.6), visibility: dict[str, float] | None = None) -> FrameAnnotation:
+def annotate(roadmap: RoadMap, ego: EgoFrame, rig: Rig, *, x_range=X_RANGE,
+             y_range=Y_RANGE, visibility: dict[str, float] | None = None) -> FrameAnnotation:
     """Both OpenLane-V2 annotation blocks of one frame.
 
     Args:

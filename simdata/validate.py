@@ -34,6 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from simdata import safe_pickle
+from simdata.bev_raster import X_RANGE, Y_RANGE
 from simdata.files import sha256_file
 from simdata.geometry import distance_to_polyline
 from simdata.layout import camera_path, collection_path, info_paths, sdmap_path
@@ -54,7 +55,7 @@ MISSED_TOL = 0.05
 #: the split folders a dataset may hold
 SPLIT_NAMES = ("train", "val", "test")
 #: metres: the generator's crop (x, y); every annotated point lies inside it
-BEV_RANGE = ((-51.2, 51.2), (-25.6, 25.6))
+BEV_RANGE = (X_RANGE, Y_RANGE)
 #: metres: slack for the rounding of written coordinates
 RANGE_TOL = 1e-3
 #: radians: "heading the same way" for the missed-connection check

@@ -8,21 +8,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-#: road-structure categories of the prior -> semantic class names (``manifest.json`` ``semantic_classes``)
-#: that make them up. The first names present in a dataset's manifest are used; older datasets
-#: (``lane_marking`` / ``crosswalk``) are covered by the fallbacks.
-CATEGORY_SOURCES: dict[str, tuple[str, ...]] = {
-    "divider": ("lane_divider_dashed", "lane_divider_solid", "lane_marking"),
-    "divider_dashed": ("lane_divider_dashed",),
-    "divider_solid": ("lane_divider_solid",),
-    "road_boundary": ("road_boundary",),
-    "ped_crossing": ("ped_crossing", "crosswalk"),
-    "stop_line": ("stop_line",),
-}
+from hgeo.dataformat import BEV_RANGE, CATEGORY_SOURCES, PRIOR_CLASSES
 
 PRIOR_SOURCES = ("gt", "noisy", "none", "learned")
 #: the prior categories a learned segmenter predicts (``hgeo.segmenter.config.SEG_CLASSES[:4]``)
-LEARNED_CLASSES = ("divider", "road_boundary", "ped_crossing", "stop_line")
+LEARNED_CLASSES = PRIOR_CLASSES
 PRIOR_CONTROLS = ("none", "zero", "shuffle")
 
 
@@ -50,7 +40,7 @@ class PriorConfig:
     """
 
     source: str = "noisy"
-    classes: tuple[str, ...] = ("divider", "road_boundary", "ped_crossing", "stop_line")
+    classes: tuple[str, ...] = PRIOR_CLASSES
     target_miou: float = 0.6
     seed: int = 0
     cache: bool = True
@@ -108,7 +98,7 @@ class DataConfig:
 
     image_size: tuple[int, int] = (320, 180)
     bev_size: tuple[int, int] = (200, 100)
-    bev_range: tuple[float, float] = (51.2, 25.6)
+    bev_range: tuple[float, float] = BEV_RANGE
     ipm_range: tuple[float, float] = (30.0, 15.0)
     z0: float = 0.0
     ipm_supersample: int = 4

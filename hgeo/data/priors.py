@@ -37,16 +37,9 @@ SPURIOUS = 0.5
 
 
 def category_ids(classes: tuple[str, ...], semantic_classes: dict[str, int]) -> list[list[int]]:
-    """Semantic class ids per prior category. A category takes every listed source name the
-    manifest has, except that the legacy fallbacks (``lane_marking``, ``crosswalk``) are used only
-    when none of the newer names is present. Missing categories get ``[]`` (an all-zero map)."""
-    out = []
-    for c in classes:
-        names = CATEGORY_SOURCES[c]
-        present = [n for n in names if n in semantic_classes]
-        modern = [n for n in present if n not in ("lane_marking", "crosswalk")]
-        out.append([semantic_classes[n] for n in (modern or present)])
-    return out
+    """Semantic class ids per prior category: every listed source name the manifest has. Missing
+    categories get ``[]`` (an all-zero map)."""
+    return [[semantic_classes[n] for n in CATEGORY_SOURCES[c] if n in semantic_classes] for c in classes]
 
 
 def semantic_to_onehot(sem: np.ndarray, ids: list[list[int]]) -> np.ndarray:

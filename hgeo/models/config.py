@@ -13,6 +13,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field, replace
 from typing import Any
 
+from hgeo.dataformat import BEV_RANGE, PRIOR_CLASSES
+
 
 @dataclass(frozen=True)
 class GALConfig:
@@ -216,13 +218,10 @@ QUERY_INITS = ("learned", "bev_topk")
 
 
 def _grid_of(data: Any) -> tuple[tuple[float, float], tuple[float, float], int]:
-    """((x_lo, x_hi), (y_lo, y_hi), C) of a ``DataConfig`` (``DataConfig()`` when None)."""
-    if data is None:
-        from hgeo.data.config import DataConfig
-
-        data = DataConfig()
-    X, Y = (float(v) for v in data.bev_range)
-    return (-X, X), (-Y, Y), len(data.prior.classes)
+    """((x_lo, x_hi), (y_lo, y_hi), C) of a ``DataConfig`` (``DataConfig()``'s when None: the BEV crop
+    and the prior classes of the dataset format)."""
+    X, Y = (float(v) for v in (data.bev_range if data is not None else BEV_RANGE))
+    return (-X, X), (-Y, Y), len(data.prior.classes if data is not None else PRIOR_CLASSES)
 
 
 @dataclass(frozen=True)

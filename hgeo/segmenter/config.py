@@ -11,20 +11,15 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from hgeo.config import Tables
+from hgeo.dataformat import CATEGORY_SOURCES, PRIOR_CLASSES
 
 #: output classes of the segmenter, in channel order. The four prior categories come first so that
 #: ``SEG_CLASSES.index(c)`` is the channel of prior category ``c``.
-SEG_CLASSES = ("divider", "road_boundary", "ped_crossing", "stop_line", "road", "background")
+SEG_CLASSES = (*PRIOR_CLASSES, "road", "background")
 
 #: semantic class names (``manifest.json`` ``semantic_classes``) that make up each segmenter class;
 #: every other semantic class (sky, vehicles, sidewalk, ...) is ``background``.
-SEG_SOURCES: dict[str, tuple[str, ...]] = {
-    "divider": ("lane_divider_dashed", "lane_divider_solid", "lane_marking"),
-    "road_boundary": ("road_boundary",),
-    "ped_crossing": ("ped_crossing", "crosswalk"),
-    "stop_line": ("stop_line",),
-    "road": ("road",),
-}
+SEG_SOURCES: dict[str, tuple[str, ...]] = {**{c: CATEGORY_SOURCES[c] for c in PRIOR_CLASSES}, "road": ("road",)}
 
 
 @dataclass(frozen=True)

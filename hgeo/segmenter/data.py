@@ -29,15 +29,13 @@ class SegDataError(ValueError):
 def label_lut(semantic_classes: dict[str, int]) -> np.ndarray:
     """(256,) uint8 lookup: semantic id -> ``SEG_CLASSES`` index (unlisted ids: background).
 
-    A class takes every source name the manifest has, except the legacy fallbacks
-    (``lane_marking``, ``crosswalk``), used only when none of the newer names is present.
+    A class takes every source name of it the manifest has.
     """
     lut = np.full(256, BACKGROUND, np.uint8)
     for k, cls in enumerate(SEG_CLASSES):
-        names = [n for n in SEG_SOURCES.get(cls, ()) if n in semantic_classes]
-        modern = [n for n in names if n not in ("lane_marking", "crosswalk")]
-        for n in modern or names:
-            lut[int(semantic_classes[n])] = k
+        for n in SEG_SOURCES.get(cls, ()):
+            if n in semantic_classes:
+                lut[int(semantic_classes[n])] = k
     return lut
 
 

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hgeo.dataformat import BEV_RANGE
 from simdata.files import atomic_write
 
 
@@ -15,7 +16,7 @@ def _mid(points: np.ndarray) -> np.ndarray:
 
 
 def plot_bev(path, pred: dict, gt: dict | None = None, *, score_threshold: float = 0.3,
-             topo_threshold: float = 0.5, bev_range=(51.2, 25.6), title: str | None = None) -> Path:
+             topo_threshold: float = 0.5, bev_range=BEV_RANGE, title: str | None = None) -> Path:
     """Write a BEV PNG: x forward (up), y left (left).
 
     Args:

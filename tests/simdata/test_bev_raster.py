@@ -30,7 +30,7 @@ R = 0.128  # default m/px
 def test_shape_and_empty():
     r = rasterize(_ann())
     assert r.shape == (4, *grid_shape()) == (4, 800, 400) and r.dtype == np.uint8 and not r.any()
-    assert CHANNELS == ("divider", "boundary", "ped_crossing", "stop_line")
+    assert CHANNELS == ("divider", "road_boundary", "ped_crossing", "stop_line")
     assert raster_resolution(r.shape) == pytest.approx(R)
 
 

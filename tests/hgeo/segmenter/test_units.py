@@ -49,8 +49,6 @@ def test_label_lut_maps_semantic_names_and_leaves_the_rest_background():
     want = {0: "background", 1: "road", 2: "divider", 3: "divider", 4: "road_boundary", 5: "ped_crossing",
             6: "stop_line", 7: "background", 9: "background", 200: "background"}
     assert {k: SEG_CLASSES[lut[k]] for k in want} == want
-    legacy = label_lut({"road": 1, "lane_marking": 2, "crosswalk": 5})
-    assert SEG_CLASSES[legacy[2]] == "divider" and SEG_CLASSES[legacy[5]] == "ped_crossing"
 
 
 def test_class_weights_favour_thin_classes():
