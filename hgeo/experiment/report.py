@@ -23,7 +23,7 @@ from pathlib import Path
 
 from hgeo.diagnostics import SUMMARY_COLUMNS
 from hgeo.experiment.protocol import Protocol
-from hgeo.experiment.run import CAMERAS, EVAL_SPLITS, run_dir, run_spec
+from hgeo.experiment.run import EVAL_SPLITS, recorded_cameras, run_dir, run_spec
 from hgeo.experiment.stats import paired_difference, t_interval, verdict
 from simdata.files import atomic_write, atomic_write_json
 
@@ -48,7 +48,7 @@ def load_runs(protocol: Protocol, table_name: str, runs, seeds: int | None = Non
         found[row] = {}
         for seed in range(seeds or protocol.seeds):
             path = run_dir(runs, table_name, row, seed)
-            if is_finished(path, run_spec(protocol, table, row, seed)):
+            if is_finished(path, run_spec(protocol, table, row, seed, recorded_cameras(path))):
                 found[row][seed] = json.loads((path / 'metrics.json').read_text())
             else:
                 missing.append([row, seed])
@@ -86,6 +86,7 @@ def build(protocol: Protocol, table_name: str, runs, seeds: int | None = None) -
     table = protocol.table(table_name)
     found, missing = load_runs(protocol, table_name, runs, seeds)
     base_runs = found[table.baseline]
+    cameras = _cameras(found)
     rows = {}
     for name, row in table.rows.items():
         r = found[name]
@@ -101,11 +102,11 @@ def build(protocol: Protocol, table_name: str, runs, seeds: int | None = None) -
         for cost in COSTS:
             entry[cost] = _summary(_values(r, lambda m, c=cost: m[c]), _values(base_runs, lambda m, c=cost: m[c]), None)
         if table.missing_views:
-            entry['missing_views'] = _missing_views(r, base_runs)
+            entry['missing_views'] = _missing_views(r, base_runs, cameras)
         rows[name] = entry
     return {'table': table_name, 'protocol': protocol.name, 'protocol_file': protocol.path.name,
             'protocol_hash': protocol.hash, 'git_revision': git_revision(), 'baseline': table.baseline,
-            'confidence': 0.95, 'missing_views': table.missing_views, 'rows': rows,
+            'confidence': 0.95, 'missing_views': table.missing_views, 'cameras': list(cameras), 'rows': rows,
             'missing_runs': missing}
 
 
@@ -114,16 +115,24 @@ def _drop(m: dict, cam: str, metric: str) -> float:
     return val[cam][metric] - val['all'][metric]
 
 
-def _missing_views(r: dict, base: dict) -> dict:
+def _cameras(found: dict) -> tuple[str, ...]:
+    """The cameras the runs dropped one at a time (the dataset's, in its order), from their val scores."""
+    for r in found.values():
+        for m in r.values():
+            return tuple(c for c in m['scores']['val'] if c != 'all')
+    return ()
+
+
+def _missing_views(r: dict, base: dict, cameras: tuple[str, ...]) -> dict:
     """Per camera and metric: the drop (dropped - all views; negative = worse) over seeds, its
     difference to the baseline's drop (> 0: degrades less) and the verdict; and the mean over cameras."""
     out: dict = {}
     for metric in ('DET_l', 'TOP_ll', 'OLS'):
         per = {}
-        for cam in [*CAMERAS, 'mean']:
+        for cam in [*cameras, 'mean']:
             if cam == 'mean':
                 def get(m, metric=metric):
-                    return sum(_drop(m, c, metric) for c in CAMERAS) / len(CAMERAS)
+                    return sum(_drop(m, c, metric) for c in cameras) / len(cameras)
             else:
                 def get(m, cam=cam, metric=metric):
                     return _drop(m, cam, metric)
@@ -193,14 +202,15 @@ def markdown(report: dict) -> str:
     if report['missing_views']:
         lines += ['## Missing views (held-out val)', '',
                   ('A metric with one camera dropped minus the same metric with all views (negative: worse), per '
-                  'camera and the mean over the six; rel. = mean drop / all-view value; Δ and verdict compare the '
+                  'camera and the mean over the cameras; rel. = mean drop / all-view value; Δ and verdict compare the '
                   f'mean drop with `{base}`\'s ("better": degrades less).'), '']
-        head = ['row', *CAMERAS, 'mean', 'rel.', 'Δ mean drop', 'verdict']
+        cameras = report['cameras']
+        head = ['row', *cameras, 'mean', 'rel.', 'Δ mean drop', 'verdict']
         for metric in MISSING_VIEW_METRICS:
             lines += [f'### {metric}', '', '| ' + ' | '.join(head) + ' |', '|' + '---|' * len(head)]
             for name, r in rows.items():
                 mv = r['missing_views'][metric]
-                cells = [f'`{name}`'] + [_cell(mv[c]) for c in CAMERAS] + [_cell(mv['mean']),
+                cells = [f'`{name}`'] + [_cell(mv[c]) for c in cameras] + [_cell(mv['mean']),
                                                                             _fmt(mv['mean']['relative'], 2)]
                 cells += _diff_cells(mv['mean'], name == base)
                 lines.append('| ' + ' | '.join(cells) + ' |')
@@ -237,16 +247,17 @@ def figure(report: dict, path) -> None:
         ax.set_title(f'{metric} (val)', fontsize=9)
         ax.set_ylim(bottom=0)
     if mv:
+        cameras = report['cameras']
         for ax, metric in zip(axes[1], MISSING_VIEW_METRICS, strict=False):
             for i, name in enumerate(rows):
                 per = report['rows'][name]['missing_views'][metric]
-                ys = [per[c]['mean'] for c in CAMERAS]
-                lo = [per[c]['mean'] - per[c]['low'] if per[c]['n'] >= 2 else 0.0 for c in CAMERAS]
-                hi = [per[c]['high'] - per[c]['mean'] if per[c]['n'] >= 2 else 0.0 for c in CAMERAS]
-                ax.errorbar(range(len(CAMERAS)), ys, yerr=[lo, hi], marker='o', capsize=2, label=name,
+                ys = [per[c]['mean'] for c in cameras]
+                lo = [per[c]['mean'] - per[c]['low'] if per[c]['n'] >= 2 else 0.0 for c in cameras]
+                hi = [per[c]['high'] - per[c]['mean'] if per[c]['n'] >= 2 else 0.0 for c in cameras]
+                ax.errorbar(range(len(cameras)), ys, yerr=[lo, hi], marker='o', capsize=2, label=name,
                             color=colors[i % len(colors)])
             ax.axhline(0, color='0.5', lw=0.8)
-            ax.set_xticks(range(len(CAMERAS)), [c.replace('CAM_', '') for c in CAMERAS], rotation=45,
+            ax.set_xticks(range(len(cameras)), [c.replace('CAM_', '') for c in cameras], rotation=45,
                           ha='right', fontsize=7)
             ax.set_title(f'{metric} drop, one camera dropped', fontsize=9)
             ax.legend(fontsize=6)

@@ -22,10 +22,10 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from hgeo.dataformat import split_cameras
 from hgeo.experiment.protocol import SIMDATA_SPLIT, Protocol, ProtocolError, Table, config_hash, data_hash
 from simdata.files import atomic_write_json
 
-CAMERAS = ('CAM_FRONT', 'CAM_FRONT_RIGHT', 'CAM_FRONT_LEFT', 'CAM_BACK', 'CAM_BACK_LEFT', 'CAM_BACK_RIGHT')
 EVAL_SPLITS = ('val', 'ood')
 
 
@@ -49,18 +49,18 @@ class RunResult:
     error: str = ''
 
 
-def evaluations(table: Table) -> list[dict]:
+def evaluations(table: Table, cameras: tuple[str, ...] = ()) -> list[dict]:
     """The scores every run of `table` gets: val and ood with all views; with `missing_views`, val
-    with each camera dropped in turn."""
+    with each of `cameras` (the dataset's: `hgeo.dataformat.split_cameras`) dropped in turn."""
     evs = [{'split': s, 'simdata_split': SIMDATA_SPLIT[s], 'condition': 'all', 'drop': []} for s in EVAL_SPLITS]
     if table.missing_views:
         evs += [{'split': 'val', 'simdata_split': SIMDATA_SPLIT['val'], 'condition': cam, 'drop': [cam]}
-                for cam in CAMERAS]
+                for cam in cameras]
     return evs
 
 
-def run_spec(protocol: Protocol, table: Table, row: str, seed: int) -> dict:
-    """The `run.json` of (row, seed)."""
+def run_spec(protocol: Protocol, table: Table, row: str, seed: int, cameras: tuple[str, ...] = ()) -> dict:
+    """The `run.json` of (row, seed); `cameras`: the dataset's, dropped one at a time by `missing_views`."""
     r = table.rows[row]
     config = dict(r.config)
     config['train.eval_interval'] = 0
@@ -68,7 +68,16 @@ def run_spec(protocol: Protocol, table: Table, row: str, seed: int) -> dict:
     config['train.seed'] = seed
     return {'protocol': protocol.name, 'protocol_hash': protocol.hash, 'table': table.name, 'row': row,
             'seed': seed, 'untrained': r.untrained, 'overrides': r.overrides, 'config_hash': key,
-            'config': config, 'evaluations': evaluations(table)}
+            'config': config, 'evaluations': evaluations(table, cameras)}
+
+
+def recorded_cameras(path: Path) -> tuple[str, ...]:
+    """The cameras the run at `path` drops one at a time (its `run.json`); `()` without one."""
+    try:
+        spec = json.loads((Path(path) / 'run.json').read_text())
+    except (OSError, ValueError):
+        return ()
+    return tuple(e['condition'] for e in spec.get('evaluations', ()) if e.get('drop'))
 
 
 def run_dir(runs: Path, table: str, row: str, seed: int) -> Path:
@@ -172,13 +181,14 @@ def run_table(protocol: Protocol, table_name: str, data, runs, *, seeds: int | N
         raise ProtocolError(f'--rows: {unknown[0]!r} is not a row of {table_name} ({", ".join(table.rows)})')
     data = Path(data)
     check_prepared(protocol, data)
+    cameras = split_cameras(data, SIMDATA_SPLIT['val']) if table.missing_views else ()
     n_seeds = seeds or protocol.seeds
     threads = max(1, available_cores() // max(1, workers))
     results: list[RunResult] = []
     pending = []
     for row in names:
         for seed in range(n_seeds):
-            spec = run_spec(protocol, table, row, seed)
+            spec = run_spec(protocol, table, row, seed, cameras)
             path = run_dir(runs, table_name, row, seed)
             if is_finished(path, spec):
                 results.append(RunResult(row, seed, path, 'reused'))

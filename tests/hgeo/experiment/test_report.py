@@ -11,32 +11,46 @@ from scipy import stats
 
 from hgeo.experiment.check import compare
 from hgeo.experiment.protocol import load_protocol
-from hgeo.experiment.report import build, write
-from hgeo.experiment.run import CAMERAS, is_finished, run_dir, run_spec
+from hgeo.experiment.report import build, markdown, write
+from hgeo.experiment.run import is_finished, run_dir, run_spec
 from simdata.files import atomic_write_json
 
+CAMERAS = ('CAM_FRONT', 'CAM_FRONT_RIGHT', 'CAM_FRONT_LEFT', 'CAM_BACK', 'CAM_BACK_LEFT', 'CAM_BACK_RIGHT')
 # DET_l per (row, seed) with all views, and the drop with CAM_FRONT dropped (the other cameras: 0)
 ALL = {'baseline': [0.30, 0.34, 0.32], 'drop_views': [0.31, 0.35, 0.36]}
 FRONT_DROP = {'baseline': [-0.20, -0.22, -0.18], 'drop_views': [-0.05, -0.06, -0.04]}
 
 
-def _fake_runs(root, protocol, table):
+def _fake_runs(root, protocol, table, cameras=CAMERAS):
     for row in ALL:
         for seed in range(3):
-            spec = run_spec(protocol, protocol.table(table), row, seed)
+            spec = run_spec(protocol, protocol.table(table), row, seed, cameras)
             path = run_dir(root, table, row, seed)
             atomic_write_json(path / 'run.json', spec)
             full = ALL[row][seed]
             score = {'DET_l': full, 'TOP_ll': full / 2, 'DET_t': 0.5, 'TOP_lt': 0.1, 'OLS': 0.4, 'frames': 4}
             val = {'all': score}
-            for cam in CAMERAS:
-                drop = FRONT_DROP[row][seed] if cam == 'CAM_FRONT' else 0.0
+            for cam in cameras:
+                drop = FRONT_DROP[row][seed] if cam == cameras[0] else 0.0
                 val[cam] = {**score, 'DET_l': full + drop}
             atomic_write_json(path / 'metrics.json', {
                 'row': row, 'seed': seed, 'config_hash': spec['config_hash'], 'step': 3,
                 'params': 1000, 'train_s_per_step': 0.1, 'eval_ms_per_frame': 5.0,
                 'scores': {'val': val, 'ood': {'all': score}}})
             assert is_finished(path, spec)
+
+
+def test_missing_views_are_the_cameras_of_the_dataset(tmp_path):
+    """subset_A's seven ring cameras: seven columns, the mean over seven."""
+    ring = ('ring_front_center', 'ring_front_right', 'ring_front_left', 'ring_side_right', 'ring_side_left',
+            'ring_rear_right', 'ring_rear_left')
+    protocol = load_protocol('smoke')
+    _fake_runs(tmp_path / 'runs', protocol, 'missing_views', ring)
+    report = build(protocol, 'missing_views', tmp_path / 'runs', seeds=3)
+    assert report['missing_runs'] == [] and report['cameras'] == list(ring)
+    mv = report['rows']['drop_views']['missing_views']['DET_l']
+    assert set(mv) == {*ring, 'mean'} and mv['mean']['mean'] == pytest.approx(-0.05 / 7)
+    assert '| row | ' + ' | '.join(ring) + ' | mean |' in markdown(report)
 
 
 def test_missing_view_report_from_known_runs(tmp_path):
