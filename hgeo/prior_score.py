@@ -5,7 +5,7 @@ is written atomically to ``DIR/{split}/{seg}/prior/{ts}.npz`` (``prior_cams`` th
 and ``prior_bev`` their sum, float16, ``key`` the config hash; ``OpenLaneDataset`` reads it back when
 the key matches; ``cache_priors`` writes the keyed ``prior/{key}/{ts}.npz`` instead, one file per prior
 config, for ``hgeo experiment prepare``). The cells inside the IPM
-range that some camera images (``hgeo.ipm.camera_coverage``: the blind area around the car is
+range that some camera images (``hgeo.data.ipm.camera_coverage``: the blind area around the car is
 not scored) are compared with the reference BEV raster: ``hgeo.dataformat.read_bev`` of
 ``bev/{ts}.png`` when it exists (resampled to the BEV grid: a cell is occupied when a raster
 pixel whose centre lies in it is), otherwise a raster of the frame's ``-ls.json`` (``reference_bev``).
@@ -122,7 +122,7 @@ def observed_cells(depths: list[np.ndarray], K: torch.Tensor, T: torch.Tensor, c
             K is scaled from the calibrated image size to it.
         K, T: ``frame_calibration`` of the frame (``(1, N, 3, 3)``, ``(1, N, 4, 4)``).
     """
-    from hgeo.ipm import MIN_DEPTH, project_bev_to_pixels
+    from hgeo.data.ipm import MIN_DEPTH, project_bev_to_pixels
 
     uv, z = project_bev_to_pixels(cfg, K, T)
     seen = np.zeros(cfg.bev_size, bool)
@@ -241,7 +241,7 @@ def compute(root: Path, cfg: DataConfig, splits: list[str] | None = None, out: P
     where none has (``scored_frames`` 0: the official subset_B release)."""
     from hgeo.data.dataset import OpenLaneDataset, prior_cache_path
     from hgeo.dataformat import read_index
-    from hgeo.ipm import camera_coverage, ipm_range_mask
+    from hgeo.data.ipm import camera_coverage, ipm_range_mask
 
     index = read_index(root, cfg.subset)
     splits = splits or sorted(index.splits)

@@ -29,7 +29,7 @@ resolution)``; **row 0 is the front** (x = ``x_max``), **column 0 is the left** 
 pixel ``(r, c)`` has its centre at ``x = x_max - (r + 0.5) res``, ``y = y_max - (c + 0.5) res``.
 Defaults: ``RESOLUTION`` = 0.128 m/px over x in [-51.2, 51.2], y in [-25.6, 25.6] -> (4, 800, 400):
 a quarter of hgeo's default 0.512 m BEV cell, so every cell holds 4 x 4 raster pixels whose
-centres are exactly the points ``hgeo.ipm.ipm`` samples (``ipm_supersample = 4``).
+centres are exactly the points ``hgeo.data.ipm.ipm`` samples (``ipm_supersample = 4``).
 On graded roads the ego-frame grid point ``(x, y, 0)`` is moved to the world and the footprint
 is tested there (a vertical projection in the world; off by ``sin(pitch) * height`` where the
 ground curves away from the ego plane, centimetres).

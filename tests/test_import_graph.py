@@ -1,5 +1,6 @@
-"""The house's import structure: no cycles in `simdata` or `hgeo`, hgeo reads the dataset only
-through the format's public modules, and ``--no-render`` runs without the render extra."""
+"""The house's import structure: no cycles in `simdata` or `hgeo`, hgeo's packages on floors that import
+only downwards (inside functions too), hgeo reads the dataset only through the format's public modules,
+and ``--no-render`` runs without the render extra."""
 
 from __future__ import annotations
 
@@ -17,6 +18,22 @@ PACKAGES = ("simdata", "hgeo")
 SIMDATA_PUBLIC = {"simdata.files", "simdata.layout", "simdata.bev_raster", "simdata.semantics",
                   "simdata.safe_paths", "simdata.safe_pickle", "simdata.geometry"}
 RENDER_EXTRA = ("mitsuba", "drjit", "trimesh")
+#: hgeo's floors, the ground floor first. A unit (``hgeo.X``: a subpackage or a top-level module)
+#: imports, at the top of a file or inside a function, only itself and units on lower floors.
+HGEO_FLOORS = (
+    # the dataset format, checkpoint files, the config builder, one-line CLI errors, the metrics
+    ("hgeo.dataformat", "hgeo.checkpoint_file", "hgeo.config", "hgeo.cli_errors", "hgeo.metrics"),
+    ("hgeo.segmenter",),  # the perspective segmenter: its own data, model, training and checkpoints
+    ("hgeo.data", "hgeo.models"),  # the dataset with its prior (the learned one runs the segmenter); the model
+    ("hgeo.train", "hgeo.prior_score"),  # training and evaluation; the prior cache and its score
+    ("hgeo.diagnostics",),
+    ("hgeo.experiment",),
+    ("hgeo.cli",),
+)
+#: imports that go up, and why: `hgeo.config.Config` (the builder's one composed table) resolves the
+#: annotations of its three tables on first use, since importing the model's package loads torch
+HGEO_UPWARD = {("hgeo.config", "hgeo.data.config"), ("hgeo.config", "hgeo.models.config"),
+               ("hgeo.config", "hgeo.train.config")}
 
 
 def _modules() -> dict[str, Path]:
@@ -126,6 +143,43 @@ def test_no_import_cycles(package):
     graph = _graph()
     cycles = [c for c in _cycles(graph) if any(m.split(".")[0] == package for m in c)]
     assert not cycles, "import cycles: " + " | ".join(_edge_list(graph, c) for c in cycles)
+
+
+def _unit(module: str) -> str:
+    return ".".join(module.split(".")[:2])
+
+
+def _upward(graph: dict[str, set[str]], floors, allowed=frozenset()) -> list[str]:
+    """``a -> b`` of every import of a unit on a floor not below its own (``allowed`` pairs aside)."""
+    floor = {u: k for k, units in enumerate(floors) for u in units}
+    return sorted(f"{a} -> {b}" for a, targets in graph.items() for b in targets
+                  if _unit(a) != _unit(b) and (a, b) not in allowed and floor[_unit(b)] >= floor[_unit(a)])
+
+
+def test_the_floor_check_sees_an_import_inside_a_function(tmp_path):
+    """A function-level import of a higher floor is an upward arrow; a lower one is not."""
+    pkg = tmp_path / "hgeo"
+    (pkg / "low").mkdir(parents=True)
+    (pkg / "__init__.py").write_text("")
+    (pkg / "low" / "__init__.py").write_text("")
+    (pkg / "low" / "a.py").write_text("def f():\n    from hgeo.high import g\n    return g\n")
+    (pkg / "high.py").write_text("from hgeo.low.a import f\n\ndef g():\n    return f\n")
+    known = {"hgeo", "hgeo.low", "hgeo.low.a", "hgeo.high"}
+    graph = {"hgeo.low.a": _imports("hgeo.low.a", pkg / "low" / "a.py", known),
+             "hgeo.high": _imports("hgeo.high", pkg / "high.py", known)}
+    assert _upward(graph, [("hgeo.low",), ("hgeo.high",)]) == ["hgeo.low.a -> hgeo.high"]
+    assert _upward(graph, [("hgeo.low",), ("hgeo.high",)], {("hgeo.low.a", "hgeo.high")}) == []
+
+
+def test_hgeo_imports_go_down_the_floors():
+    """Every hgeo unit is on a floor, and no import (module- or function-level) goes up or sideways."""
+    graph = {m: {t for t in ts if t.split(".")[0] == "hgeo"} for m, ts in _graph().items()
+             if m.split(".")[0] == "hgeo" and m != "hgeo"}
+    placed = {u for units in HGEO_FLOORS for u in units}
+    unplaced = sorted({_unit(m) for m in graph} - placed)
+    assert not unplaced, f"hgeo units on no floor (add them to HGEO_FLOORS): {unplaced}"
+    bad = _upward(graph, HGEO_FLOORS, HGEO_UPWARD)
+    assert not bad, f"imports up or across hgeo's floors (move what both need a floor down): {bad}"
 
 
 def test_hgeo_imports_only_the_public_format_modules_of_simdata():

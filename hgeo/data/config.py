@@ -77,11 +77,11 @@ class DataConfig:
         bev_range: (x_half, y_half) metres: the grid covers x in [-x_half, x_half], y in [-y_half, y_half].
         ipm_range: (x_half, y_half) metres: IPM evidence is zeroed for |x| > x_half or |y| > y_half.
         z0: height of the flat ground plane in the ego frame, metres.
-        ipm_supersample: IPM samples ``s x s`` points per BEV cell and keeps the maximum (``hgeo.ipm.ipm``).
+        ipm_supersample: IPM samples ``s x s`` points per BEV cell and keeps the maximum (``hgeo.data.ipm.ipm``).
         ipm_foot_classes: prior categories that stand up from the ground (kerbs): IPM keeps their
-            evidence only near their foot (``hgeo.ipm.foot_mask``); ``[]`` projects every class as paint.
+            evidence only near their foot (``hgeo.data.ipm.foot_mask``); ``[]`` projects every class as paint.
         ipm_foot_radius: metres around the foot of a raised class (its foot pixels on the ground) within
-            which its evidence is kept (``hgeo.ipm.foot_mask``). 0.13 m, one 0.128 m bin of the
+            which its evidence is kept (``hgeo.data.ipm.foot_mask``). 0.13 m, one 0.128 m bin of the
             supersampled grid: of 0.05 / 0.13 / 0.2 / 0.25 / 0.3 / 0.4 m it scored best over the
             flat and graded presets (``benchmarks/ipm_prior.py``; docs/hgeo_design.md).
         max_lanes / max_te: instances kept per frame (extra ones are dropped with a warning-free cut).

@@ -10,9 +10,9 @@ subset_B, seven for subset_A. A sample is a dict (``hgeo.data.collate`` turns a 
 - ``images (N, 3, H, W)`` float32, resized to ``cfg.image_size``, ImageNet-normalised;
   ``intrinsics (N, 3, 3)`` scaled to that size; ``ego_SE3_cam (N, 4, 4)``;
 - ``prior_cams (N, C, Hb, Wb)``: the perspective road maps (``cfg.prior.source``) of the semantic
-  images at their on-disk resolution, warped by ``hgeo.ipm.ipm`` with the on-disk K, one warp per
+  images at their on-disk resolution, warped by ``hgeo.data.ipm.ipm`` with the on-disk K, one warp per
   camera (masked beyond the IPM range), and ``prior_bev (C, Hb, Wb)`` their sum over the cameras
-  (``hgeo.ipm.fuse_cameras``): a dropped view (``hgeo.data.batch.drop_views``) takes its share of
+  (``hgeo.data.ipm.fuse_cameras``): a dropped view (``hgeo.data.batch.drop_views``) takes its share of
   the prior with it. Cached in ``{split}/{seg}/prior/{ts}.npz`` by ``hgeo prior`` and read back when
   the cache key matches (``prior/{key}/{ts}.npz``, which ``hgeo experiment prepare`` writes per prior
   config, before ``prior/{ts}.npz``). ``cfg.prior.control`` replaces them (``zero``) or takes another frame's
@@ -39,8 +39,11 @@ import torch
 from torch.utils.data import Dataset
 
 from hgeo.data.config import DataConfig
+from hgeo.data.ipm import foot_channels, fuse_cameras, ipm
 from hgeo.data.priors import perspective_maps
 from hgeo.dataformat import DatasetError, frame_cameras, prior_path, read_index, segment_dir, semantic_classes
+from hgeo.segmenter.checkpoint import SegCheckpointError, checkpoint_sha256
+from hgeo.segmenter.prior import learned_perspective
 from simdata.safe_paths import inside
 
 IMAGENET_MEAN = np.array([0.485, 0.456, 0.406], np.float32)
@@ -89,8 +92,6 @@ def prior_cache_key(cfg: DataConfig) -> str:
 
 def _segmenter_hash(prior) -> list[str]:
     """``[sha256]`` of the learned prior's segmenter checkpoint (part of the cache key)."""
-    from hgeo.segmenter.checkpoint import SegCheckpointError, checkpoint_sha256
-
     try:
         return [checkpoint_sha256(prior.segmenter)]
     except OSError:
@@ -214,10 +215,10 @@ class OpenLaneDataset(Dataset):
         (``learned``: the segmenter's maps of the camera images, at its input size)."""
         meta = meta or self.info(idx)
         if self.cfg.prior.source == "learned":  # a segmenter on the camera images: no semantic/ needed
-            from hgeo.segmenter.prior import learned_perspective
             for cam in self.cameras:
                 self.sensor(idx, meta, cam)
-            return learned_perspective(self.root, self.tokens[idx], meta, self.cameras, self.cfg.prior)
+            return learned_perspective(self.root, self.tokens[idx], meta, self.cameras, self.cfg.prior.segmenter,
+                                       self.cfg.prior.classes)
         split, seg, ts = self.tokens[idx]
         sems, Ks, Ts = [], [], []
         for cam in self.cameras:
@@ -249,8 +250,6 @@ class OpenLaneDataset(Dataset):
 
     def compute_prior_cams(self, idx: int, meta: dict | None = None) -> torch.Tensor:
         """``prior_cams (N, C, Hb, Wb)``: one IPM warp per camera, computed from the semantic images (no cache)."""
-        from hgeo.ipm import foot_channels, ipm
-
         C = len(self.cfg.prior.classes)
         if self.cfg.prior.source == "none":
             return torch.zeros(len(self.cameras), C, *self.cfg.bev_size)
@@ -260,8 +259,6 @@ class OpenLaneDataset(Dataset):
 
     def compute_prior(self, idx: int, meta: dict | None = None) -> torch.Tensor:
         """``prior_bev (C, Hb, Wb)`` computed from the semantic images (no cache): the per-camera warps summed."""
-        from hgeo.ipm import fuse_cameras
-
         return fuse_cameras(self.compute_prior_cams(idx, meta))
 
     def prior_views(self, idx: int, meta: dict | None = None) -> torch.Tensor:
@@ -278,8 +275,6 @@ class OpenLaneDataset(Dataset):
 
     def prior(self, idx: int, meta: dict | None = None) -> torch.Tensor:
         """``prior_bev (C, Hb, Wb)``: ``prior_views`` summed over the cameras."""
-        from hgeo.ipm import fuse_cameras
-
         return fuse_cameras(self.prior_views(idx, meta))
 
     def control_index(self, idx: int) -> int:

@@ -138,7 +138,7 @@ def shift_grid(max_shift_m: float, cell_size: tuple[float, float]) -> np.ndarray
 def cells_to_metres(shift: np.ndarray, cell_size: tuple[float, float]) -> np.ndarray:
     """(..., 2) cell shifts (rows, columns) of BEV content -> (..., 2) (dx, dy) metres in the ego frame.
 
-    Row 0 of the BEV grid is the front (+x) and column 0 the left (+y) (`hgeo.ipm`), so content that
+    Row 0 of the BEV grid is the front (+x) and column 0 the left (+y) (`hgeo.data.ipm`), so content that
     moves down `dr` rows and right `dc` columns moves by `(-dr * cell_x, -dc * cell_y)`."""
     return -np.asarray(shift, np.float64) * np.asarray(cell_size, np.float64) + 0.0  # no -0.0
 

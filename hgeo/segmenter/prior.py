@@ -3,7 +3,7 @@
 Where the ``gt`` / ``noisy`` priors read ``semantic/``, this reads only what a real release has:
 the frame JSON (camera list, calibration, ``image_path``) and the images. The maps come at the
 segmenter's input size, and K is scaled from each image's size on disk to it, so
-``hgeo.ipm.ipm`` warps them exactly as it warps the rendered labels.
+``hgeo.data.ipm.ipm`` warps them exactly as it warps the rendered labels.
 """
 
 from __future__ import annotations
@@ -12,11 +12,12 @@ from pathlib import Path
 
 import numpy as np
 
-from hgeo.data.config import PriorConfig
+from hgeo.segmenter.data import read_image
+from hgeo.segmenter.predict import Segmenter
 
 
-def learned_perspective(root: Path, token: tuple[str, str, str], meta: dict, cams, prior: PriorConfig,
-                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def learned_perspective(root: Path, token: tuple[str, str, str], meta: dict, cams, segmenter: str,
+                        classes: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Segmenter maps of one frame.
 
     Args:
@@ -24,16 +25,14 @@ def learned_perspective(root: Path, token: tuple[str, str, str], meta: dict, cam
         token: ``(split, segment, timestamp)`` of the frame.
         meta: its frame JSON.
         cams: camera names, in the order wanted.
-        prior: ``source = "learned"`` with ``segmenter`` and ``classes``.
+        segmenter: path of the segmenter checkpoint (``prior.segmenter``).
+        classes: the prior categories wanted, in channel order (``prior.classes``).
 
     Returns:
         ``(maps, K, ego_SE3_cam)``: maps (N, C, h, w) float32 one-hot, ``(w, h)`` the segmenter's
         input size; K (N, 3, 3) scaled to that size; ego_SE3_cam (N, 4, 4).
     """
-    from hgeo.segmenter.data import read_image
-    from hgeo.segmenter.predict import Segmenter
-
-    seg = Segmenter.load(prior.segmenter)
+    seg = Segmenter.load(segmenter)
     source = Path(root) / token[0] / token[1] / "info" / f"{token[2]}.json"
     images, Ks, Ts = [], [], []
     w, h = seg.size
@@ -47,7 +46,7 @@ def learned_perspective(root: Path, token: tuple[str, str, str], meta: dict, cam
         T[:3, :3] = np.asarray(c["extrinsic"]["rotation"], np.float64)
         T[:3, 3] = np.asarray(c["extrinsic"]["translation"], np.float64)
         Ts.append(T)
-    return seg.prior_maps(images, prior.classes), np.stack(Ks), np.stack(Ts)
+    return seg.prior_maps(images, classes), np.stack(Ks), np.stack(Ts)
 
 
 __all__ = ["learned_perspective"]

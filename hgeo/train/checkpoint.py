@@ -27,6 +27,8 @@ from hgeo.checkpoint_file import (  # re-exported: the checkpoint API in one pla
     git_revision,
     load_checkpoint,
 )
+from hgeo.config import Config
+from hgeo.train.factory import build_model
 from simdata.files import atomic_write
 
 
@@ -122,9 +124,6 @@ def load_model(ckpt_path, device='cpu', model_factory=None):
     ``model_factory(model_cfg) -> (model, criterion, loss weights)``; default
     `hgeo.train.factory.build_model`.
     """
-    from hgeo.config import Config
-    from hgeo.train.factory import build_model
-
     state = load_checkpoint(ckpt_path)
     cfg = Config.from_flat(state['config'], f'{ckpt_path} config')
     model, _, _ = (model_factory or build_model)(cfg.model)

@@ -8,10 +8,13 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from hgeo.models import Criterion, HungarianMatcher, TopoModel
+from hgeo.models.segmenter_backbone import SegmenterBackbone
+from hgeo.segmenter.checkpoint import SegCheckpointError, load
+
 
 def build_model(model_cfg):
     """(model, criterion, loss weights) of the real model."""
-    from hgeo.models import Criterion, HungarianMatcher, TopoModel
     model = TopoModel(model_cfg, backbone=_backbone(model_cfg))
     criterion = Criterion(HungarianMatcher(model_cfg), model_cfg)
     return model, criterion, model_cfg.loss_weights
@@ -26,8 +29,6 @@ def _backbone(model_cfg):
     path = model_cfg.backbone.segmenter_path
     if not path:
         return None
-    from hgeo.models.segmenter_backbone import SegmenterBackbone
-    from hgeo.segmenter.checkpoint import SegCheckpointError, load
     try:
         unet, _, _ = load(path)
     except SegCheckpointError as e:

@@ -5,7 +5,7 @@ import pytest
 import torch
 
 from hgeo.data.config import DataConfig
-from hgeo.ipm import bev_cell_centers, camera_coverage, ground_homography
+from hgeo.data.ipm import bev_cell_centers, camera_coverage, ground_homography
 from hgeo.prior_score import _pool_any, observed_cells
 
 

@@ -10,7 +10,7 @@ import torch
 
 from hgeo.data import DataConfig, OpenLaneDataset, PriorConfig, collate
 from hgeo.data.priors import degrade, miou
-from hgeo.ipm import ipm_range_mask
+from hgeo.data.ipm import ipm_range_mask
 from hgeo.prior_score import compute, iou_counts
 
 ROOT = Path(__file__).resolve().parents[3]

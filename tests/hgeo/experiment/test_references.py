@@ -86,7 +86,7 @@ def test_empty_and_tied_queries():
 
 
 def test_the_shift_in_metres_moves_the_library_lanes_onto_the_query():
-    """Rasterise lane points on the BEV grid (`hgeo.ipm`: row 0 front = +x, column 0 left = +y), move
+    """Rasterise lane points on the BEV grid (`hgeo.data.ipm`: row 0 front = +x, column 0 left = +y), move
     them by a known offset in metres, rasterise again: the search's shift in metres is that offset."""
     cfg = DataConfig()
     (xh, yh), (dx, dy) = cfg.bev_range, cfg.cell_size

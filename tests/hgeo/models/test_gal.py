@@ -115,8 +115,8 @@ def test_gal_without_occupied_cells_passes_the_queries_through_norm_and_ffn():
 
 
 def test_cell_positions_agree_with_ipm_grid():
-    """GAL's M_p of the prior grid are hgeo.ipm.bev_cell_centers in normalised coordinates."""
-    from hgeo.ipm import bev_cell_centers
+    """GAL's M_p of the prior grid are hgeo.data.ipm.bev_cell_centers in normalised coordinates."""
+    from hgeo.data.ipm import bev_cell_centers
     from hgeo.models.coords import bev_cell_uv, to_normalized
 
     cfg = tiny_config()

@@ -7,7 +7,7 @@ from standin import SyntheticDataset
 
 from hgeo.data import DataConfig, collate
 from hgeo.data.batch import CAMERAS
-from hgeo.ipm import camera_coverage, ipm, ipm_range_mask
+from hgeo.data.ipm import camera_coverage, ipm, ipm_range_mask
 from hgeo.train.evaluate import drop_cameras, parse_cams
 
 

@@ -3,7 +3,7 @@ import pytest
 import torch
 
 from hgeo.data.config import DataConfig
-from hgeo.ipm import bev_cell_centers, fuse_cameras, ground_homography, ipm, ipm_range_mask
+from hgeo.data.ipm import bev_cell_centers, fuse_cameras, ground_homography, ipm, ipm_range_mask
 
 
 def _front_cam():
@@ -86,7 +86,7 @@ def test_shape_errors():
 
 
 def test_camera_coverage_is_the_front_view_only():
-    from hgeo.ipm import camera_coverage
+    from hgeo.data.ipm import camera_coverage
 
     K, T = _front_cam()
     cov = camera_coverage(K[None, None], T[None, None], (180, 320))
@@ -131,7 +131,7 @@ def _kerb_face_maps(K, T, h=180, w=320):
 
 
 def test_raised_class_is_kept_at_its_foot_only():
-    from hgeo.ipm import foot_channels
+    from hgeo.data.ipm import foot_channels
 
     K, T = _left_cam()
     cfg = DataConfig(ipm_range=(30.0, 15.0))
@@ -154,7 +154,7 @@ def test_raised_class_is_kept_at_its_foot_only():
 
 
 def test_foot_mask_shape_and_empty_input():
-    from hgeo.ipm import foot_mask
+    from hgeo.data.ipm import foot_mask
 
     K, T = _left_cam()
     cfg = DataConfig()
