@@ -33,6 +33,7 @@ from xml.sax.saxutils import quoteattr
 import numpy as np
 import sumolib
 
+from simdata.bev_raster import X_RANGE
 from simdata.config import SIM_STEP_S
 from simdata.geometry import rotation_from_yaw_pitch, se3
 from simdata.records import EgoFrame
@@ -45,7 +46,7 @@ _MAX_PATH_PAIRS = 400
 #: metres before the route's first feature where the ego starts (the preset's ``traffic.ego_start``)
 DEFAULT_EGO_START_M = 25.0
 #: metres of route behind the ego's box centre at its start: the rear half of the 51.2 m BEV crop
-ROAD_BEHIND_M = 51.2
+ROAD_BEHIND_M = -X_RANGE[0]
 #: metres: half an ego length (SUMO places a vehicle by its front bumper) plus a margin
 _EGO_HALF_LENGTH_M = 3.0
 _ENTRY_TIMEOUT_S = 300.0
