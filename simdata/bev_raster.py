@@ -34,7 +34,7 @@ On graded roads the ego-frame grid point ``(x, y, 0)`` is moved to the world and
 is tested there (a vertical projection in the world; off by ``sin(pitch) * height`` where the
 ground curves away from the ego plane, centimetres).
 
-Files: ``bev/{ts}.png``, an RGBA PNG (8 bit): R = divider, G = boundary, B = ped_crossing,
+Files: ``bev/{ts}.png``, an RGBA PNG (8 bit): R = divider, G = road_boundary, B = ped_crossing,
 A = stop_line (``write_bev`` / ``read_bev`` round-trip exactly; ``raster_resolution`` recovers
 the resolution of a raster read back).
 """
