@@ -28,6 +28,7 @@ HGEO_FLOORS = (
     ("hgeo.train", "hgeo.prior_score"),  # training and evaluation; the prior cache and its score
     ("hgeo.diagnostics",),
     ("hgeo.experiment",),
+    ("hgeo.sweep",),
     ("hgeo.cli",),
 )
 #: imports that go up, and why: `hgeo.config.Config` (the builder's one composed table) resolves the
