@@ -44,26 +44,58 @@ LANE_STRIDE = 20  # 201-point JSON centerlines -> 11 points, as hgeo.data.datase
 SEGMENTER_CONFIG = Path(__file__).resolve().parents[2] / 'configs' / 'segmenter.toml'
 
 
+def simdata_generate(scene: str, out: Path, split: str, segments: int, frames: int, seed: int, *,
+                     workers: int = 1, progress: bool = False, where: str = '', cwd=None) -> None:
+    """`simdata generate --resume` of `segments` x `frames` of `scene` into `out`/`split` (the command
+    line: hgeo uses simdata's public interface only).
+
+    Args:
+        where: what the error names (a protocol or sweep key).
+        cwd: the working folder of simdata (relative `scene` and `out` are taken from there).
+
+    Raises:
+        ProtocolError: simdata failed; its last error line and the command to reproduce it.
+    """
+    cmd = [sys.executable, '-m', 'simdata.cli', 'generate', scene, '--out', str(out), '--split', split,
+           '--segments', str(segments), '--frames', str(frames), '--seed', str(seed), '--workers', str(workers),
+           '--resume']
+    if not progress:
+        cmd.append('--quiet')
+    # stderr is read either way (its last line is the error); with progress it is passed on as it comes
+    proc = subprocess.Popen(cmd, stdout=None if progress else subprocess.DEVNULL, stderr=subprocess.PIPE,
+                            cwd=cwd, env=simdata_env())
+    tail = b''
+    while chunk := proc.stderr.read1(4096):
+        if progress:
+            sys.stderr.write(chunk.decode(errors='replace'))
+            sys.stderr.flush()
+        tail = (tail + chunk)[-16384:]
+    proc.stderr.close()
+    if proc.wait() != 0:
+        lines = [line.strip() for line in tail.decode(errors='replace').replace('\r', '\n').splitlines()]
+        lines = [line for line in lines if line]
+        why = lines[-1] if lines else f'exit status {proc.returncode}'
+        raise ProtocolError(f'{where}: simdata generate failed: {why} (command: simdata {" ".join(cmd[4:])})')
+
+
+def simdata_env() -> dict:
+    """The environment with this tree's `simdata` first on the path (simdata may run in another folder)."""
+    import os
+
+    root = str(Path(__file__).resolve().parents[2])
+    path = os.environ.get('PYTHONPATH', '')
+    return dict(os.environ, PYTHONPATH=root + (os.pathsep + path if path else ''))
+
+
 def generate_split(protocol: Protocol, name: str, data: Path, workers: int = 1, progress: bool = False) -> None:
-    """`simdata generate --resume` of one protocol split into `data` (the command line: hgeo uses
-    simdata's public interface only).
+    """`simdata_generate` of one protocol split into `data`.
 
     Raises:
         ProtocolError: simdata failed; its last error line and the command to reproduce it.
     """
     s = protocol.splits[name]
-    cmd = [sys.executable, '-m', 'simdata.cli', 'generate', s.scene_path, '--out', str(data), '--split',
-           SIMDATA_SPLIT[name], '--segments', str(s.segments), '--frames', str(s.frames), '--seed', str(s.seed),
-           '--workers', str(workers), '--resume']
-    if not progress:
-        cmd.append('--quiet')
-    quiet = None if progress else subprocess.PIPE  # with progress, simdata's bar and errors reach the terminal
-    proc = subprocess.run(cmd, check=False, stdout=quiet, stderr=quiet, text=True)
-    if proc.returncode != 0:
-        lines = [line for line in (proc.stderr or '').splitlines() if line.strip()]
-        why = lines[-1] if lines else f'exit status {proc.returncode}'
-        raise ProtocolError(f'experiment.splits.{name}: simdata generate failed: {why} '
-                            f'(command: simdata {" ".join(cmd[4:])})')
+    simdata_generate(s.scene_path, data, SIMDATA_SPLIT[name], s.segments, s.frames, s.seed, workers=workers,
+                     progress=progress, where=f'experiment.splits.{name}')
 
 
 def network_hashes(data: Path, split: str) -> dict:
@@ -195,12 +227,12 @@ def prior_configs(protocol: Protocol, data) -> list:
 
 
 def cache_priors(protocol: Protocol, data: Path, echo=print, progress: bool = False) -> list[dict]:
-    """Write the prior cache (`hgeo.prior_cli.cache_priors`: `{split}/{seg}/prior/{key}/{ts}.npz`) of
+    """Write the prior cache (`hgeo.prior_score.cache_priors`: `{split}/{seg}/prior/{key}/{ts}.npz`) of
     every split for each of `prior_configs`; frames whose cache is valid are kept. A config whose
-    prior the data cannot give (`hgeo.prior_cli.unrendered`: no rendered `semantic/` for `gt`) is
+    prior the data cannot give (`hgeo.prior_score.unrendered`: no rendered `semantic/` for `gt`) is
     left out with a line saying why."""
-    from hgeo.prior_cli import cache_priors as write_cache
-    from hgeo.prior_cli import unrendered
+    from hgeo.prior_score import cache_priors as write_cache
+    from hgeo.prior_score import unrendered
 
     splits = [SIMDATA_SPLIT[name] for name in SPLITS]
     done = []

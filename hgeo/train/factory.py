@@ -10,17 +10,23 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from hgeo.data import OpenLaneDataset, collate
+from hgeo.data.segment_batch import collate_segments
+from hgeo.data.segment_dataset import LaneSegmentDataset
+from hgeo.models import Criterion, HungarianMatcher, TopoModel
+from hgeo.models.lanesegment import SegmentModel
+from hgeo.models.segment_criterion import SegmentCriterion
+from hgeo.models.segment_matcher import SegmentMatcher
+from hgeo.models.segmenter_backbone import SegmenterBackbone
+from hgeo.segmenter.checkpoint import SegCheckpointError, load
+
 
 def build_model(model_cfg):
     """(model, criterion, loss weights) of the real model: ``TopoModel``, or ``SegmentModel`` for
     ``model.task = "lanesegment"``."""
     if model_cfg.task == "lanesegment":
-        from hgeo.models.lanesegment import SegmentModel
-        from hgeo.models.segment_criterion import SegmentCriterion
-        from hgeo.models.segment_matcher import SegmentMatcher
         model = SegmentModel(model_cfg, backbone=_backbone(model_cfg))
         return model, SegmentCriterion(SegmentMatcher(model_cfg), model_cfg), model_cfg.loss_weights
-    from hgeo.models import Criterion, HungarianMatcher, TopoModel
     model = TopoModel(model_cfg, backbone=_backbone(model_cfg))
     criterion = Criterion(HungarianMatcher(model_cfg), model_cfg)
     return model, criterion, model_cfg.loss_weights
@@ -35,8 +41,6 @@ def _backbone(model_cfg):
     path = model_cfg.backbone.segmenter_path
     if not path:
         return None
-    from hgeo.models.segmenter_backbone import SegmenterBackbone
-    from hgeo.segmenter.checkpoint import SegCheckpointError, load
     try:
         unet, _, _ = load(path)
     except SegCheckpointError as e:
@@ -55,17 +59,11 @@ def build_dataset(cfg, root, split: str, **kwargs):
     """The dataset of ``split`` that the run config ``cfg``'s model reads: ``OpenLaneDataset`` or, for
     ``model.task = "lanesegment"``, ``LaneSegmentDataset``. ``kwargs`` go to the dataset."""
     if cfg.model.task == "lanesegment":
-        from hgeo.data.segment_dataset import LaneSegmentDataset
         return LaneSegmentDataset(root, split, cfg.data, **kwargs)
-    from hgeo.data import OpenLaneDataset
     return OpenLaneDataset(root, split, cfg.data, **kwargs)
 
 
 def collate_fn(model_cfg):
     """The collate function of ``build_dataset``'s samples for the model config ``model_cfg``
     (``ModelConfig``; None, a model without one: centerline batches): ``collate`` or ``collate_segments``."""
-    if getattr(model_cfg, "task", "centerline") == "lanesegment":
-        from hgeo.data.segment_batch import collate_segments
-        return collate_segments
-    from hgeo.data import collate
-    return collate
+    return collate_segments if getattr(model_cfg, "task", "centerline") == "lanesegment" else collate

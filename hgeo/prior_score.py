@@ -1,11 +1,11 @@
-"""``hgeo prior DIR [--out]``: cache the IPM road-structure maps of a dataset and score them.
+"""The IPM road-structure prior of a dataset, cached and scored (what ``hgeo prior DIR [--out]`` runs).
 
 For every frame of every split (or ``--split``) the BEV prior (``OpenLaneDataset.compute_prior``)
 is written atomically to ``DIR/{split}/{seg}/prior/{ts}.npz`` (``prior_cams`` the per-camera warps
 and ``prior_bev`` their sum, float16, ``key`` the config hash; ``OpenLaneDataset`` reads it back when
 the key matches; ``cache_priors`` writes the keyed ``prior/{key}/{ts}.npz`` instead, one file per prior
 config, for ``hgeo experiment prepare``). The cells inside the IPM
-range that some camera images (``hgeo.ipm.camera_coverage``: the blind area around the car is
+range that some camera images (``hgeo.data.ipm.camera_coverage``: the blind area around the car is
 not scored) are compared with the reference BEV raster: ``hgeo.dataformat.read_bev`` of
 ``bev/{ts}.png`` when it exists (resampled to the BEV grid: a cell is occupied when a raster
 pixel whose centre lies in it is), otherwise a raster of the frame's ``-ls.json`` (``reference_bev``).
@@ -17,19 +17,17 @@ vehicle or pole in front: `observed_cells`), which separates IPM geometry from o
 
 from __future__ import annotations
 
-import argparse
 import io
 import json
-import sys
 from pathlib import Path
 
 import numpy as np
 import torch
 
-from hgeo.data.config import PRIOR_SOURCES, DataConfig, PriorConfig
+from hgeo.data.config import DataConfig
+from hgeo.dataformat import PRIOR_CLASSES
 
 #: raster channels of simdata's BEV raster (``bev/{ts}.png``), in order
-RASTER_CHANNELS = ("divider", "road_boundary", "ped_crossing", "stop_line")
 FINE = 4  # reference raster pixels per BEV cell side without a bev/ PNG (0.128 m at the default grid)
 
 
@@ -61,7 +59,7 @@ def reference_bev(root: Path, token: tuple[str, str, str], cfg: DataConfig) -> n
     png = bev_path(segment_dir(root, split, seg), ts)
     if png.exists():
         arr = read_bev(png)
-        layers = {k: _crop_raster(arr[i] > 0, cfg) for i, k in enumerate(RASTER_CHANNELS)}
+        layers = {k: _crop_raster(arr[i] > 0, cfg) for i, k in enumerate(PRIOR_CLASSES)}
     else:
         path = ls_info_path(segment_dir(root, split, seg), ts)
         if not path.exists():
@@ -69,7 +67,7 @@ def reference_bev(root: Path, token: tuple[str, str, str], cfg: DataConfig) -> n
         ls = json.loads(path.read_text())
         (bx, by), res = cfg.bev_range, cfg.cell_size[0] / FINE
         arr = rasterize(ls.get("annotation") or {}, resolution=res, x_range=(-bx, bx), y_range=(-by, by))
-        layers = {k: _pool_any(arr[i] > 0, cfg) for i, k in enumerate(RASTER_CHANNELS)}
+        layers = {k: _pool_any(arr[i] > 0, cfg) for i, k in enumerate(PRIOR_CLASSES)}
     H, W = cfg.bev_size
     cats = {"divider_dashed": "divider", "divider_solid": "divider"}
     return np.stack([layers.get(cats.get(c, c), np.zeros((H, W), bool)) for c in cfg.prior.classes])
@@ -124,7 +122,7 @@ def observed_cells(depths: list[np.ndarray], K: torch.Tensor, T: torch.Tensor, c
             K is scaled from the calibrated image size to it.
         K, T: ``frame_calibration`` of the frame (``(1, N, 3, 3)``, ``(1, N, 4, 4)``).
     """
-    from hgeo.ipm import MIN_DEPTH, project_bev_to_pixels
+    from hgeo.data.ipm import MIN_DEPTH, project_bev_to_pixels
 
     uv, z = project_bev_to_pixels(cfg, K, T)
     seen = np.zeros(cfg.bev_size, bool)
@@ -243,7 +241,7 @@ def compute(root: Path, cfg: DataConfig, splits: list[str] | None = None, out: P
     where none has (``scored_frames`` 0: the official subset_B release)."""
     from hgeo.data.dataset import OpenLaneDataset, prior_cache_path
     from hgeo.dataformat import read_index
-    from hgeo.ipm import camera_coverage, ipm_range_mask
+    from hgeo.data.ipm import camera_coverage, ipm_range_mask
 
     index = read_index(root, cfg.subset)
     splits = splits or sorted(index.splits)
@@ -298,58 +296,6 @@ def compute(root: Path, cfg: DataConfig, splits: list[str] | None = None, out: P
     return res
 
 
-def add_prior(sub) -> argparse.ArgumentParser:
-    """Register ``hgeo prior`` on an argparse subparsers object."""
-    p = sub.add_parser("prior", help="cache IPM road-structure priors of a dataset and score them vs the BEV raster")
-    p.add_argument("dir", type=Path, help="dataset folder (simdata generate --out)")
-    p.add_argument("--out", type=Path, default=None, help="folder for prior_iou.json and prior_compare.png "
-                                                          "(default DIR/prior_report)")
-    p.add_argument("--split", action="append", default=None, help="split(s) to process (default: all)")
-    p.add_argument("--source", choices=PRIOR_SOURCES, default="noisy",
-                   help="prior source, as data.prior.source (default noisy; none: zeros, needs no rendering)")
-    p.add_argument("--target-miou", type=float, default=PriorConfig.target_miou)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--classes", default=",".join(PriorConfig.classes), help="comma-separated categories")
-    p.add_argument("--z0", type=float, default=0.0)
-    p.add_argument("--segmenter", default="", help="--source learned: segmenter checkpoint (hgeo segmenter train's "
-                                                  "SEG/last.pt)")
-    p.add_argument("--subset", default="", help="the data_dict_{SUBSET} index to read (default: the one subset "
-                                                "whose index the folder holds)")
-    p.add_argument("--no-cache", action="store_true", help="score only, write no prior/*.npz")
-    p.set_defaults(func=run_prior)
-    return p
-
-
-def run_prior(args: argparse.Namespace) -> int:
-    try:
-        cfg = DataConfig(z0=args.z0, subset=args.subset,
-                         prior=PriorConfig(source=args.source, target_miou=args.target_miou, seed=args.seed,
-                                           classes=tuple(args.classes.split(",")), segmenter=args.segmenter))
-        if cfg.prior.source == "learned":
-            from hgeo.segmenter.predict import Segmenter
-            Segmenter.load(cfg.prior.segmenter)  # a missing or foreign checkpoint: one line, before any work
-    except (ValueError, OSError) as e:
-        print(f"hgeo prior: {' '.join(str(e).split())}", file=sys.stderr)
-        return 2
-    problem = unrendered(args.dir, args.split, cfg.prior.source, cfg.subset)
-    if problem:
-        print(f"hgeo prior: {problem}", file=sys.stderr)
-        return 2
-    out = args.out or args.dir / "prior_report"
-    print(f"hgeo prior: {args.dir} source={cfg.prior.source}")
-    try:
-        res = compute(args.dir, cfg, args.split, out, write_cache=not args.no_cache)
-    except (OSError, ValueError, KeyError) as e:
-        print(f"hgeo prior: {' '.join(str(e).split()) or type(e).__name__}", file=sys.stderr)
-        return 2
-    if not res["scored_frames"]:
-        print(f"{res['frames']} frames cached; none has a reference raster (bev/ or info/*-ls.json) to score "
-              f"against; wrote {out}/prior_iou.json")
-        return 0
-    print(f"{res['frames']} frames; wrote {out}/prior_iou.json, {out}/prior_compare.png")
-    return 0
-
-
 def unrendered(root: Path, splits: list[str] | None, source: str, subset: str = "") -> str | None:
     """Why ``root`` cannot give ``source`` priors (no index, a split missing, a segment without the
     images, no semantic class table), or None."""
@@ -385,14 +331,3 @@ def _has_classes(root: Path) -> bool:
         return semantic_classes(root) is not None
     except ValueError:
         return False
-
-
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="hgeo")
-    add_prior(ap.add_subparsers(dest="cmd", required=True))
-    args = ap.parse_args(argv)
-    return args.func(args)
-
-
-if __name__ == "__main__":
-    sys.exit(main())
