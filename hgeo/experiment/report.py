@@ -90,12 +90,9 @@ def build(protocol: Protocol, table_name: str, runs, seeds: int | None = None) -
     table = protocol.table(table_name)
     found, missing = load_runs(protocol, table_name, runs, seeds)
     base_runs = found[table.baseline]
-<<<<<<< HEAD
-    task = task_of(run_spec(protocol, table, table.baseline, 0)['config'])
-    metrics, diagnostics = TASK_METRICS[task], DIAGNOSTICS if task == 'centerline' else {}
-=======
     cameras = _cameras(found)
->>>>>>> main
+    task = task_of(table.rows[table.baseline].config)
+    metrics, diagnostics = TASK_METRICS[task], DIAGNOSTICS if task == 'centerline' else {}
     rows = {}
     for name, row in table.rows.items():
         r = found[name]
@@ -115,12 +112,8 @@ def build(protocol: Protocol, table_name: str, runs, seeds: int | None = None) -
         rows[name] = entry
     return {'table': table_name, 'protocol': protocol.name, 'protocol_file': protocol.path.name,
             'protocol_hash': protocol.hash, 'git_revision': git_revision(), 'baseline': table.baseline,
-<<<<<<< HEAD
-            'confidence': 0.95, 'missing_views': table.missing_views, 'task': task, 'metrics': list(metrics),
-            'verdict_metrics': list(TASK_VERDICT_METRICS[task]), 'rows': rows,
-=======
-            'confidence': 0.95, 'missing_views': table.missing_views, 'cameras': list(cameras), 'rows': rows,
->>>>>>> main
+            'confidence': 0.95, 'missing_views': table.missing_views, 'cameras': list(cameras), 'task': task,
+            'metrics': list(metrics), 'verdict_metrics': list(TASK_VERDICT_METRICS[task]), 'rows': rows,
             'missing_runs': missing}
 
 
