@@ -32,17 +32,17 @@ from .bev_targets import centerline_cells
 from .config import LossWeights, ModelConfig
 from .coords import to_normalized
 from .gcl import assign_by_geometry, group_lanes, info_nce
+from .inputs import batch_field
 from .matcher import HungarianMatcher, box_cxcywh_to_xyxy, generalized_box_iou, lane_point_l1
 
 BASE_KEYS = ("lane_cls", "lane_pts", "te_cls", "te_l1", "te_giou", "topo_ll", "topo_lt", "center", "gcl", "bev_seg",
              "o2m_lane_cls", "o2m_lane_pts", "dn_lane_cls", "dn_lane_pts")
 AUX_KEYS = ("lane_cls", "lane_pts", "topo_ll", "topo_lt", "o2m_lane_cls", "o2m_lane_pts", "dn_lane_cls", "dn_lane_pts")
+#: the lane-segment model's loss keys (``hgeo.models.segment_criterion``), each weighed by the LossWeights field
+#: of its name; ``center`` and ``gcl`` as above
+SEGMENT_KEYS = ("ls_category", "ls_centerline", "ls_boundary", "ls_line_type", "ls_topology")
 #: loss key -> LossWeights field (the paper's alpha and beta)
 WEIGHT_OF = {"center": "alpha", "gcl": "beta"}
-
-
-def _field(batch: Any, name: str):
-    return batch[name] if isinstance(batch, dict) else getattr(batch, name)
 
 
 def sigmoid_focal(logits: torch.Tensor, targets: torch.Tensor, alpha: float, gamma: float) -> torch.Tensor:
@@ -61,7 +61,10 @@ def softmax_focal(logits: torch.Tensor, targets: torch.Tensor, gamma: float) -> 
 
 
 def loss_names(cfg: ModelConfig) -> tuple[str, ...]:
-    """The exact keys ``Criterion`` returns for ``cfg``."""
+    """The exact keys ``Criterion`` (or, for ``task = "lanesegment"``, ``SegmentCriterion``) returns for ``cfg``."""
+    if cfg.task == "lanesegment":
+        return SEGMENT_KEYS + ("center", "gcl") + tuple(
+            f"aux{k}_{n}" for k in range(cfg.decoder_layers - 1) for n in SEGMENT_KEYS)
     aux = tuple(f"aux{k}_{n}" for k in range(cfg.decoder_layers - 1) for n in AUX_KEYS)
     return BASE_KEYS + aux
 
@@ -103,8 +106,8 @@ class Criterion(nn.Module):
         # matching and losses run in float32 whatever precision the forward ran in (AMP): cdist has no
         # bfloat16 kernel, and focal / GIoU terms lose too much in half precision
         outputs = _float32(outputs)
-        lanes, lane_valid = _field(batch, "lanes"), _field(batch, "lane_valid")
-        te_boxes, te_labels, te_valid = _field(batch, "te_boxes"), _field(batch, "te_labels"), _field(batch, "te_valid")
+        lanes, lane_valid = batch_field(batch, "lanes"), batch_field(batch, "lane_valid")
+        te_boxes, te_labels, te_valid = batch_field(batch, "te_boxes"), batch_field(batch, "te_labels"), batch_field(batch, "te_valid")
         dev = outputs["lane_logits"].device
         zero = outputs["lane_logits"].sum() * 0.0
         n_lanes = lane_valid.sum().clamp(min=1).to(zero.dtype)
@@ -195,7 +198,7 @@ class Criterion(nn.Module):
     def _topology(self, topo_ll, topo_lt, batch, lm, tm) -> tuple[torch.Tensor, torch.Tensor]:
         """Focal losses of lane-lane and lane-TE logits against the GT pairs of the matched queries."""
         dev = topo_ll.device
-        gt_ll, gt_lt = _field(batch, "topology_ll"), _field(batch, "topology_lt")
+        gt_ll, gt_lt = batch_field(batch, "topology_ll"), batch_field(batch, "topology_lt")
         t_ll = torch.zeros_like(topo_ll)
         t_lt = torch.zeros_like(topo_lt)
         for b, (pi, gi) in enumerate(lm):
@@ -210,46 +213,58 @@ class Criterion(nn.Module):
                 sigmoid_focal(topo_lt, t_lt, a, g) / t_lt.sum().clamp(min=1))
 
     def _gcl(self, outputs, lanes, lane_valid, lm) -> torch.Tensor:
-        """Query groups: a matched query takes its GT lane's group; an unmatched query the group of the
-        nearest GT lane (lane L1 in normalised coordinates; ``gcl.unmatched = "nearest_gt"``) or of its
-        own shape (``"own_geometry"``). ``gcl.groups = "random"`` permutes the GT groups first (same
-        sizes). Anchors = matched queries. The per-frame sums are averaged over the batch."""
-        z = outputs["gcl_embed"]
-        scores = outputs["lane_logits"].detach().sigmoid()
-        pts_m = outputs["lane_points"].detach()
-        pts = to_normalized(pts_m, self.cfg)
-        gcfg = self.cfg.gcl
-        total = z.sum() * 0.0
-        for b, (pi, gi) in enumerate(lm):
-            if pi.numel() == 0:
-                continue
-            gt_groups = group_lanes(lanes[b], lane_valid[b], gcfg)
-            cols = lane_valid[b].nonzero().flatten()
-            if gcfg.groups == "random":
-                gt_groups[cols] = gt_groups[cols][torch.randperm(len(cols)).to(cols.device)]
-            if gcfg.unmatched == "own_geometry":
-                q_groups = assign_by_geometry(pts_m[b], lanes[b, cols], gt_groups[cols], gcfg)
-            else:
-                d = lane_point_l1(pts[b], to_normalized(lanes[b, cols], self.cfg))  # (Q, n)
-                q_groups = gt_groups[cols[d.argmin(1)]]
-            q_groups[pi.to(z.device)] = gt_groups[gi.to(z.device)]
-            s, _ = info_nce(z[b], q_groups, scores[b], pi.to(z.device), gcfg.score_threshold, gcfg.temperature)
-            total = total + s
-        return total / max(len(lm), 1)
+        return group_contrastive(outputs["gcl_embed"], outputs["lane_logits"], outputs["lane_points"], lanes,
+                                 lane_valid, lm, self.cfg)
+
+
+def group_contrastive(z: torch.Tensor, logits: torch.Tensor, points_m: torch.Tensor, lanes: torch.Tensor,
+                      lane_valid: torch.Tensor, matches: list, cfg: ModelConfig) -> torch.Tensor:
+    """The GCL term of a batch: the per-frame group InfoNCE sums (``info_nce``), averaged over the frames.
+
+    Query groups: a matched query takes its GT lane's group; an unmatched query the group of the
+    nearest GT lane (lane L1 in normalised coordinates; ``gcl.unmatched = "nearest_gt"``) or of its
+    own shape (``"own_geometry"``). ``gcl.groups = "random"`` permutes the GT groups first (same
+    sizes). Anchors = matched queries. The lane-segment model passes its centerlines as the lanes.
+
+    Shape:
+        - z: :math:`(B, Q, Dz)`; logits: :math:`(B, Q)` (the scores of the threshold ``gcl.score_threshold``);
+          points_m: :math:`(B, Q, K, 3)` metres; lanes: :math:`(B, N, K, 3)` metres; lane_valid: :math:`(B, N)`.
+    """
+    scores = logits.detach().sigmoid()
+    pts_m = points_m.detach()
+    pts = to_normalized(pts_m, cfg)
+    gcfg = cfg.gcl
+    total = z.sum() * 0.0
+    for b, (pi, gi) in enumerate(matches):
+        if pi.numel() == 0:
+            continue
+        gt_groups = group_lanes(lanes[b], lane_valid[b], gcfg)
+        cols = lane_valid[b].nonzero().flatten()
+        if gcfg.groups == "random":
+            gt_groups[cols] = gt_groups[cols][torch.randperm(len(cols)).to(cols.device)]
+        if gcfg.unmatched == "own_geometry":
+            q_groups = assign_by_geometry(pts_m[b], lanes[b, cols], gt_groups[cols], gcfg)
+        else:
+            d = lane_point_l1(pts[b], to_normalized(lanes[b, cols], cfg))  # (Q, n)
+            q_groups = gt_groups[cols[d.argmin(1)]]
+        q_groups[pi.to(z.device)] = gt_groups[gi.to(z.device)]
+        s, _ = info_nce(z[b], q_groups, scores[b], pi.to(z.device), gcfg.score_threshold, gcfg.temperature)
+        total = total + s
+    return total / max(len(matches), 1)
 
 
 def total_loss(losses: dict[str, torch.Tensor], weights: LossWeights) -> torch.Tensor:
     """sum_k w_k * losses[k]: base keys use the field of the same name, except ``center`` (``alpha``) and
     ``gcl`` (``beta``), the paper's names; ``aux{k}_<name>`` (``AUX_KEYS``) use ``<name>`` times
-    ``weights.aux``; ``o2m_<name>`` / ``dn_<name>`` use ``<name>`` times ``weights.o2m`` / ``weights.dn``. Unknown keys raise ``KeyError``."""
+    ``weights.aux`` (``AUX_KEYS`` and the lane-segment model's ``SEGMENT_KEYS``); ``o2m_<name>`` / ``dn_<name>`` use ``<name>`` times ``weights.o2m`` / ``weights.dn``. Unknown keys raise ``KeyError``."""
     total = None
     for name, value in losses.items():
         base, w = name, 1.0
         if name.startswith("aux"):
             base, w = name.split("_", 1)[1], weights.aux
-            if base not in AUX_KEYS:
+            if base not in AUX_KEYS + SEGMENT_KEYS:
                 raise KeyError(f"no weight for loss {name!r}")
-        elif name not in BASE_KEYS:
+        elif name not in BASE_KEYS + SEGMENT_KEYS:
             raise KeyError(f"no weight for loss {name!r}")
         for branch in ("o2m", "dn"):
             if base.startswith(branch + "_"):

@@ -39,9 +39,9 @@ def training_set(cfg, data_root, dataset=None):
 
 
 def _train_split(cfg, data_root):
-    from hgeo.data import OpenLaneDataset
+    from hgeo.train.factory import build_dataset
     try:
-        return OpenLaneDataset(data_root, 'train', cfg.data)
+        return build_dataset(cfg, data_root, 'train')
     except (FileNotFoundError, ValueError) as e:
         raise TrainingError(f'cannot read the train split of {data_root}: {e}') from None
 

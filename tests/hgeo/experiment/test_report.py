@@ -11,32 +11,46 @@ from scipy import stats
 
 from hgeo.experiment.check import compare
 from hgeo.experiment.protocol import load_protocol
-from hgeo.experiment.report import build, write
-from hgeo.experiment.run import CAMERAS, is_finished, run_dir, run_spec
+from hgeo.experiment.report import build, markdown, write
+from hgeo.experiment.run import is_finished, run_dir, run_spec
 from simdata.files import atomic_write_json
 
+CAMERAS = ('CAM_FRONT', 'CAM_FRONT_RIGHT', 'CAM_FRONT_LEFT', 'CAM_BACK', 'CAM_BACK_LEFT', 'CAM_BACK_RIGHT')
 # DET_l per (row, seed) with all views, and the drop with CAM_FRONT dropped (the other cameras: 0)
 ALL = {'baseline': [0.30, 0.34, 0.32], 'drop_views': [0.31, 0.35, 0.36]}
 FRONT_DROP = {'baseline': [-0.20, -0.22, -0.18], 'drop_views': [-0.05, -0.06, -0.04]}
 
 
-def _fake_runs(root, protocol, table):
+def _fake_runs(root, protocol, table, cameras=CAMERAS):
     for row in ALL:
         for seed in range(3):
-            spec = run_spec(protocol, protocol.table(table), row, seed)
+            spec = run_spec(protocol, protocol.table(table), row, seed, cameras)
             path = run_dir(root, table, row, seed)
             atomic_write_json(path / 'run.json', spec)
             full = ALL[row][seed]
             score = {'DET_l': full, 'TOP_ll': full / 2, 'DET_t': 0.5, 'TOP_lt': 0.1, 'OLS': 0.4, 'frames': 4}
             val = {'all': score}
-            for cam in CAMERAS:
-                drop = FRONT_DROP[row][seed] if cam == 'CAM_FRONT' else 0.0
+            for cam in cameras:
+                drop = FRONT_DROP[row][seed] if cam == cameras[0] else 0.0
                 val[cam] = {**score, 'DET_l': full + drop}
             atomic_write_json(path / 'metrics.json', {
                 'row': row, 'seed': seed, 'config_hash': spec['config_hash'], 'step': 3,
                 'params': 1000, 'train_s_per_step': 0.1, 'eval_ms_per_frame': 5.0,
                 'scores': {'val': val, 'ood': {'all': score}}})
             assert is_finished(path, spec)
+
+
+def test_missing_views_are_the_cameras_of_the_dataset(tmp_path):
+    """subset_A's seven ring cameras: seven columns, the mean over seven."""
+    ring = ('ring_front_center', 'ring_front_right', 'ring_front_left', 'ring_side_right', 'ring_side_left',
+            'ring_rear_right', 'ring_rear_left')
+    protocol = load_protocol('smoke')
+    _fake_runs(tmp_path / 'runs', protocol, 'missing_views', ring)
+    report = build(protocol, 'missing_views', tmp_path / 'runs', seeds=3)
+    assert report['missing_runs'] == [] and report['cameras'] == list(ring)
+    mv = report['rows']['drop_views']['missing_views']['DET_l']
+    assert set(mv) == {*ring, 'mean'} and mv['mean']['mean'] == pytest.approx(-0.05 / 7)
+    assert '| row | ' + ' | '.join(ring) + ' | mean |' in markdown(report)
 
 
 def test_missing_view_report_from_known_runs(tmp_path):
@@ -132,3 +146,29 @@ def test_summary_columns_beside_the_metrics_and_dashes_without_them(tmp_path):
     moved, checked = compare(report, stored)
     assert moved == [] and checked == 2 * 11
     assert '| `baseline` | 3 |' in markdown(stored)
+
+
+def test_a_lane_segment_table_reports_the_lane_segment_metrics(tmp_path):
+    """ls_core's rows are lane-segment runs: the report's columns and verdicts are AP_ls, AP_ped, mAP,
+    TOP_lsls (no centerline diagnostics)."""
+    protocol = load_protocol('configs/experiments/cpu_ls_reduced.toml')
+    table = protocol.table('ls_core')
+    ap = {'ls_baseline': [0.10, 0.12, 0.11], 'ls_gal': [0.20, 0.23, 0.21]}
+    for row in table.rows:
+        for seed in range(3):
+            spec = run_spec(protocol, table, row, seed)
+            path = run_dir(tmp_path / 'runs', 'ls_core', row, seed)
+            atomic_write_json(path / 'run.json', spec)
+            v = ap.get(row, [0.0, 0.0, 0.0])[seed]
+            score = {'AP_ls': v, 'AP_ped': v / 2, 'mAP': 0.75 * v, 'TOP_lsls': v / 4, 'frames': 30}
+            atomic_write_json(path / 'metrics.json', {
+                'row': row, 'seed': seed, 'config_hash': spec['config_hash'], 'step': 3, 'params': 1000,
+                'train_s_per_step': 0.1, 'eval_ms_per_frame': 5.0, 'scores': {'val': {'all': score}, 'ood': {'all': score}}})
+    report = build(protocol, 'ls_core', tmp_path / 'runs', seeds=3)
+    assert report['task'] == 'lanesegment' and report['metrics'] == ['AP_ls', 'AP_ped', 'mAP', 'TOP_lsls']
+    assert report['rows']['ls_gal']['val']['AP_ls']['verdict'] == 'better'
+    assert 'recall_3m' not in report['rows']['ls_gal']['val']
+    _json, md, png = write(report, tmp_path / "results")
+    text = md.read_text()
+    assert '| row | seeds | AP_ls | AP_ped | mAP | TOP_lsls |' in text and 'verdict mAP' in text and 'DET_l' not in text
+    assert png.stat().st_size > 0
