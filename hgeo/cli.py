@@ -14,7 +14,7 @@ import sys
 from hgeo.cli_errors import OneLineParser, fail, positive_int
 
 BENCHMARKS = ('centerline', 'lanesegment', 'vectormap')
-EVAL_BENCHMARKS = ('centerline', 'lanesegment')  # what a checkpoint can be scored on (model.task)
+EVAL_BENCHMARKS = ('centerline', 'lanesegment', 'vectormap')  # what a checkpoint can be scored on (model.task)
 
 
 def _fail(command: str, message) -> int:
@@ -210,7 +210,7 @@ def train(args) -> int:
 
 
 def add_eval(sub) -> None:
-    p = sub.add_parser('eval', help='score a checkpoint on a split (OpenLane-V2 centerline or lane-segment metrics)')
+    p = sub.add_parser('eval', help='score a checkpoint on a split (OpenLane-V2 centerline or lane-segment metrics, or vector-map AP)')
     p.add_argument('--ckpt', required=True, help='checkpoint (RUN/last.pt)')
     p.add_argument('--data', required=True, help='dataset root')
     p.add_argument('--split', default=None, help='split to score (default: val, or the one split the dataset has)')
@@ -223,7 +223,7 @@ def add_eval(sub) -> None:
     p.add_argument('--subset', default='', help='the data_dict_{SUBSET} index to read (default: the run\'s '
                                                 'data.subset, else the one subset whose index the folder holds)')
     p.add_argument('--benchmark', choices=EVAL_BENCHMARKS, default=None,
-                   help="centerline or lanesegment (default: the checkpoint's model.task)")
+                   help="centerline, lanesegment or vectormap (default: the checkpoint's model.task)")
     p.add_argument('--out', help='metrics JSON (the submission .pkl is written next to it)')
     p.set_defaults(func=eval_)
 
@@ -246,7 +246,11 @@ def eval_(args) -> int:
         problem = _rendered_problem(args.data, split, subset)
         if problem:
             return _fail('eval', problem)
-        if benchmark == 'lanesegment':
+        if benchmark == 'vectormap':
+            from hgeo.train.vector_evaluate import evaluate_vectors
+            metrics = evaluate_vectors(args.ckpt, args.data, split=split, drop_cams=args.drop_cams, out=args.out,
+                                       score_threshold=args.score_threshold, subset=subset)
+        elif benchmark == 'lanesegment':
             from hgeo.train.segment_evaluate import evaluate_segments
             metrics = evaluate_segments(args.ckpt, args.data, split=split, drop_cams=args.drop_cams, out=args.out,
                                         batch_size=args.batch_size, score_threshold=args.score_threshold,
@@ -258,7 +262,7 @@ def eval_(args) -> int:
     except (EvaluationError, ConfigError, GroundTruthError, OSError, ValueError) as e:
         return _fail('eval', e)
     scores = {k: v for k, v in metrics.items() if isinstance(v, float)}
-    title = f'OpenLane-V2 {benchmark}, {split} ({metrics["frames"]} frames, step {metrics["step"]})'
+    title = f'{"vector map" if benchmark == "vectormap" else "OpenLane-V2 " + benchmark}, {split} ({metrics["frames"]} frames, step {metrics["step"]})'
     if metrics['drop_cams']:
         title += f', dropped {",".join(metrics["drop_cams"])}'
     print(_table(scores, title))

@@ -74,7 +74,7 @@ def collate_segments(samples: list[dict[str, Any]]) -> SegmentBatch:
         shapes = [tuple(s[k].shape) for k in SEGMENT_KEYS]
         if shapes != [(n, 3, 10, 3), (n,), (n,), (n,), (n, n)]:
             raise ValueError(f"collate_segments: sample {s.get('token')} has {dict(zip(SEGMENT_KEYS, shapes))}")
-    cams = collate([_camera_part(s) for s in samples])
+    cams = collate([camera_part(s) for s in samples])
     N = max(1, max(s["segments"].shape[0] for s in samples))
     B = len(samples)
     segments = torch.zeros(B, N, 3, 10, 3)
@@ -93,9 +93,10 @@ def collate_segments(samples: list[dict[str, Any]]) -> SegmentBatch:
                         **ints, topology_lsls=topo, tokens=cams.tokens, image_hw=cams.image_hw)
 
 
-def _camera_part(s: dict) -> dict:
-    """The sample's camera and prior fields with an empty centerline annotation (for ``collate``)."""
-    out = {k: v for k, v in s.items() if k not in SEGMENT_KEYS}
+def camera_part(s: dict, keys: tuple[str, ...] = SEGMENT_KEYS) -> dict:
+    """The sample's camera and prior fields (every field but ``keys``) with an empty centerline
+    annotation (for ``collate``)."""
+    out = {k: v for k, v in s.items() if k not in keys}
     out |= {"lanes": torch.zeros(0, 11, 3), "te_boxes": torch.zeros(0, 4), "te_labels": torch.zeros(0, dtype=torch.int64),
             "topology_ll": torch.zeros(0, 0), "topology_lt": torch.zeros(0, 0)}
     return out
@@ -103,4 +104,4 @@ def _camera_part(s: dict) -> dict:
 
 
 
-__all__ = ["SegmentBatch", "collate_segments"]
+__all__ = ["SegmentBatch", "camera_part", "collate_segments"]

@@ -155,3 +155,31 @@ class PriorEmbedding(nn.Module):
         if tuple(x.shape[-2:]) != self.hw:
             x = F.interpolate(x, size=self.hw, mode="area")
         return self.net(x).flatten(2).transpose(1, 2)
+
+
+def camera_bev(backbone: nn.Module, encoder: BEVEncoder, prior_embed: PriorEmbedding | None, cfg: ModelConfig,
+               batch) -> torch.Tensor:
+    """The BEV features a decoder reads (``ModelConfig.bev_input``): the camera images through
+    ``backbone`` and ``encoder``, the embedded prior (``prior_embed``), or their sum. Reads ``images``,
+    ``intrinsics``, ``ego_SE3_cam``, ``prior_bev`` and ``tokens`` (the backbone's feature-cache keys) of
+    ``batch`` (a dict or a batch dataclass).
+
+    Shape:
+        - images :math:`(B, C, 3, H, W)`; output :math:`(B, bev_h * bev_w, D)`, row-major.
+    """
+    def field(name):
+        return batch.get(name) if isinstance(batch, dict) else getattr(batch, name, None)
+
+    images = field("images")
+    B, C, _, H, W = images.shape
+    tokens = field("tokens")
+    keys = None if tokens is None else [(tuple(t), c) for t in tokens for c in range(C)]
+    feats = backbone(images.flatten(0, 1), keys)
+    feats = feats.view(B, C, *feats.shape[1:])
+    bev = None
+    if cfg.bev_input != "prior":
+        bev = encoder(feats, field("intrinsics"), field("ego_SE3_cam"), (H, W))
+    if prior_embed is not None:
+        emb = prior_embed(field("prior_bev"))
+        bev = emb if bev is None else bev + emb
+    return bev

@@ -97,7 +97,8 @@ class GCLConfig:
 class MatcherCosts:
     """Hungarian matching cost weights (lane points L1 in normalised BEV coordinates). ``segment_cls`` /
     ``segment_pts``: the lane-segment model's (its category's focal cost; the L1 over the centerline
-    and both boundaries)."""
+    and both boundaries). ``vm_cls`` / ``vm_pts``: the vector-map model's (its class's focal cost; the
+    smallest point L1 over the element's equivalent point orders, ``hgeo.models.vector_matcher``)."""
 
     lane_cls: float = 1.5
     lane_pts: float = 5.0
@@ -106,6 +107,8 @@ class MatcherCosts:
     te_giou: float = 2.0
     segment_cls: float = 1.5
     segment_pts: float = 5.0
+    vm_cls: float = 2.0
+    vm_pts: float = 5.0
 
 
 #: the lane-segment categories of the devkit's lane-segment task, in logit order
@@ -142,6 +145,39 @@ class LaneSegmentConfig:
 
 
 @dataclass(frozen=True)
+class VectorMapConfig:
+    """The vector-map model (``ModelConfig.task = "vectormap"``, StreamMapNet on the shared decoder core).
+
+    Attributes:
+        streaming: StreamMapNet's streaming memory. The previous frame's BEV features, warped into the
+            current ego frame by the ego motion of the frame poses, are fused with the current ones
+            (a convolutional GRU), and the previous frame's ``memory_queries`` highest-scoring queries
+            are propagated (their points moved by the ego motion, their content updated with it).
+            Training samples are clips of ``clip_frames`` consecutive frames of a segment; evaluation
+            runs each segment's frames in order, the memory carried from frame to frame.
+        clip_frames: consecutive frames per training sample with ``streaming`` (>= 2; without it every
+            sample is one frame).
+        memory_queries: propagated queries (they take the first query slots of the next frame).
+    """
+
+    @property
+    def frames_per_sample(self) -> int:
+        """Frames of one training sample: ``clip_frames`` with ``streaming``, else 1."""
+        return self.clip_frames if self.streaming else 1
+
+    streaming: bool = False
+    clip_frames: int = 2
+    memory_queries: int = 8
+
+    def __post_init__(self) -> None:
+        if self.clip_frames < 2:
+            raise ValueError(f"vectormap.clip_frames must be >= 2 (consecutive frames per streaming training sample), "
+                             f"got {self.clip_frames}")
+        if self.memory_queries < 1:
+            raise ValueError(f"vectormap.memory_queries must be >= 1, got {self.memory_queries}")
+
+
+@dataclass(frozen=True)
 class LossWeights:
     """Weights applied by ``hgeo.models.criterion.total_loss`` (the only place).
 
@@ -153,7 +189,9 @@ class LossWeights:
 weighs the auxiliary BEV centerline loss (only when ``ModelConfig.bev_seg`` is on). ``o2m`` multiplies
     the ``lane_cls`` / ``lane_pts`` weights for the one-to-many branch's ``o2m_*`` losses, ``dn`` for the
     denoising queries' ``dn_*`` losses. ``ls_*`` weigh the lane-segment model's losses of the same names
-    (``hgeo.models.segment_criterion``); ``aux`` multiplies them for its earlier layers too.
+    (``hgeo.models.segment_criterion``); ``aux`` multiplies them for its earlier layers too. ``vm_*``
+    weigh the vector-map model's losses of the same names (``hgeo.models.vector_criterion``), ``aux``
+    its earlier layers' too.
     """
 
     lane_cls: float = 1.5
@@ -174,6 +212,8 @@ weighs the auxiliary BEV centerline loss (only when ``ModelConfig.bev_seg`` is o
     ls_boundary: float = 5.0
     ls_line_type: float = 0.1
     ls_topology: float = 1.0
+    vm_cls: float = 2.0
+    vm_pts: float = 5.0
 
 
 @dataclass(frozen=True)
@@ -256,7 +296,7 @@ BEV_INPUTS = ("cameras", "prior", "cameras+prior")
 #: the values of ``ModelConfig.decoder`` and ``ModelConfig.query_init``
 DECODERS = ("topologic", "refine")
 #: the values of ``ModelConfig.task``
-TASKS = ("centerline", "lanesegment")
+TASKS = ("centerline", "lanesegment", "vectormap")
 QUERY_INITS = ("learned", "bev_topk")
 
 
@@ -317,6 +357,10 @@ class ModelConfig:
             pedestrian crossings, TOP_lsls; ``lanesegment`` holds its settings). The lane-segment model
             needs ``decoder = "refine"`` and ``num_points = 10``, and has no traffic-element head.
         lanesegment: the lane-segment model's settings (``LaneSegmentConfig``).
+        vectormap: the vector-map model's settings (``VectorMapConfig``); ``task = "vectormap"``
+            (``hgeo.models.vectormap.VectorMapModel``, StreamMapNet: divider, road-boundary and
+            pedestrian-crossing polylines of ``num_points`` points) needs ``decoder = "refine"`` and has
+            neither GCL nor a traffic-element head.
         num_cams: camera views the model takes (one learned embedding each): 6 for subset_B, 7 for
             subset_A. None (the default) follows ``len(data.cameras)`` (``resolved``), and 6
             (``views``) where no camera list is known.
@@ -337,6 +381,7 @@ class ModelConfig:
     decoder: str = "topologic"
     task: str = "centerline"
     lanesegment: LaneSegmentConfig = field(default_factory=LaneSegmentConfig)
+    vectormap: VectorMapConfig = field(default_factory=VectorMapConfig)
     query_init: str = "learned"
     one_to_many: OneToManyConfig = field(default_factory=OneToManyConfig)
     denoise: DenoiseConfig = field(default_factory=DenoiseConfig)
@@ -381,6 +426,8 @@ class ModelConfig:
             raise ValueError(f"task must be one of {', '.join(repr(v) for v in TASKS)}, got {self.task!r}")
         if self.task == "lanesegment":
             self._check_lanesegment()
+        if self.task == "vectormap":
+            self._check_vectormap()
         if self.query_init not in QUERY_INITS:
             raise ValueError(f"query_init must be one of {', '.join(repr(v) for v in QUERY_INITS)}, got {self.query_init!r}")
         if self.query_init == "bev_topk" and not self.bev_seg:
@@ -408,6 +455,17 @@ class ModelConfig:
         if n_refs % self.num_heads and self.num_heads % n_refs:
             raise ValueError(f"lanesegment.boundary_points gives {n_refs} reference points: num_heads ({self.num_heads}) "
                              "and that count must divide one another (heads-to-regions)")
+
+    def _check_vectormap(self) -> None:
+        unsupported = [k for k, on in (("decoder = 'topologic'", self.decoder != "refine"), ("one_to_many.queries",
+                       self.one_to_many.queries), ("denoise.groups", self.denoise.groups), ("bev_seg", self.bev_seg),
+                       ("query_init = 'bev_topk'", self.query_init != "learned"), ("gcl.gad", self.gcl.gad),
+                       ("gcl.contrastive", self.gcl.contrastive)) if on]
+        if unsupported:
+            raise ValueError(f"task = 'vectormap' does not support {unsupported[0]} (it needs decoder = 'refine')")
+        if self.vectormap.memory_queries > self.num_queries:
+            raise ValueError(f"vectormap.memory_queries ({self.vectormap.memory_queries}) must be <= num_queries "
+                             f"({self.num_queries})")
 
     @property
     def x_range(self) -> tuple[float, float]:

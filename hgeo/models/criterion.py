@@ -40,6 +40,8 @@ AUX_KEYS = ("lane_cls", "lane_pts", "topo_ll", "topo_lt", "o2m_lane_cls", "o2m_l
 #: the lane-segment model's loss keys (``hgeo.models.segment_criterion``), each weighed by the LossWeights field
 #: of its name; ``center`` and ``gcl`` as above
 SEGMENT_KEYS = ("ls_category", "ls_centerline", "ls_boundary", "ls_line_type", "ls_topology")
+#: the vector-map model's loss keys (``hgeo.models.vector_criterion``), each weighed by the LossWeights field of its name
+VECTOR_KEYS = ("vm_cls", "vm_pts")
 #: loss key -> LossWeights field (the paper's alpha and beta)
 WEIGHT_OF = {"center": "alpha", "gcl": "beta"}
 
@@ -64,7 +66,10 @@ def softmax_focal(logits: torch.Tensor, targets: torch.Tensor, gamma: float) -> 
 
 
 def loss_names(cfg: ModelConfig) -> tuple[str, ...]:
-    """The exact keys ``Criterion`` (or, for ``task = "lanesegment"``, ``SegmentCriterion``) returns for ``cfg``."""
+    """The exact keys ``Criterion`` (or, for ``task = "lanesegment"`` / ``"vectormap"``, ``SegmentCriterion`` /
+    ``VectorCriterion``) returns for ``cfg``."""
+    if cfg.task == "vectormap":
+        return VECTOR_KEYS + tuple(f"aux{k}_{n}" for k in range(cfg.decoder_layers - 1) for n in VECTOR_KEYS)
     if cfg.task == "lanesegment":
         return SEGMENT_KEYS + ("center", "gcl") + tuple(
             f"aux{k}_{n}" for k in range(cfg.decoder_layers - 1) for n in SEGMENT_KEYS)
@@ -259,15 +264,15 @@ def group_contrastive(z: torch.Tensor, logits: torch.Tensor, points_m: torch.Ten
 def total_loss(losses: dict[str, torch.Tensor], weights: LossWeights) -> torch.Tensor:
     """sum_k w_k * losses[k]: base keys use the field of the same name, except ``center`` (``alpha``) and
     ``gcl`` (``beta``), the paper's names; ``aux{k}_<name>`` (``AUX_KEYS``) use ``<name>`` times
-    ``weights.aux`` (``AUX_KEYS`` and the lane-segment model's ``SEGMENT_KEYS``); ``o2m_<name>`` / ``dn_<name>`` use ``<name>`` times ``weights.o2m`` / ``weights.dn``. Unknown keys raise ``KeyError``."""
+    ``weights.aux`` (``AUX_KEYS``, the lane-segment model's ``SEGMENT_KEYS`` and the vector-map model's ``VECTOR_KEYS``); ``o2m_<name>`` / ``dn_<name>`` use ``<name>`` times ``weights.o2m`` / ``weights.dn``. Unknown keys raise ``KeyError``."""
     total = None
     for name, value in losses.items():
         base, w = name, 1.0
         if name.startswith("aux"):
             base, w = name.split("_", 1)[1], weights.aux
-            if base not in AUX_KEYS + SEGMENT_KEYS:
+            if base not in AUX_KEYS + SEGMENT_KEYS + VECTOR_KEYS:
                 raise KeyError(f"no weight for loss {name!r}")
-        elif name not in BASE_KEYS + SEGMENT_KEYS:
+        elif name not in BASE_KEYS + SEGMENT_KEYS + VECTOR_KEYS:
             raise KeyError(f"no weight for loss {name!r}")
         for branch in ("o2m", "dn"):
             if base.startswith(branch + "_"):

@@ -25,7 +25,7 @@ import torch
 from torch import nn
 
 from .backbone import Backbone
-from .bev_encoder import BEVEncoder, PriorEmbedding
+from .bev_encoder import BEVEncoder, PriorEmbedding, camera_bev
 from .config import LINE_TYPES, SEGMENT_CATEGORIES, ModelConfig
 from .coords import to_meters, to_normalized
 from .decoder_core import REF_EPS, bev_deformable, decoder_layers, identical_init, refine_points, run_layers
@@ -187,18 +187,7 @@ class SegmentModel(nn.Module):
                 "topology_lsls_sim": d["sim"]}
 
     def forward(self, batch: Any) -> Outputs:
-        images = _field(batch, "images")
-        B, C, _, H, W = images.shape
-        tokens = batch.get("tokens") if isinstance(batch, dict) else getattr(batch, "tokens", None)
-        keys = None if tokens is None else [(tuple(t), c) for t in tokens for c in range(C)]
-        feats = self.backbone(images.flatten(0, 1), keys)
-        feats = feats.view(B, C, *feats.shape[1:])
-        bev = None
-        if self.cfg.bev_input != "prior":
-            bev = self.bev_encoder(feats, _field(batch, "intrinsics"), _field(batch, "ego_SE3_cam"), (H, W))
-        if self.prior_embed is not None:
-            emb = self.prior_embed(_field(batch, "prior_bev"))
-            bev = emb if bev is None else bev + emb
+        bev = camera_bev(self.backbone, self.bev_encoder, self.prior_embed, self.cfg, batch)
         prior = _field(batch, "prior_bev") if self.cfg.gal.enabled else None
         layers, q = self.decoder(bev, self.bev_encoder.pos[None], prior)
         last = layers[-1]

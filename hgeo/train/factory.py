@@ -1,6 +1,6 @@
 """The model a config describes: ``build_model(model_cfg) -> (model, criterion, loss weights)``, and
-the data it reads: ``build_dataset(cfg, root, split)`` and ``collate_fn(cfg)`` (centerline frames, or
-lane-segment frames for ``model.task = "lanesegment"``).
+the data it reads: ``build_dataset(cfg, root, split)`` and ``collate_fn(cfg)`` (centerline frames,
+lane-segment frames for ``model.task = "lanesegment"``, map-element frames or clips for ``"vectormap"``).
 
 Training (`hgeo.train.loop`) builds it from the run's config, `hgeo.train.checkpoint.load_model`
 from the config stored in a checkpoint; tests pass a stand-in factory with the same signature.
@@ -12,8 +12,14 @@ from pathlib import Path
 
 
 def build_model(model_cfg):
-    """(model, criterion, loss weights) of the real model: ``TopoModel``, or ``SegmentModel`` for
-    ``model.task = "lanesegment"``."""
+    """(model, criterion, loss weights) of the real model: ``TopoModel``, ``SegmentModel`` for
+    ``model.task = "lanesegment"`` or ``VectorMapModel`` for ``"vectormap"``."""
+    if model_cfg.task == "vectormap":
+        from hgeo.models.vector_criterion import VectorCriterion
+        from hgeo.models.vector_matcher import VectorMatcher
+        from hgeo.models.vectormap import VectorMapModel
+        model = VectorMapModel(model_cfg, backbone=_backbone(model_cfg))
+        return model, VectorCriterion(VectorMatcher(model_cfg), model_cfg), model_cfg.loss_weights
     if model_cfg.task == "lanesegment":
         from hgeo.models.lanesegment import SegmentModel
         from hgeo.models.segment_criterion import SegmentCriterion
@@ -53,7 +59,12 @@ _FEATURE_STORES: dict = {}
 
 def build_dataset(cfg, root, split: str, **kwargs):
     """The dataset of ``split`` that the run config ``cfg``'s model reads: ``OpenLaneDataset`` or, for
-    ``model.task = "lanesegment"``, ``LaneSegmentDataset``. ``kwargs`` go to the dataset."""
+    ``model.task = "lanesegment"``, ``LaneSegmentDataset``, for ``"vectormap"`` ``VectorMapDataset`` (clips of
+    ``model.vectormap.frames_per_sample`` frames unless ``kwargs`` give ``clip``). ``kwargs`` go to the dataset."""
+    if cfg.model.task == "vectormap":
+        from hgeo.data.vector_dataset import VectorMapDataset
+        kwargs.setdefault("clip", cfg.model.vectormap.frames_per_sample)
+        return VectorMapDataset(root, split, cfg.data, num_points=cfg.model.num_points, **kwargs)
     if cfg.model.task == "lanesegment":
         from hgeo.data.segment_dataset import LaneSegmentDataset
         return LaneSegmentDataset(root, split, cfg.data, **kwargs)
@@ -62,7 +73,10 @@ def build_dataset(cfg, root, split: str, **kwargs):
 
 
 def collate_fn(cfg):
-    """The collate function of ``build_dataset``'s samples: ``collate`` or ``collate_segments``."""
+    """The collate function of ``build_dataset``'s samples: ``collate``, ``collate_segments`` or ``collate_vectors``."""
+    if cfg.model.task == "vectormap":
+        from hgeo.data.vector_batch import collate_vectors
+        return collate_vectors
     if cfg.model.task == "lanesegment":
         from hgeo.data.segment_batch import collate_segments
         return collate_segments
