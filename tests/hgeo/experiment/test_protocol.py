@@ -104,7 +104,7 @@ def test_splits_are_held_out_and_rendered_at_the_model_size(name):
 def test_cpu_tables_are_the_papers():
     p = load_protocol('cpu')
     assert set(p.tables) == {'core', 'gal_position', 'loss_weights', 'gad_cl', 'controls', 'missing_views', 'decoder',
-                             'ls_core', 'ls_gal_position'}
+                             'ls_core', 'ls_gal_position', 'vm_core'}
     decoder = p.tables['decoder'].rows
     assert decoder['refine'].config['model.decoder'] == 'refine' and decoder['untrained'].untrained
     assert p.seeds >= 3 and p.tables['missing_views'].missing_views
@@ -115,6 +115,23 @@ def test_cpu_tables_are_the_papers():
     assert betas == [0.001, 0.01, 0.1, 1.0]
     assert [r.config['model.gal.layers'] for n, r in p.tables['gal_position'].rows.items() if n != 'baseline'] \
         == [[1], [3], [5], [1, 3, 5]]
+
+
+def test_cpu_vector_map_table_builds_vector_map_models():
+    """vm_core: every row a valid vector-map run config; GAL and streaming each on and off, the learned prior."""
+    from hgeo.config import Config
+    from hgeo.experiment.tasks import METRICS, task_of
+
+    p = load_protocol('cpu')
+    rows = p.tables['vm_core'].rows
+    for name, row in rows.items():
+        cfg = Config.from_flat(row.config)
+        assert cfg.model.task == 'vectormap' and cfg.model.decoder == 'refine' and task_of(row.config) == 'vectormap', name
+    on = {n: (r.config['model.gal.enabled'], r.config['model.vectormap.streaming']) for n, r in rows.items()}
+    assert {on['vm_baseline'], on['vm_gal'], on['vm_stream'], on['vm_gal_stream']} == {
+        (False, False), (True, False), (False, True), (True, True)}
+    assert rows['vm_gal_learned'].config['data.prior.source'] == 'learned' and rows['vm_untrained'].untrained
+    assert METRICS['vectormap'] == ('AP_ped', 'AP_div', 'AP_boun', 'mAP')
 
 
 def test_cpu_lane_segment_tables_build_lane_segment_models():
