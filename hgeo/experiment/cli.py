@@ -83,8 +83,9 @@ def add_experiment(sub) -> None:
                    help='training frames the constant predictor tries (default 8)')
     q.add_argument('--max-shift', type=float, default=3.0,
                    help='largest shift in x and y, metres, of the nearest-prior search (default 3)')
-    q.add_argument('--benchmark', choices=('centerline', 'lanesegment'), default='centerline',
-                   help='lanesegment: the lane-segment constant guess, DATA/references/<split>-lanesegment.json')
+    q.add_argument('--benchmark', choices=('centerline', 'lanesegment', 'vectormap'), default='centerline',
+                   help='lanesegment / vectormap: the lane-segment or vector-map constant guess, '
+                        'DATA/references/<split>-<benchmark>.json')
     q.set_defaults(func=references_cmd)
 
 
@@ -189,13 +190,13 @@ def references_cmd(args) -> int:
     try:
         protocol = _load(args, 'references')
         data = Path(args.data) if args.data else _default(args, 'data')
-        if args.benchmark == 'lanesegment':
+        if args.benchmark in ('lanesegment', 'vectormap'):
             from hgeo.experiment import segment_references as sr
-            record = sr.write_segment_references(protocol, data, args.split, args.const_frames)
+            record = sr.write_segment_references(protocol, data, args.split, args.const_frames, args.benchmark)
             for name, ref in record['references'].items():
                 print(sr.summary_line(name, ref))
             print(f'hgeo experiment references: {protocol.name} {args.split}: computed in '
-                  f'{time.perf_counter() - t:.1f} s -> {sr.segment_references_path(data, args.split)}')
+                  f'{time.perf_counter() - t:.1f} s -> {sr.segment_references_path(data, args.split, args.benchmark)}')
             return 0
         record, reused = write_references(protocol, data, args.split, args.const_frames, args.max_shift,
                                           progress=True)

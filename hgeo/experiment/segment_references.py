@@ -6,6 +6,11 @@ of the scored split (no traffic elements), and scored with `hgeo.metrics.evaluat
 `frames` training frames spread evenly over the split are tried, and the best (by mAP) is reported
 with the median. A model that does not beat it has learnt a fixed layout. `hgeo experiment
 references --benchmark lanesegment` writes it to `DATA/references/{split}-lanesegment.json`.
+
+The vector-map benchmark's constant guess (`benchmark = "vectormap"`, `--benchmark vectormap`) is the
+same with one training frame's map elements (the scorer's GT elements as a `vectors` prediction,
+`hgeo.metrics.oracle.oracle_submission`), scored with `hgeo.metrics.evaluate_vectormap`, written to
+`DATA/references/{split}-vectormap.json`.
 """
 
 from __future__ import annotations
@@ -36,36 +41,46 @@ def copied_segments(annotation: dict) -> dict:
 
 
 def constant_segment_predictor(data_root, frames: int = CONST_FRAMES, split: str = 'val',
-                               source_split: str = 'train') -> dict:
-    """The lane-segment constant guess (module docstring).
+                               source_split: str = 'train', benchmark: str = 'lanesegment') -> dict:
+    """The lane-segment (or, with `benchmark = "vectormap"`, vector-map) constant guess (module docstring).
 
     Returns:
-        `{'metrics': {AP_ls, AP_ped, mAP, TOP_lsls} of the best source frame, 'best': {'source': token,
-        **metrics}, 'median_mAP', 'frames': k, 'rows': [{'source', **metrics}] per source frame}`.
+        `{'metrics': {AP_ls, AP_ped, mAP, TOP_lsls} (vector map: AP_ped, AP_div, AP_boun, mAP) of the best
+        source frame, 'best': {'source': token, **metrics}, 'median_mAP', 'frames': k, 'rows': [{'source',
+        **metrics}] per source frame}`.
     """
-    from hgeo.metrics import evaluate_lanesegment
+    from hgeo.experiment.tasks import METRICS as TASK_METRICS
+    from hgeo.metrics import evaluate_lanesegment, evaluate_vectormap
+    from hgeo.metrics.oracle import oracle_submission
     from hgeo.train.segment_evaluate import segment_gt
     from hgeo.train.submission import submission
 
     source_gt, gt = segment_gt(data_root, source_split), segment_gt(data_root, split)
     tokens = sorted(source_gt)
     picks = [tokens[i] for i in np.linspace(0, len(tokens) - 1, min(frames, len(tokens))).round().astype(int)]
+    names = TASK_METRICS[benchmark]
+    if benchmark == 'vectormap':
+        vectors = oracle_submission({t: source_gt[t] for t in dict.fromkeys(picks)}, 'vectormap')['results']
     rows = []
     for src in dict.fromkeys(picks):
-        pred = copied_segments(source_gt[src]['annotation'])
-        m = evaluate_lanesegment(gt, submission({t: pred for t in gt}, 'constant'), split=split)
-        rows.append({'source': list(map(str, src)), **{k: float(m[k]) for k in METRICS}})
+        if benchmark == 'vectormap':
+            m = evaluate_vectormap(gt, submission({t: vectors[src] for t in gt}, 'constant'), split=split)
+        else:
+            pred = copied_segments(source_gt[src]['annotation'])
+            m = evaluate_lanesegment(gt, submission({t: pred for t in gt}, 'constant'), split=split)
+        rows.append({'source': list(map(str, src)), **{k: float(m[k]) for k in names}})
     best = max(rows, key=lambda r: r['mAP'])
-    return {'metrics': {k: best[k] for k in METRICS}, 'best': best,
+    return {'metrics': {k: best[k] for k in names}, 'best': best,
             'median_mAP': statistics.median(r['mAP'] for r in rows), 'frames': len(rows), 'rows': rows}
 
 
-def segment_references_path(data, split: str) -> Path:
-    return Path(data) / 'references' / f'{split}-lanesegment.json'
+def segment_references_path(data, split: str, benchmark: str = 'lanesegment') -> Path:
+    return Path(data) / 'references' / f'{split}-{benchmark}.json'
 
 
-def write_segment_references(protocol, data, split: str = 'val', const_frames: int = CONST_FRAMES) -> dict:
-    """The lane-segment constant guess of a protocol split, written to `segment_references_path`.
+def write_segment_references(protocol, data, split: str = 'val', const_frames: int = CONST_FRAMES,
+                             benchmark: str = 'lanesegment') -> dict:
+    """The lane-segment (or vector-map) constant guess of a protocol split, written to `segment_references_path`.
 
     Raises:
         ProtocolError: an unknown split, or data that `prepare` has not written from these splits.
@@ -79,12 +94,16 @@ def write_segment_references(protocol, data, split: str = 'val', const_frames: i
                             f'got {split!r}')
     check_prepared(protocol, Path(data))
     record = {'protocol': protocol.name, 'split': split, 'simdata_split': SIMDATA_SPLIT[split],
-              'references': {'constant': constant_segment_predictor(data, const_frames, SIMDATA_SPLIT[split])}}
-    atomic_write_json(segment_references_path(data, split), record, indent=1)
+              'references': {'constant': constant_segment_predictor(data, const_frames, SIMDATA_SPLIT[split],
+                                                                    benchmark=benchmark)}}
+    atomic_write_json(segment_references_path(data, split, benchmark), record, indent=1)
     return json.loads(json.dumps(record))
 
 
 def summary_line(name: str, ref: dict) -> str:
     m = ref['metrics']
+    if 'AP_div' in m:
+        return (f'{name}: ' + ' '.join(f'{k} {v:.4f}' for k, v in m.items())
+                + f' (best of {ref["frames"]} training frames, median mAP {ref["median_mAP"]:.4f})')
     return (f'{name}: AP_ls {m["AP_ls"]:.4f} AP_ped {m["AP_ped"]:.4f} mAP {m["mAP"]:.4f} TOP_lsls {m["TOP_lsls"]:.4f} '
             f'(best of {ref["frames"]} training frames, median mAP {ref["median_mAP"]:.4f})')
