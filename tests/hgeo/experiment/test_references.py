@@ -179,3 +179,25 @@ def test_references_command_writes_reuses_and_loads(tiny_protocol, prepared, tmp
         assert main(bad) == 2
         err = capsys.readouterr().err
         assert match in err and err.startswith('hgeo experiment references') and err.count('\n') == 1, err
+
+
+def test_the_vector_map_constant_guess_copies_one_training_frame(tiny_protocol, prepared, tiny_frames, capsys):
+    from hgeo.cli import main
+    from hgeo.experiment.segment_references import constant_segment_predictor, segment_references_path
+    from hgeo.metrics import evaluate_vectormap
+    from hgeo.metrics.oracle import oracle_submission
+    from hgeo.train.segment_evaluate import segment_gt
+    from hgeo.train.submission import submission
+
+    res = constant_segment_predictor(prepared, frames=8, split='val', benchmark='vectormap')
+    assert set(res['metrics']) == {'AP_ped', 'AP_div', 'AP_boun', 'mAP'} and res['frames'] == tiny_frames['train']
+    assert res['best'] == max(res['rows'], key=lambda r: r['mAP'])
+    train, val = segment_gt(prepared, 'train'), segment_gt(prepared, 'val')
+    row = res['rows'][0]  # that training frame's map elements copied into every val frame
+    pred = oracle_submission({tuple(row['source']): train[tuple(row['source'])]}, 'vectormap')['results']
+    m = evaluate_vectormap(val, submission({t: pred[tuple(row['source'])] for t in val}), split='val')
+    assert {k: float(m[k]) for k in res['metrics']} == {k: row[k] for k in res['metrics']}
+    argv = ['experiment', 'references', '--protocol', str(tiny_protocol), '--data', str(prepared), '--benchmark',
+            'vectormap']
+    assert main(argv) == 0 and 'constant: AP_ped' in capsys.readouterr().out
+    assert json.loads(segment_references_path(prepared, 'val', 'vectormap').read_text())['split'] == 'val'
