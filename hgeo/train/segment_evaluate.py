@@ -1,5 +1,8 @@
 """Run a lane-segment checkpoint over a split, write the official lane-segment submission and score it
-(`hgeo.metrics.evaluate_lanesegment`: AP_ls, AP_ped, mAP, TOP_lsls and the rest)."""
+(`hgeo.metrics.evaluate_lanesegment`: AP_ls, AP_ped, mAP, TOP_lsls and the rest).
+
+`open_task_split` and `score_and_write` are the parts every benchmark read from the lane-segment GT
+shares (the vector-map one too, `hgeo.train.vector_evaluate`)."""
 
 from __future__ import annotations
 
@@ -14,6 +17,9 @@ from hgeo.train.evaluate import EvaluationError, drop_cameras, parse_cams
 from hgeo.train.segment_submission import to_segment_submission
 from hgeo.train.submission import submission
 from simdata.files import atomic_write, atomic_write_json
+
+#: the benchmarks' names in messages, by model.task
+BENCHMARK_NAMES = {'lanesegment': 'lane-segment', 'vectormap': 'vector-map'}
 
 
 def segment_gt(data_root, split: str, subset: str = '') -> dict:
@@ -39,6 +45,66 @@ def predict_segments(model, loader, device, drop_cams=(), score_threshold: float
     return results
 
 
+def open_task_split(ckpt, data_root, split: str, task: str, *, device: str | None = None, model_factory=None,
+                    subset: str = '', **dataset_kwargs):
+    """What scoring a checkpoint of `model.task = task` on `data_root`'s `split` needs, read from the
+    lane-segment GT (`segment_gt`) and the task's dataset (`hgeo.train.factory.build_dataset`, with
+    `dataset_kwargs`).
+
+    Returns:
+        (model in eval mode on `device`, Config, checkpoint dict, GT `{token: frame}`, dataset, device).
+
+    Raises:
+        EvaluationError: no checkpoint, a model of another task, an unreadable split or GT, or frames with
+            another camera count; one line.
+    """
+    from hgeo.train.checkpoint import load_model
+    from hgeo.train.factory import build_dataset
+
+    if not Path(ckpt).exists():
+        raise EvaluationError(f'no checkpoint at {ckpt}')
+    device = device or ('cuda' if torch.cuda.is_available() else 'cpu')
+    model, cfg, state = load_model(ckpt, device, model_factory)
+    if cfg.model.task != task:
+        raise EvaluationError(f'{ckpt}: model.task is {cfg.model.task!r}; the {BENCHMARK_NAMES.get(task, task)} '
+                              f"benchmark needs a model trained with model.task = {task!r}")
+    gt = segment_gt(data_root, split, subset or cfg.data.subset)
+    try:
+        ds = build_dataset(cfg, data_root, split, subset=subset or None, **dataset_kwargs)
+    except (FileNotFoundError, ValueError, KeyError) as e:
+        raise EvaluationError(f'cannot read split {split!r} of {data_root}: {e}') from None
+    if len(ds.cameras) != cfg.model.views:
+        raise EvaluationError(f'{ckpt}: the model takes {cfg.model.views} cameras (model.num_cams), the frames '
+                              f'of {data_root} have {len(ds.cameras)} ({", ".join(ds.cameras)})')
+    return model, cfg, state, gt, ds, device
+
+
+def score_and_write(results: dict, gt: dict, score, *, state: dict, split: str, drop_cams, ckpt, out=None) -> dict:
+    """Score the per-frame `results` (those with GT) with `score(gt, submission, split=split)`, add the run's
+    facts (frames, step, split, drop_cams, checkpoint, git_revision) and write `<out stem>.pkl` (the
+    submission) and `out` (the metrics JSON) when `out` is given.
+
+    Raises:
+        EvaluationError: a malformed submission.
+    """
+    from hgeo.metrics import SubmissionError
+
+    results = {t: r for t, r in results.items() if t in gt}
+    sub = submission(results)
+    try:
+        metrics = score({t: gt[t] for t in results}, sub, split=split)
+    except SubmissionError as e:
+        raise EvaluationError(f'malformed submission: {e}') from None
+    metrics = {k: float(v) for k, v in metrics.items()}
+    metrics.update(frames=len(results), step=int(state['step']), split=split, drop_cams=list(drop_cams),
+                   checkpoint=str(ckpt), git_revision=state.get('git_revision'))
+    if out:
+        out = Path(out)
+        atomic_write(out.with_suffix('.pkl'), pickle.dumps(sub))
+        atomic_write_json(out, metrics, indent=2, allow_nan=True)
+    return metrics
+
+
 def evaluate_segments(ckpt, data_root, *, split: str = 'val', drop_cams=(), out=None, batch_size: int = 1,
                       score_threshold: float = 0.0, progress: bool = True, device: str | None = None,
                       model_factory=None, subset: str = '') -> dict:
@@ -54,39 +120,13 @@ def evaluate_segments(ckpt, data_root, *, split: str = 'val', drop_cams=(), out=
         EvaluationError: no checkpoint, not a lane-segment model, an unreadable split or GT, or a
             malformed submission; one line.
     """
-    from hgeo.metrics import SubmissionError, evaluate_lanesegment
-    from hgeo.train.checkpoint import load_model
-    from hgeo.train.factory import build_dataset, collate_fn
+    from hgeo.metrics import evaluate_lanesegment
+    from hgeo.train.factory import collate_fn
 
-    if not Path(ckpt).exists():
-        raise EvaluationError(f'no checkpoint at {ckpt}')
-    device = device or ('cuda' if torch.cuda.is_available() else 'cpu')
-    model, cfg, state = load_model(ckpt, device, model_factory)
-    if cfg.model.task != 'lanesegment':
-        raise EvaluationError(f'{ckpt}: model.task is {cfg.model.task!r}; the lane-segment benchmark needs a '
-                              "model trained with model.task = 'lanesegment'")
-    gt = segment_gt(data_root, split, subset or cfg.data.subset)
-    try:
-        ds = build_dataset(cfg, data_root, split, subset=subset or None)
-    except (FileNotFoundError, ValueError, KeyError) as e:
-        raise EvaluationError(f'cannot read split {split!r} of {data_root}: {e}') from None
-    if len(ds.cameras) != cfg.model.views:
-        raise EvaluationError(f'{ckpt}: the model takes {cfg.model.views} cameras (model.num_cams), the frames '
-                              f'of {data_root} have {len(ds.cameras)} ({", ".join(ds.cameras)})')
+    model, cfg, state, gt, ds, device = open_task_split(ckpt, data_root, split, 'lanesegment', device=device,
+                                                        model_factory=model_factory, subset=subset)
     drop_cams = parse_cams(drop_cams, ds.cameras) if isinstance(drop_cams, str) else tuple(drop_cams)
     loader = torch.utils.data.DataLoader(ds, batch_size=batch_size, shuffle=False, collate_fn=collate_fn(cfg))
     results = predict_segments(model, loader, device, drop_cams, score_threshold, progress, ds.cameras)
-    results = {t: r for t, r in results.items() if t in gt}
-    sub = submission(results)
-    try:
-        metrics = evaluate_lanesegment({t: gt[t] for t in results}, sub, split=split)
-    except SubmissionError as e:
-        raise EvaluationError(f'malformed submission: {e}') from None
-    metrics = {k: float(v) for k, v in metrics.items()}
-    metrics.update(frames=len(results), step=int(state['step']), split=split, drop_cams=list(drop_cams),
-                   checkpoint=str(ckpt), git_revision=state.get('git_revision'))
-    if out:
-        out = Path(out)
-        atomic_write(out.with_suffix('.pkl'), pickle.dumps(sub))
-        atomic_write_json(out, metrics, indent=2, allow_nan=True)
-    return metrics
+    return score_and_write(results, gt, evaluate_lanesegment, state=state, split=split, drop_cams=drop_cams,
+                           ckpt=ckpt, out=out)
