@@ -40,7 +40,7 @@ def _variant(config: str, data: str, streaming: bool, steps: int, batch: int) ->
     cfg = with_dataset_cameras(cfg, data, 'train')
     torch.manual_seed(0)
     ds = build_dataset(cfg, data, 'train')
-    b = collate_fn(cfg)([ds[min(i, len(ds) - 1)] for i in range(batch)])
+    b = collate_fn(cfg.model)([ds[min(i, len(ds) - 1)] for i in range(batch)])
     model, criterion, weights = build_model(cfg.model)
     opt = torch.optim.AdamW(model.parameters(), lr=1e-4)
     times = []

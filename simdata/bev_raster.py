@@ -29,12 +29,12 @@ resolution)``; **row 0 is the front** (x = ``x_max``), **column 0 is the left** 
 pixel ``(r, c)`` has its centre at ``x = x_max - (r + 0.5) res``, ``y = y_max - (c + 0.5) res``.
 Defaults: ``RESOLUTION`` = 0.128 m/px over x in [-51.2, 51.2], y in [-25.6, 25.6] -> (4, 800, 400):
 a quarter of hgeo's default 0.512 m BEV cell, so every cell holds 4 x 4 raster pixels whose
-centres are exactly the points ``hgeo.ipm.ipm`` samples (``ipm_supersample = 4``).
+centres are exactly the points ``hgeo.data.ipm.ipm`` samples (``ipm_supersample = 4``).
 On graded roads the ego-frame grid point ``(x, y, 0)`` is moved to the world and the footprint
 is tested there (a vertical projection in the world; off by ``sin(pitch) * height`` where the
 ground curves away from the ego plane, centimetres).
 
-Files: ``bev/{ts}.png``, an RGBA PNG (8 bit): R = divider, G = boundary, B = ped_crossing,
+Files: ``bev/{ts}.png``, an RGBA PNG (8 bit): R = divider, G = road_boundary, B = ped_crossing,
 A = stop_line (``write_bev`` / ``read_bev`` round-trip exactly; ``raster_resolution`` recovers
 the resolution of a raster read back).
 """
@@ -53,10 +53,10 @@ from simdata.layout import bev_path
 from simdata.roadmap.paint import BOUNDARY_BAND_WIDTH, MARKING_WIDTH, STOP_LINE_WIDTH
 from simdata.semantics import SemanticClass
 
-CHANNELS = ("divider", "boundary", "ped_crossing", "stop_line")
-LINE_WIDTHS = {"divider": MARKING_WIDTH, "boundary": BOUNDARY_BAND_WIDTH, "stop_line": STOP_LINE_WIDTH}
+CHANNELS = ("divider", "road_boundary", "ped_crossing", "stop_line")
+LINE_WIDTHS = {"divider": MARKING_WIDTH, "road_boundary": BOUNDARY_BAND_WIDTH, "stop_line": STOP_LINE_WIDTH}
 RESOLUTION = 0.128          # m/px
-X_RANGE = (-51.2, 51.2)     # m, ego x (forward)
+X_RANGE = (-51.2, 51.2)     # m, ego x (forward): the BEV crop of the annotation and the raster
 Y_RANGE = (-25.6, 25.6)     # m, ego y (left)
 
 
@@ -120,7 +120,7 @@ def annotation_footprints(lanesegment_annotation: dict) -> dict[int, object]:
     crossings = [shapely.Polygon(np.asarray(a["points"], np.float64)[:, :2]).buffer(0)
                  for a in areas if int(a["category"]) == 1 and len(a["points"]) >= 3]
     return {0: _lines(dividers, LINE_WIDTHS["divider"]),
-            1: _lines([a["points"] for a in areas if int(a["category"]) == 2], LINE_WIDTHS["boundary"]),
+            1: _lines([a["points"] for a in areas if int(a["category"]) == 2], LINE_WIDTHS["road_boundary"]),
             2: unary_union(crossings) if crossings else None,
             3: _lines([s["points"] for s in ann.get("stop_line", [])], LINE_WIDTHS["stop_line"])}
 

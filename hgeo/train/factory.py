@@ -1,5 +1,5 @@
 """The model a config describes: ``build_model(model_cfg) -> (model, criterion, loss weights)``, and
-the data it reads: ``build_dataset(cfg, root, split)`` and ``collate_fn(cfg)`` (centerline frames,
+the data it reads: ``build_dataset(cfg, root, split)`` and ``collate_fn(model_cfg)`` (centerline frames,
 lane-segment frames for ``model.task = "lanesegment"``, map-element frames or clips for ``"vectormap"``).
 
 Training (`hgeo.train.loop`) builds it from the run's config, `hgeo.train.checkpoint.load_model`
@@ -10,23 +10,31 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from hgeo.data import OpenLaneDataset, collate
+from hgeo.data.segment_batch import collate_segments
+from hgeo.data.segment_dataset import LaneSegmentDataset
+from hgeo.data.vector_batch import collate_vectors
+from hgeo.data.vector_dataset import VectorMapDataset
+from hgeo.models import Criterion, HungarianMatcher, TopoModel
+from hgeo.models.lanesegment import SegmentModel
+from hgeo.models.segment_criterion import SegmentCriterion
+from hgeo.models.segment_matcher import SegmentMatcher
+from hgeo.models.segmenter_backbone import SegmenterBackbone
+from hgeo.models.vector_criterion import VectorCriterion
+from hgeo.models.vector_matcher import VectorMatcher
+from hgeo.models.vectormap import VectorMapModel
+from hgeo.segmenter.checkpoint import SegCheckpointError, load
+
 
 def build_model(model_cfg):
     """(model, criterion, loss weights) of the real model: ``TopoModel``, ``SegmentModel`` for
     ``model.task = "lanesegment"`` or ``VectorMapModel`` for ``"vectormap"``."""
     if model_cfg.task == "vectormap":
-        from hgeo.models.vector_criterion import VectorCriterion
-        from hgeo.models.vector_matcher import VectorMatcher
-        from hgeo.models.vectormap import VectorMapModel
         model = VectorMapModel(model_cfg, backbone=_backbone(model_cfg))
         return model, VectorCriterion(VectorMatcher(model_cfg), model_cfg), model_cfg.loss_weights
     if model_cfg.task == "lanesegment":
-        from hgeo.models.lanesegment import SegmentModel
-        from hgeo.models.segment_criterion import SegmentCriterion
-        from hgeo.models.segment_matcher import SegmentMatcher
         model = SegmentModel(model_cfg, backbone=_backbone(model_cfg))
         return model, SegmentCriterion(SegmentMatcher(model_cfg), model_cfg), model_cfg.loss_weights
-    from hgeo.models import Criterion, HungarianMatcher, TopoModel
     model = TopoModel(model_cfg, backbone=_backbone(model_cfg))
     criterion = Criterion(HungarianMatcher(model_cfg), model_cfg)
     return model, criterion, model_cfg.loss_weights
@@ -41,8 +49,6 @@ def _backbone(model_cfg):
     path = model_cfg.backbone.segmenter_path
     if not path:
         return None
-    from hgeo.models.segmenter_backbone import SegmenterBackbone
-    from hgeo.segmenter.checkpoint import SegCheckpointError, load
     try:
         unet, _, _ = load(path)
     except SegCheckpointError as e:
@@ -62,23 +68,16 @@ def build_dataset(cfg, root, split: str, **kwargs):
     ``model.task = "lanesegment"``, ``LaneSegmentDataset``, for ``"vectormap"`` ``VectorMapDataset`` (clips of
     ``model.vectormap.frames_per_sample`` frames unless ``kwargs`` give ``clip``). ``kwargs`` go to the dataset."""
     if cfg.model.task == "vectormap":
-        from hgeo.data.vector_dataset import VectorMapDataset
         kwargs.setdefault("clip", cfg.model.vectormap.frames_per_sample)
         return VectorMapDataset(root, split, cfg.data, num_points=cfg.model.num_points, **kwargs)
     if cfg.model.task == "lanesegment":
-        from hgeo.data.segment_dataset import LaneSegmentDataset
         return LaneSegmentDataset(root, split, cfg.data, **kwargs)
-    from hgeo.data import OpenLaneDataset
     return OpenLaneDataset(root, split, cfg.data, **kwargs)
 
 
-def collate_fn(cfg):
-    """The collate function of ``build_dataset``'s samples: ``collate``, ``collate_segments`` or ``collate_vectors``."""
-    if cfg.model.task == "vectormap":
-        from hgeo.data.vector_batch import collate_vectors
-        return collate_vectors
-    if cfg.model.task == "lanesegment":
-        from hgeo.data.segment_batch import collate_segments
-        return collate_segments
-    from hgeo.data import collate
-    return collate
+def collate_fn(model_cfg):
+    """The collate function of ``build_dataset``'s samples for the model config ``model_cfg``
+    (``ModelConfig``; None, a model without one: centerline batches): ``collate``, ``collate_segments`` or
+    ``collate_vectors``."""
+    task = getattr(model_cfg, "task", "centerline")
+    return {"lanesegment": collate_segments, "vectormap": collate_vectors}.get(task, collate)

@@ -26,7 +26,7 @@ from hgeo.train import distributed, startup
 from hgeo.train.checkpoint import git_revision, set_rng_state
 from hgeo.train.distributed import Dist
 from hgeo.train.errors import NonFiniteLoss, TrainingError, failed_step, kept
-from hgeo.train.factory import build_model, collate_fn
+from hgeo.train.factory import build_model
 from hgeo.train.in_training_eval import InTrainingEval
 from hgeo.train.param_groups import param_groups
 from hgeo.train.run_folder import RunFolder
@@ -81,7 +81,7 @@ class Harness:
             run); the schedule still follows `cfg.train.steps`. None: run to the end.
         model_factory: `f(model_cfg) -> (model, criterion, weights)`; None: `hgeo.train.factory.build_model`.
         dataset: a ready training dataset (its config is not given the split's cameras); None:
-            `hgeo.train.factory.build_dataset(cfg, data_root, 'train')`.
+            `OpenLaneDataset(data_root, 'train', cfg.data)`.
     """
 
     stop_after: int | None = None
@@ -118,7 +118,7 @@ def train_with(harness: Harness, cfg, data_root, out_dir, *, resume: bool = Fals
         run.open(state, new=saved is None)
         evaluator = InTrainingEval(cfg, data_root, run.ckpt_path) if tc.eval_interval else None
         end = total if harness.stop_after is None else min(total, harness.stop_after)
-        result = _loop(run, state, tc, ds, sampler, per_epoch, end, progress, evaluator, collate_fn(cfg))
+        result = _loop(run, state, tc, ds, sampler, per_epoch, end, progress, evaluator)
         return {**result, 'init_from': report} if report else result
     finally:
         torch.backends.mkldnn.enabled = mkldnn_before
@@ -270,12 +270,13 @@ def _denoising_queries(state: TrainState, batch, tc):
 
 
 def _loop(run: RunFolder, state: TrainState, tc, ds, sampler: EpochSampler, per_epoch: int, end: int,
-          progress: bool, evaluator: InTrainingEval | None, collate) -> dict:
-    """Steps from `state.step` to `end`: log, checkpoint and evaluate at their intervals; `collate` batches
-    `ds`'s samples (`hgeo.train.factory.collate_fn`)."""
+          progress: bool, evaluator: InTrainingEval | None) -> dict:
+    """Steps from `state.step` to `end`: log, checkpoint and evaluate at their intervals."""
+    from hgeo.train.factory import collate_fn
+
     dist = run.dist
     cuda = state.device.type == 'cuda'
-    loader_kw = {'batch_size': tc.batch_size, 'sampler': sampler, 'collate_fn': collate, 'num_workers': tc.num_workers,
+    loader_kw = {'batch_size': tc.batch_size, 'sampler': sampler, 'collate_fn': collate_fn(getattr(state.model, 'cfg', None)), 'num_workers': tc.num_workers,
                  'pin_memory': cuda, 'drop_last': False}
     if tc.num_workers > 0:
         loader_kw['persistent_workers'] = False

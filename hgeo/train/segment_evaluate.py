@@ -126,7 +126,7 @@ def evaluate_segments(ckpt, data_root, *, split: str = 'val', drop_cams=(), out=
     model, cfg, state, gt, ds, device = open_task_split(ckpt, data_root, split, 'lanesegment', device=device,
                                                         model_factory=model_factory, subset=subset)
     drop_cams = parse_cams(drop_cams, ds.cameras) if isinstance(drop_cams, str) else tuple(drop_cams)
-    loader = torch.utils.data.DataLoader(ds, batch_size=batch_size, shuffle=False, collate_fn=collate_fn(cfg))
+    loader = torch.utils.data.DataLoader(ds, batch_size=batch_size, shuffle=False, collate_fn=collate_fn(cfg.model))
     results = predict_segments(model, loader, device, drop_cams, score_threshold, progress, ds.cameras)
     return score_and_write(results, gt, evaluate_lanesegment, state=state, split=split, drop_cams=drop_cams,
                            ckpt=ckpt, out=out)

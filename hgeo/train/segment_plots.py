@@ -141,7 +141,7 @@ def plot_checkpoint_frame(ckpt, data_root, path, *, split: str = "train", index:
     model, cfg, state = load_model(ckpt, device)
     ds = build_dataset(cfg, data_root, split)
     sample = ds[index]
-    batch = collate_fn(cfg)([sample]).to(device)
+    batch = collate_fn(cfg.model)([sample]).to(device)
     with torch.no_grad():
         pred = to_segment_submission(model(batch), batch)[tuple(sample["token"])]["predictions"]
     ann, _ = ds.annotation(index)

@@ -49,7 +49,7 @@ def evaluate_vectors(ckpt, data_root, *, split: str = 'val', drop_cams=(), out=N
     model, cfg, state, gt, ds, device = open_task_split(ckpt, data_root, split, 'vectormap', device=device,
                                                         model_factory=model_factory, subset=subset, clip=1)
     drop_cams = parse_cams(drop_cams, ds.cameras) if isinstance(drop_cams, str) else tuple(drop_cams)
-    loader = torch.utils.data.DataLoader(ds, batch_size=1, shuffle=False, collate_fn=collate_fn(cfg))
+    loader = torch.utils.data.DataLoader(ds, batch_size=1, shuffle=False, collate_fn=collate_fn(cfg.model))
     results = predict_vectors(model, loader, device, drop_cams, score_threshold, progress, ds.cameras)
     return score_and_write(results, gt, evaluate_vectormap, state=state, split=split, drop_cams=drop_cams,
                            ckpt=ckpt, out=out)
