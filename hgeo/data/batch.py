@@ -33,6 +33,8 @@ class Batch:
         tokens: (split, segment_id, timestamp) per sample.
         image_hw: (H0, W0) of the original CAM_FRONT image per sample, pixels (for submissions:
             te box pixels = normalised box * (W0, H0)).
+        lane_groups: (B, N) int64 the GT lanes' GCL groups (``hgeo.models.gcl.group_lanes``; -1 on
+            padding), or None (a batch of samples without ``lane_groups``: the criterion groups the lanes).
     """
 
     images: torch.Tensor
@@ -49,6 +51,7 @@ class Batch:
     tokens: list[tuple[str, str, str]]
     image_hw: list[tuple[int, int]]
     prior_cams: torch.Tensor | None = None
+    lane_groups: torch.Tensor | None = None
 
     def to(self, device: torch.device | str, non_blocking: bool = False) -> Batch:
         """A copy with every tensor on ``device``."""
@@ -79,7 +82,8 @@ def collate(samples: list[dict[str, Any]]) -> Batch:
 
     Each sample holds ``images (6,3,H,W)``, ``intrinsics (6,3,3)``, ``ego_SE3_cam (6,4,4)``,
     ``prior_bev (C,Hb,Wb)``, ``lanes (n,11,3)``, ``te_boxes (t,4)``, ``te_labels (t,)``,
-    ``topology_ll (n,n)``, ``topology_lt (n,t)``, ``token`` and ``image_hw``.
+    ``topology_ll (n,n)``, ``topology_lt (n,t)``, ``token`` and ``image_hw``, and optionally
+    ``prior_cams (6,C,Hb,Wb)`` and ``lane_groups (n,)`` (kept when every sample has them).
     Lanes and traffic elements are zero-padded to the batch maximum (at least 1, so no dimension is empty).
 
     Raises:
@@ -113,6 +117,15 @@ def collate(samples: list[dict[str, Any]]) -> Batch:
         except RuntimeError as e:
             raise ValueError(f"collate: per-sample prior_cams shapes differ: "
                              f"{[tuple(s['prior_cams'].shape) for s in samples]}") from e
+    if all("lane_groups" in s for s in samples):
+        groups = torch.full((len(samples), N), -1, dtype=torch.int64)
+        for b, s in enumerate(samples):
+            g = torch.as_tensor(s["lane_groups"], dtype=torch.int64)
+            if g.shape != (s["lanes"].shape[0],):
+                raise ValueError(f"collate: sample {s.get('token')} has lane_groups {tuple(g.shape)} for "
+                                 f"{s['lanes'].shape[0]} lanes")
+            groups[b, : len(g)] = g
+        stacked["lane_groups"] = groups
     return Batch(
         **stacked,
         lanes=_pad([torch.as_tensor(s["lanes"], dtype=f32) for s in samples], (0,), N),

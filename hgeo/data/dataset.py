@@ -181,6 +181,7 @@ class OpenLaneDataset(Dataset):
             for f in sorted(frames)]
         self.with_images = with_images
         self.semantic_classes = _manifest_classes(str(self.root))
+        self._strengths: dict = {}  # the noisy prior's strength per frame (hgeo.data.priors.perspective_maps)
         self.cameras: tuple[str, ...] = self.cfg.cameras or (
             frame_cameras(self.info(0), self.info_path(0)) if self.tokens else ())
 
@@ -244,7 +245,7 @@ class OpenLaneDataset(Dataset):
                                f"prior.source = {self.cfg.prior.source!r} needs it and the rendered semantic/ "
                                "images, which only a dataset `simdata generate` rendered has (use "
                                "prior.source = 'learned' or 'none')")
-        maps = perspective_maps(sems, self.cfg.prior, self.semantic_classes, (split, seg, ts))
+        maps = perspective_maps(sems, self.cfg.prior, self.semantic_classes, (split, seg, ts), self._strengths)
         return maps, np.stack(Ks), np.stack(Ts)
 
     def compute_prior_cams(self, idx: int, meta: dict | None = None) -> torch.Tensor:
@@ -275,6 +276,18 @@ class OpenLaneDataset(Dataset):
                 if cams is not None:
                     return torch.from_numpy(cams)
         return self.compute_prior_cams(idx, meta)
+
+    def uncached_priors(self) -> int:
+        """How many frames compute their prior on every load: all of them when ``prior.cache`` is off,
+        else those without a cache file for this config (``prior_views``); 0 for ``prior.source = "none"``."""
+        if self.cfg.prior.source == "none":
+            return 0
+        if not self.cfg.prior.cache:
+            return len(self.tokens)
+        key = prior_cache_key(self.cfg)
+        return sum(not any(prior_cache_valid(p, key) for p in (prior_cache_path(self.root, *t, key),
+                                                                 prior_cache_path(self.root, *t)))
+                   for t in self.tokens)
 
     def prior(self, idx: int, meta: dict | None = None) -> torch.Tensor:
         """``prior_bev (C, Hb, Wb)``: ``prior_views`` summed over the cameras."""

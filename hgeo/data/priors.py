@@ -23,6 +23,7 @@ frame (all cameras together) lands near ``target_miou``.
 from __future__ import annotations
 
 import hashlib
+from functools import lru_cache
 
 import cv2
 import numpy as np
@@ -80,6 +81,14 @@ class _Draws:
             self.comps.append((n, lab, rng.random(n), rng.random(n), rng.integers(0, max(C - 1, 1), size=n)))
 
 
+@lru_cache(maxsize=8)
+def _pixel_grid(h: int, w: int) -> tuple[np.ndarray, np.ndarray]:
+    """(gx, gy) (h, w) float32 pixel coordinates, built once per image size (read-only)."""
+    gx, gy = np.meshgrid(np.arange(w, dtype=np.float32), np.arange(h, dtype=np.float32))
+    gx.flags.writeable = gy.flags.writeable = False
+    return gx, gy
+
+
 def _apply(onehot: np.ndarray, d: _Draws, s: float) -> np.ndarray:
     C, h, w = onehot.shape
     out = np.zeros_like(onehot)
@@ -97,7 +106,7 @@ def _apply(onehot: np.ndarray, d: _Draws, s: float) -> np.ndarray:
                 out[dest[k]] |= lab == k
     amp = s * JITTER * max(h, w)
     if amp > 0:
-        gx, gy = np.meshgrid(np.arange(w, dtype=np.float32), np.arange(h, dtype=np.float32))
+        gx, gy = _pixel_grid(h, w)
         mx, my = gx + amp * d.dx, gy + amp * d.dy
         out = np.stack([cv2.remap(o.astype(np.uint8), mx, my, cv2.INTER_NEAREST) > 0 for o in out])
     r = round(s * MORPH)
@@ -129,26 +138,33 @@ def miou(pred: np.ndarray, gt: np.ndarray) -> float:
 
 
 def degrade_to_target(maps: list[np.ndarray], target_miou: float, seeds: list[int],
-                      iters: int = 12) -> tuple[list[np.ndarray], float]:
+                      iters: int = 12, strength: float | None = None) -> tuple[list[np.ndarray], float]:
     """Degrade every camera's (C, h, w) map with one strength chosen by bisection so that the mean
-    IoU over all cameras is close to ``target_miou``. Returns (maps, strength)."""
+    IoU over all cameras is close to ``target_miou``. Returns (maps, strength).
+
+    ``strength``: the strength an earlier call returned for the same maps, target and seeds; the maps
+    are then degraded once with it (the same result as the bisection, without its up to ``iters + 1``
+    degradations)."""
     if target_miou >= 1.0:
         return [m.astype(bool) for m in maps], 0.0
-    draws = [_Draws(m.astype(bool), np.random.default_rng(s)) for m, s in zip(maps, seeds)]
-    gt = np.stack([m.astype(bool) for m in maps])
+    gt = [m.astype(bool) for m in maps]
+    draws = [_Draws(m, np.random.default_rng(s)) for m, s in zip(gt, seeds)]
 
     def run(s):
-        return [_apply(m.astype(bool), d, s) for m, d in zip(maps, draws)]
+        return [_apply(m, d, s) for m, d in zip(gt, draws)]
 
+    if strength is not None:
+        return run(strength), strength
+    stacked = np.stack(gt)
     lo, hi = 0.0, 1.0
     best = run(hi)
-    if miou(np.stack(best), gt) >= target_miou:
+    if miou(np.stack(best), stacked) >= target_miou:
         return best, hi
     best_s = hi
     for _ in range(iters):
         mid = 0.5 * (lo + hi)
         out = run(mid)
-        if miou(np.stack(out), gt) > target_miou:
+        if miou(np.stack(out), stacked) > target_miou:
             lo = mid
         else:
             hi, best, best_s = mid, out, mid
@@ -156,13 +172,21 @@ def degrade_to_target(maps: list[np.ndarray], target_miou: float, seeds: list[in
 
 
 def perspective_maps(sems: list[np.ndarray], prior: PriorConfig, semantic_classes: dict[str, int],
-                     token: tuple[str, ...] = ()) -> np.ndarray:
-    """Semantic images of the six cameras -> (6, C, h, w) float32 maps per ``prior.source``."""
+                     token: tuple[str, ...] = (), strengths: dict | None = None) -> np.ndarray:
+    """Semantic images of the six cameras -> (6, C, h, w) float32 maps per ``prior.source``.
+
+    ``strengths``: a dict that keeps the ``noisy`` prior's bisected strength of each frame (keyed by
+    ``token``, the target and the seeds), so that the next call for the frame degrades once instead of
+    bisecting again; the maps are the same either way."""
     ids = category_ids(prior.classes, semantic_classes)
     maps = [semantic_to_onehot(s, ids) for s in sems]
     if prior.source == "noisy":
         seeds = [frame_seed(prior.seed, *token, str(k)) for k in range(len(maps))]
-        maps, _ = degrade_to_target(maps, prior.target_miou, seeds)
+        key = (tuple(token), prior.target_miou, tuple(seeds), tuple(m.shape for m in maps))
+        known = None if strengths is None else strengths.get(key)
+        maps, strength = degrade_to_target(maps, prior.target_miou, seeds, strength=known)
+        if strengths is not None:
+            strengths[key] = strength
     elif prior.source == "none":
         maps = [np.zeros_like(m) for m in maps]
     return np.stack(maps).astype(np.float32)

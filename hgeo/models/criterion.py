@@ -45,6 +45,10 @@ def _field(batch: Any, name: str):
     return batch[name] if isinstance(batch, dict) else getattr(batch, name)
 
 
+def _field_or_none(batch: Any, name: str):
+    return batch.get(name) if isinstance(batch, dict) else getattr(batch, name, None)
+
+
 def sigmoid_focal(logits: torch.Tensor, targets: torch.Tensor, alpha: float, gamma: float) -> torch.Tensor:
     """Element-wise sigmoid focal loss (RetinaNet), summed."""
     p = logits.sigmoid()
@@ -146,7 +150,7 @@ class Criterion(nn.Module):
                     center = center + (p - gc).abs().sum()
             center = center / n_lanes
         losses["center"] = center
-        losses["gcl"] = self._gcl(outputs, lanes, lane_valid, lm) if cfg.gcl.contrastive and "gcl_embed" in outputs else zero
+        losses["gcl"] = self._gcl(outputs, lanes, lane_valid, lm, _field_or_none(batch, "lane_groups")) if cfg.gcl.contrastive and "gcl_embed" in outputs else zero
 
         losses["bev_seg"] = zero
         if cfg.bev_seg and "bev_seg" in outputs:
@@ -209,8 +213,10 @@ class Criterion(nn.Module):
         return (sigmoid_focal(topo_ll, t_ll, a, g) / t_ll.sum().clamp(min=1),
                 sigmoid_focal(topo_lt, t_lt, a, g) / t_lt.sum().clamp(min=1))
 
-    def _gcl(self, outputs, lanes, lane_valid, lm) -> torch.Tensor:
-        """Query groups: a matched query takes its GT lane's group; an unmatched query the group of the
+    def _gcl(self, outputs, lanes, lane_valid, lm, lane_groups=None) -> torch.Tensor:
+        """Query groups: a matched query takes its GT lane's group (``lane_groups (B, N)`` when the batch
+        carries them, computed once per frame: ``hgeo.train.lane_groups``; else ``group_lanes`` here);
+        an unmatched query the group of the
         nearest GT lane (lane L1 in normalised coordinates; ``gcl.unmatched = "nearest_gt"``) or of its
         own shape (``"own_geometry"``). ``gcl.groups = "random"`` permutes the GT groups first (same
         sizes). Anchors = matched queries. The per-frame sums are averaged over the batch."""
@@ -223,7 +229,8 @@ class Criterion(nn.Module):
         for b, (pi, gi) in enumerate(lm):
             if pi.numel() == 0:
                 continue
-            gt_groups = group_lanes(lanes[b], lane_valid[b], gcfg)
+            gt_groups = (group_lanes(lanes[b], lane_valid[b], gcfg) if lane_groups is None
+                         else lane_groups[b].to(device=lanes.device, copy=True))
             cols = lane_valid[b].nonzero().flatten()
             if gcfg.groups == "random":
                 gt_groups[cols] = gt_groups[cols][torch.randperm(len(cols)).to(cols.device)]

@@ -18,6 +18,7 @@ import json
 import math
 import os
 import random
+import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -363,10 +364,25 @@ def _training_set(cfg, data_root, dataset):
     ds = dataset if dataset is not None else _datasets(cfg, data_root, 'train')
     if len(ds) == 0:
         raise TrainingError(f'no training frames in {data_root}')
+    _warn_uncached_priors(ds, cfg)
+    if getattr(cfg.model, 'gcl', None) is not None and cfg.model.gcl.contrastive:
+        from hgeo.train.lane_groups import WithLaneGroups
+        ds = WithLaneGroups(ds, cfg.model.gcl)
     if cfg.train.cache_in_memory:
         ds = MemoryCache(ds)
     _probe_first_frame(ds, data_root)
     return ds
+
+
+def _warn_uncached_priors(ds, cfg) -> None:
+    """One warning line when training frames will compute their prior at every load (no prior cache)."""
+    count = getattr(ds, 'uncached_priors', None)
+    n = count() if count else 0
+    if n:
+        how = ('prior.cache is off' if not cfg.data.prior.cache else
+               f'no prior cache for this config (run `hgeo prior {ds.root}` first)')
+        print(f'warning: {n} of {len(ds)} training frames compute their {cfg.data.prior.source!r} prior at every '
+              f'load: {how}; training is slower', file=sys.stderr, flush=True)
 
 
 def _with_cameras(cfg, data_root, dataset, resume: bool, init_from):

@@ -81,3 +81,12 @@ def test_random_view_drop_rate_and_one_view_per_sample():
     assert m.any(0).all()  # every view gets dropped sometimes
     assert not random_view_drop(50, 0.0, torch.Generator().manual_seed(0)).any()
     assert torch.equal(m, random_view_drop(4000, 0.25, torch.Generator().manual_seed(0)))
+
+
+def test_collate_pads_lane_groups_with_minus_one():
+    a, b = {**_sample(3, 1, 0), "lane_groups": torch.tensor([0, 1, 2])}, {**_sample(1, 1, 1), "lane_groups": torch.tensor([2])}
+    bt = collate([a, b])
+    assert bt.lane_groups.tolist() == [[0, 1, 2], [2, -1, -1]] and bt.lane_groups.dtype == torch.int64
+    assert collate([_sample(2, 1), b]).lane_groups is None  # only when every sample has them
+    with pytest.raises(ValueError, match="lane_groups"):
+        collate([{**a, "lane_groups": torch.tensor([0])}])

@@ -4,12 +4,11 @@ import subprocess
 import sys
 from pathlib import Path
 
-import numpy as np
 import pytest
 import torch
 
 from hgeo.data import DataConfig, OpenLaneDataset, PriorConfig, collate
-from hgeo.data.priors import degrade, miou
+from hgeo.data.priors import miou
 from hgeo.ipm import ipm_range_mask
 from hgeo.prior_cli import compute, iou_counts
 
@@ -111,9 +110,14 @@ def test_noisy_prior_is_seeded_and_lowers_iou(flat):
     assert i1[0] / u1[0] < 0.95
 
 
-def test_degrade_deterministic():
-    m = np.zeros((2, 40, 60), bool)
-    m[0, 10:20, 10:50] = True
-    m[1, 30:35, 5:25] = True
-    assert np.array_equal(degrade(m, 0.5, 3), degrade(m, 0.5, 3))
-    assert np.array_equal(degrade(m, 0.0, 3), m)
+def test_noisy_prior_of_a_second_load_is_the_first_ones(flat):
+    """The dataset keeps each frame's noisy-prior strength: a second load degrades once, with the same maps."""
+    cfg = DataConfig(prior=PriorConfig(source="noisy", cache=False))
+    ds = OpenLaneDataset(flat, "train", cfg, with_images=False)
+    first = ds.compute_prior_cams(0)
+    assert len(ds._strengths) == 1
+    assert torch.equal(ds.compute_prior_cams(0), first)
+    assert torch.equal(OpenLaneDataset(flat, "train", cfg, with_images=False).compute_prior_cams(0), first)
+    assert ds.uncached_priors() == len(ds)
+    assert OpenLaneDataset(flat, "train", DataConfig(prior=PriorConfig(source="none")), with_images=False
+                           ).uncached_priors() == 0

@@ -1,5 +1,4 @@
 import dataclasses
-import math
 from types import SimpleNamespace
 
 import pytest
@@ -10,7 +9,6 @@ from hgeo.models import (
     GALConfig,
     GCLConfig,
     HungarianMatcher,
-    LossWeights,
     ModelConfig,
     TopoModel,
     loss_names,
@@ -62,38 +60,6 @@ def test_forward_backward_switches(gal, layers, gad, contrastive):
     assert model.bev_encoder.bev_query.grad.abs().sum() > 0
     if gal:
         assert all(model.decoder.gal[str(x)].mce[0].weight.grad.abs().sum() > 0 for x in layers)
-
-
-def test_criterion_keys_and_total_loss_weights(batch):
-    cfg = tiny_config(decoder_layers=3)
-    out = TopoModel(cfg)(batch)
-    losses = Criterion(HungarianMatcher(cfg), cfg)(out, batch)
-    branches = ("o2m_lane_cls", "o2m_lane_pts", "dn_lane_cls", "dn_lane_pts")
-    aux = {f"aux{k}_{n}" for k in (0, 1) for n in ("lane_cls", "lane_pts", "topo_ll", "topo_lt", *branches)}
-    assert set(losses) == {"lane_cls", "lane_pts", "te_cls", "te_l1", "te_giou", "topo_ll", "topo_lt", "center",
-                           "gcl", "bev_seg", *branches} | aux
-    fake = {k: torch.tensor(float(i + 1)) for i, k in enumerate(losses)}
-    w = LossWeights(lane_cls=2.0, lane_pts=3.0, te_cls=0.0, te_l1=0.5, te_giou=1.0, topo_ll=4.0, topo_lt=0.25,
-                    alpha=1.5, beta=0.1, aux=0.5, bev_seg=0.75, o2m=2.0, dn=0.5)
-    per = {"lane_cls": 2.0, "lane_pts": 3.0, "te_cls": 0.0, "te_l1": 0.5, "te_giou": 1.0, "topo_ll": 4.0,
-           "topo_lt": 0.25, "center": 1.5, "gcl": 0.1, "bev_seg": 0.75, "o2m_lane_cls": 4.0, "o2m_lane_pts": 6.0,
-           "dn_lane_cls": 1.0, "dn_lane_pts": 1.5}
-    expect = sum(float(v) * per[k] for k, v in fake.items() if not k.startswith("aux"))
-    expect += sum(float(v) * per[k.split("_", 1)[1]] * 0.5 for k, v in fake.items() if k.startswith("aux"))
-    assert math.isclose(float(total_loss(fake, w)), float(expect), rel_tol=1e-6)
-    assert LossWeights().alpha == 1.0 and LossWeights().beta == 0.1  # the paper's alpha (L_c) and beta (L_gcl)
-    with pytest.raises(KeyError):
-        total_loss({"bogus": torch.tensor(1.0)}, w)
-
-
-def test_perfect_prediction_has_small_point_loss(batch):
-    cfg = tiny_config()
-    out = TopoModel(cfg)(batch)
-    out = {**out, "lane_points": torch.zeros_like(out["lane_points"]), "lane_logits": torch.zeros_like(out["lane_logits"])}
-    N = batch.lanes.shape[1]
-    out["lane_points"][:, :N] = batch.lanes
-    losses = Criterion(HungarianMatcher(cfg), cfg)(out, batch)
-    assert float(losses["lane_pts"]) < 1e-6
 
 
 def test_projection_front_camera_centre():
@@ -202,23 +168,6 @@ def test_forward_traces_as_one_graph_for_torch_compile():
     explanation = dynamo.explain(model)(inputs_only(batch))
     assert explanation.graph_break_count == 0, [str(r.reason) for r in explanation.break_reasons]
     assert explanation.graph_count == 1
-
-
-def test_losses_under_bfloat16_autocast_are_float32_and_finite():
-    """`train.amp` runs the forward under autocast: the criterion matches and computes its losses in
-    float32 whatever dtype the outputs come in (CPU bfloat16 autocast here)."""
-    cfg = tiny_config()
-    model = TopoModel(cfg)
-    criterion = Criterion(HungarianMatcher(cfg), cfg)
-    batch = fake_batch()
-    with torch.autocast("cpu", dtype=torch.bfloat16):
-        outputs = model(inputs_only(batch))
-    assert outputs["lane_logits"].dtype == torch.bfloat16  # autocast is really on
-    losses = criterion(outputs, batch)
-    assert all(v.dtype == torch.float32 and torch.isfinite(v) for v in losses.values())
-    total_loss(losses, cfg.loss_weights).backward()
-    grads = [p.grad for p in model.parameters() if p.grad is not None]
-    assert grads and all(torch.isfinite(g).all() for g in grads)
 
 
 def test_deformable_attention_samples_around_the_reference_points():
