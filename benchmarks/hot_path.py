@@ -106,9 +106,11 @@ def measure(data: Path, steps: int) -> dict:
 def repeat(tree: Path, data: Path, steps: int) -> dict:
     """``measure`` in a fresh process importing ``hgeo`` from ``tree``."""
     env = {**os.environ, "PYTHONPATH": str(tree)}
-    code = (f"import json, sys; sys.path.insert(0, {str(ROOT / 'benchmarks')!r}); import hot_path; "
+    code = (f"import json, sys; sys.path.insert(1, {str(ROOT / 'benchmarks')!r}); import hot_path, hgeo; "
+            f"assert hgeo.__file__.startswith({str(tree)!r}), hgeo.__file__; "
             f"print(json.dumps(hot_path.measure(__import__('pathlib').Path({str(data)!r}), {steps})))")
-    run = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=False)
+    run = subprocess.run([sys.executable, "-c", code], env=env, cwd=tree, capture_output=True, text=True,
+                         check=False)  # cwd: `-c` puts it first on sys.path
     if run.returncode:
         raise SystemExit(f"hot_path: the repeat on {tree} failed: {run.stderr.strip().splitlines()[-1:]}")
     return json.loads(run.stdout.strip().splitlines()[-1])

@@ -8,7 +8,9 @@ nor a retried Ray task changes a byte.
 
 from __future__ import annotations
 
+import os
 import signal
+import sys
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from multiprocessing import get_context
 
@@ -19,37 +21,91 @@ from simdata.segment import build_segment
 RAY_MAX_RETRIES = 3
 
 
-#: set in a worker process by its first SIGINT: the segments queued to it after that start no more
+#: set in a worker process by its first SIGINT or SIGTERM: the segments queued to it after that start no more
 _interrupted = False
+#: in a worker process: a segment is being built (an interrupt then stops it, and it cleans up after itself)
+_busy = False
+#: in a worker process: the pid of the process that started it
+_parent = None
 
 
-def _on_sigint(signum, frame) -> None:
+def _parent_gone() -> bool:
+    return _parent is not None and os.getppid() != _parent
+
+
+def _on_signal(signum, frame) -> None:
+    """A worker's SIGINT / SIGTERM: the first one stops the segment in progress (KeyboardInterrupt; it
+    removes what it wrote) and every segment queued after it; later ones, and one that finds the
+    worker idle, change nothing more. An idle worker whose parent is gone exits at once."""
     global _interrupted
+    first = not _interrupted
     _interrupted = True
-    raise KeyboardInterrupt
+    if not _busy:
+        if _parent_gone():
+            os._exit(128 + signum)
+        return
+    if first:
+        raise KeyboardInterrupt
 
 
-def _init_worker() -> None:
-    """Worker start: Ctrl-C stops the segment in progress (it cleans up after itself) and every segment
-    already queued to this worker, so that the pool shuts down at once. A worker whose SIGINT is
-    ignored (a run started in the background) keeps it ignored."""
+def _set_parent_death_signal() -> None:
+    """Linux: SIGTERM to this worker when its parent dies, even by SIGKILL (prctl PR_SET_PDEATHSIG)."""
+    if not sys.platform.startswith("linux"):
+        return
+    try:
+        import ctypes
+        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM, 0, 0, 0)  # 1 = PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
+
+
+def _init_worker(parent: int) -> None:
+    """Worker start: Ctrl-C (SIGINT to the process group) and SIGTERM (the parent's, on its own
+    SIGTERM or Ctrl-C, or the kernel's when the parent dies) stop the segment in progress (it cleans up
+    after itself) and every segment already queued to this worker, so that the pool shuts down at
+    once. A worker whose SIGINT is ignored (a run started in the background) keeps it ignored."""
+    global _parent
+    _parent = parent
+    signal.signal(signal.SIGTERM, _on_signal)
     if signal.getsignal(signal.SIGINT) is not signal.SIG_IGN:
-        signal.signal(signal.SIGINT, _on_sigint)
+        signal.signal(signal.SIGINT, _on_signal)
+    _set_parent_death_signal()
+    if _parent_gone():  # the parent died before the death signal was set
+        os._exit(128 + signal.SIGTERM)
 
 
 def _build_segment(job: GenerateJob, index: int, prev):
+    global _busy
     if _interrupted:
         raise KeyboardInterrupt
-    return build_segment(job, index, prev)
+    _busy = True
+    try:
+        return build_segment(job, index, prev)
+    finally:
+        _busy = False
+        if _parent_gone():  # nobody to report to: write nothing more
+            os._exit(128 + signal.SIGTERM)
+
+
+def _stop_workers(pool: ProcessPoolExecutor) -> None:
+    """SIGTERM to every worker of ``pool`` (each stops its segment in progress and skips the queued ones)."""
+    for proc in list((getattr(pool, "_processes", None) or {}).values()):
+        try:
+            os.kill(proc.pid, signal.SIGTERM)
+        except (ProcessLookupError, AttributeError):
+            pass
 
 
 def run_processes(job: GenerateJob, work: dict, on_done, on_fail) -> None:
     """Segments in ``job.workers`` local processes (spawned: one libsumo and one Mitsuba each)."""
     workers = min(job.workers, max(1, len(work)))
-    with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"), initializer=_init_worker) as pool:
-        futures = {pool.submit(_build_segment, job, i, prev): i for i, prev in work.items()}
-        pending = set(futures)
+    with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"), initializer=_init_worker,
+                             initargs=(os.getpid(),)) as pool:
+        futures: dict = {}
         try:
+            for i, prev in work.items():
+                futures[pool.submit(_build_segment, job, i, prev)] = i
+            pending = set(futures)
             while pending:
                 finished, pending = wait(pending, return_when=FIRST_COMPLETED)
                 for fut in sorted(finished, key=futures.get):
@@ -59,9 +115,10 @@ def run_processes(job: GenerateJob, work: dict, on_done, on_fail) -> None:
                         on_fail(futures[fut], exc)
                     else:
                         on_done(futures[fut], *result)
-        except BaseException:
+        except BaseException:  # Ctrl-C, SIGTERM (simdata.cli turns it into KeyboardInterrupt), a bug
             for f in futures:
                 f.cancel()
+            _stop_workers(pool)  # the pool's exit then waits for them: no worker outlives the run
             raise
 
 

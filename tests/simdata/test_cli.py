@@ -4,6 +4,9 @@ import json
 import shutil
 import subprocess
 import sys
+from pathlib import Path
+
+import pytest
 
 from simdata.cli import main
 
@@ -45,34 +48,123 @@ def test_generate_bad_preset_is_one_line(tmp_path):
     assert str(bad) in proc.stderr and "road.lanes" in proc.stderr
 
 
-def test_interrupt_leaves_only_complete_segments(tmp_path):
-    """Ctrl-C mid-run: a clear message, exit 130, and no half-written segment or temp file."""
+#: ``simdata`` with a hook in the parent: once the manifest records its first segment, it touches
+#: ``$SIMDATA_TEST_READY`` and blocks there until a signal arrives (the workers go on meanwhile), so a
+#: test signals a run that is certainly mid-way, whatever the machine's speed. SIGINT gets the handler an
+#: interactive terminal gives (a test run started in the background ignores it, and that is inherited).
+_BLOCKING_CLI = (
+    "import os, pathlib, runpy, signal, sys, time\n"
+    "signal.signal(signal.SIGINT, signal.default_int_handler)\n"
+    "from simdata.manifest import Manifest\n"
+    "done = Manifest.done\n"
+    "def done_then_block(self, record):\n"
+    "    done(self, record)\n"
+    "    pathlib.Path(os.environ['SIMDATA_TEST_READY']).touch()\n"
+    "    while True:\n"
+    "        time.sleep(3600)\n"
+    "Manifest.done = done_then_block\n"
+    "sys.argv[0] = 'simdata'\n"
+    "runpy.run_module('simdata.cli', run_name='__main__')\n")
+
+
+def _start_blocking(tmp_path, *args):
+    """The blocking ``simdata`` (``_BLOCKING_CLI``) in its own session, once it has recorded a segment."""
     import os
-    import signal
     import time
 
-    out = tmp_path / "o"
-    # a test run started in the background (`make test &`) ignores SIGINT, and an ignored signal is
-    # inherited: the child restores the handler an interactive terminal would give it
-    cli = ("import runpy, signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler); "
-           "sys.argv[0] = 'simdata'; runpy.run_module('simdata.cli', run_name='__main__')")
-    proc = subprocess.Popen([sys.executable, "-c", cli, "generate", "crossroad", "--out", str(out),
-                             "--segments", "400", "--frames", "6", "--no-render", "--quiet"],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
-    deadline = time.time() + 120
-    while not any((out / "train").glob("0*")) and time.time() < deadline and proc.poll() is None:
+    ready = tmp_path / "ready"
+    proc = subprocess.Popen([sys.executable, "-c", _BLOCKING_CLI, *args], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True,
+                            env={**os.environ, "SIMDATA_TEST_READY": str(ready)})
+    deadline = time.time() + 300
+    while not ready.exists() and proc.poll() is None and time.time() < deadline:
+        time.sleep(0.1)  # waits for the hook; the run cannot finish while the hook blocks
+    assert ready.exists(), proc.communicate(timeout=60)[1][-2000:]
+    return proc
+
+
+def _live_in_group(pgid: int) -> list[str]:
+    """Processes of process group ``pgid`` that are not zombies (from /proc): "pid name"."""
+    import pathlib
+
+    out = []
+    for stat in pathlib.Path("/proc").glob("[0-9]*/stat"):
+        try:
+            text = stat.read_text()
+        except OSError:
+            continue
+        name, rest = text[text.index("(") + 1: text.rindex(")")], text[text.rindex(")") + 2:].split()
+        if int(rest[2]) == pgid and rest[0] != "Z":
+            out.append(f"{stat.parent.name} {name}")
+    return out
+
+
+def _assert_nothing_left(proc, out):
+    """After the parent exits: no process of its group lives on (workers, resource tracker) and no
+    segment appears after it; no temporary file; every segment folder complete."""
+    import time
+
+    after_exit = sorted(p.name for p in (out / "train").iterdir())
+    deadline = time.time() + 60
+    while _live_in_group(proc.pid) and time.time() < deadline:
         time.sleep(0.2)
-    assert proc.poll() is None, "the run ended before it could be interrupted"
-    os.killpg(proc.pid, signal.SIGINT)
-    _, err = proc.communicate(timeout=60)
-    assert proc.returncode == 130, (proc.returncode, err)
-    assert "interrupted" in err and "Traceback" not in err
+    assert not _live_in_group(proc.pid), f"left running: {_live_in_group(proc.pid)}"
+    assert sorted(p.name for p in (out / "train").iterdir()) == after_exit, "segments written after the exit"
     assert not [p for p in out.rglob(".*")], "temporary files left behind"
     segments = sorted((out / "train").iterdir())
     assert 1 <= len(segments) < 400
     for seg in segments:
         assert len(list((seg / "info").glob("*[0-9].json"))) == 6
         assert len(list((seg / "info").glob("*-ls.json"))) == 6
+
+
+_LONG_RUN = ("generate", "crossroad", "--segments", "400", "--frames", "6", "--no-render", "--quiet")
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads the process table from /proc")
+def test_interrupt_leaves_only_complete_segments(tmp_path):
+    """Ctrl-C mid-run (SIGINT to the process group): a clear message, exit 130, no half-written
+    segment or temp file, and no process left."""
+    import os
+    import signal
+
+    out = tmp_path / "o"
+    proc = _start_blocking(tmp_path, *_LONG_RUN, "--out", str(out), "--workers", "2")
+    os.killpg(proc.pid, signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, (proc.returncode, err)
+    assert "interrupted" in err and "Traceback" not in err
+    _assert_nothing_left(proc, out)
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads the process table from /proc")
+@pytest.mark.parametrize("workers", [1, 2])
+def test_sigterm_stops_the_workers_as_ctrl_c_does(tmp_path, workers):
+    """SIGTERM to the parent alone (what ``timeout`` and schedulers send): exit 143 with one line, the
+    workers stop (their segment in progress removed), none outlives the parent, nothing is written after."""
+    import signal
+
+    out = tmp_path / "o"
+    proc = _start_blocking(tmp_path, *_LONG_RUN, "--out", str(out), "--workers", str(workers))
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 143, (proc.returncode, err)
+    assert "terminated (SIGTERM)" in err and "Traceback" not in err
+    _assert_nothing_left(proc, out)
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the parent-death signal is Linux's")
+def test_sigkill_to_the_parent_alone_stops_its_workers(tmp_path):
+    """The parent killed outright (SIGKILL, no chance to clean up): the kernel's parent-death signal
+    stops each worker, which removes its segment in progress and writes nothing more."""
+    import signal
+
+    out = tmp_path / "o"
+    proc = _start_blocking(tmp_path, *_LONG_RUN, "--out", str(out), "--workers", "2")
+    proc.send_signal(signal.SIGKILL)
+    proc.communicate(timeout=60)
+    assert proc.returncode == -signal.SIGKILL
+    _assert_nothing_left(proc, out)
 
 
 def _tree_bytes(root, exclude=()):
@@ -90,28 +182,20 @@ def test_sigkill_halfway_then_resume_is_byte_identical(tmp_path):
     --resume: the dataset validates and every byte equals an uninterrupted run's."""
     import os
     import signal
-    import time
 
     from simdata.validate import validate
 
     ref = tmp_path / "ref"
     subprocess.run(_generate_cmd(ref), check=True, capture_output=True)
     out = tmp_path / "killed"
-    proc = subprocess.Popen(_generate_cmd(out, "--workers", "2"), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            start_new_session=True)
+    proc = _start_blocking(tmp_path, *_generate_cmd(out, "--workers", "2")[3:])
 
     def recorded():
-        try:
-            return len(json.loads((out / "manifest.json").read_text())["splits"]["val"]["segments"])
-        except (OSError, ValueError, KeyError):
-            return 0
+        return len(json.loads((out / "manifest.json").read_text())["splits"]["val"]["segments"])
 
-    deadline = time.time() + 120
-    while recorded() < 1 and proc.poll() is None and time.time() < deadline:
-        time.sleep(0.05)
     os.killpg(proc.pid, signal.SIGKILL)
     proc.communicate(timeout=60)
-    assert proc.returncode == -signal.SIGKILL, "the run finished before it could be killed"
+    assert proc.returncode == -signal.SIGKILL
     assert 1 <= recorded() < 4
     assert not (out / "data_dict_subset_B.json").exists()  # collections are built at the end only
     resumed = subprocess.run(_generate_cmd(out, "--resume"), capture_output=True, text=True, check=False)
