@@ -17,7 +17,6 @@ others being written).
 from __future__ import annotations
 
 import argparse
-import contextlib
 import sys
 import warnings
 from pathlib import Path
@@ -34,37 +33,9 @@ def _preset_subset(scene: str) -> str:
     return RIG_SUBSETS[load_scene(scene).rig.cameras]
 
 
-class Terminated(KeyboardInterrupt):
-    """SIGTERM (a scheduler, ``timeout``, ``kill``) during ``generate``: it stops the run as Ctrl-C does."""
-
-
-@contextlib.contextmanager
-def _sigterm_interrupts():
-    """SIGTERM raises ``Terminated`` in the main thread while the block runs (the first one only): the
-    workers are stopped and the unfinished segments removed, as on Ctrl-C, instead of the process
-    dying at once and leaving its workers running."""
-    import signal
-    import threading
-
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    fired = []
-
-    def on_term(signum, frame):
-        if not fired:
-            fired.append(signum)
-            raise Terminated
-
-    before = signal.signal(signal.SIGTERM, on_term)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGTERM, before)
-
-
 def _cmd_generate(args) -> int:
     from simdata.generate import GenerateJob, generate
+    from simdata.signals import sigterm_interrupts
 
     ray_address = None if args.ray in (None, LOCAL_RAY) else args.ray
     subset = args.subset if args.subset is not None else _preset_subset(args.scene)
@@ -73,7 +44,7 @@ def _cmd_generate(args) -> int:
                       render=not args.no_render, subset=subset, resume=args.resume,
                       backend="ray" if args.ray is not None else "process", ray_address=ray_address,
                       only_segment=args.only_segment, overwrite=args.overwrite)
-    with warnings.catch_warnings(), _sigterm_interrupts():
+    with warnings.catch_warnings(), sigterm_interrupts():
         warnings.simplefilter("always")
         warnings.formatwarning = lambda msg, *a, **k: f"simdata: warning: {msg}\n"
         summary = generate(job, progress=not args.quiet, raise_on_failure=False)
@@ -199,6 +170,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return args.func(args)
     except KeyboardInterrupt as exc:
+        from simdata.signals import Terminated
+
         term = isinstance(exc, Terminated)
         print(f"simdata: {'terminated (SIGTERM)' if term else 'interrupted'}; finished segments are kept and "
               "unfinished ones removed (rerun with --resume to reuse the finished ones)", file=sys.stderr)

@@ -13,9 +13,9 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("simdata", "hgeo")
-#: the `simdata` modules hgeo may import: the dataset format and the safe readers
+#: the `simdata` modules hgeo may import: the dataset format, the safe readers and SIGTERM handling
 SIMDATA_PUBLIC = {"simdata.files", "simdata.layout", "simdata.bev_raster", "simdata.semantics",
-                  "simdata.safe_paths", "simdata.safe_pickle"}
+                  "simdata.safe_paths", "simdata.safe_pickle", "simdata.signals"}
 RENDER_EXTRA = ("mitsuba", "drjit", "trimesh")
 
 

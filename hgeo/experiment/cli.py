@@ -111,17 +111,21 @@ def prepare_cmd(args) -> int:
 def run_cmd(args) -> int:
     from hgeo.experiment.protocol import ProtocolError
     from hgeo.experiment.run import run_table
+    from simdata.signals import Terminated, sigterm_interrupts
 
     try:
         protocol = _load(args, 'run')
         data = Path(args.data) if args.data else _default(args, 'data')
         runs = Path(args.runs) if args.runs else _default(args, 'runs')
-        results = run_table(protocol, args.table, data, runs, seeds=args.seeds, rows=_rows(args.rows),
-                            workers=args.workers, echo=print)
+        with sigterm_interrupts():  # SIGTERM stops the runs as Ctrl-C does (run_table stops its workers)
+            results = run_table(protocol, args.table, data, runs, seeds=args.seeds, rows=_rows(args.rows),
+                                workers=args.workers, echo=print)
     except (ProtocolError, ValueError, OSError) as e:
         return _fail('run', e)
-    except KeyboardInterrupt:
-        return _fail('run', 'interrupted: run it again to resume')
+    except KeyboardInterrupt as e:
+        _fail('run', f'{"terminated (SIGTERM)" if isinstance(e, Terminated) else "interrupted"}: '
+                     'run it again to resume')
+        return 143 if isinstance(e, Terminated) else 130
     failed = [r for r in results if r.status == 'failed']
     counts = {s: sum(r.status == s for r in results) for s in ('done', 'reused', 'failed')}
     print(f'hgeo experiment run: {args.table}: {counts["done"]} done, {counts["reused"]} reused, '

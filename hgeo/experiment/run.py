@@ -195,6 +195,33 @@ def run_table(protocol: Protocol, table_name: str, data, runs, *, seeds: int | N
             pending.append((row, seed, path))
     running: list = []
     env = dict(os.environ, OMP_NUM_THREADS=str(threads), MKL_NUM_THREADS=str(threads))
+    try:
+        _run_pending(pending, running, results, data, threads, workers, env, echo)
+    except BaseException:  # Ctrl-C, SIGTERM (as KeyboardInterrupt), a bug: no worker outlives the parent
+        _stop(running)
+        raise
+    order = {(r, s): i for i, (r, s) in enumerate((r, s) for r in names for s in range(n_seeds))}
+    return sorted(results, key=lambda r: order[(r.row, r.seed)])
+
+
+def _stop(running: list, grace: float = 30.0) -> None:
+    """SIGTERM to every running worker, SIGKILL to one still alive after ``grace`` seconds; logs closed.
+    A stopped run resumes from its last checkpoint next time."""
+    for *_, proc, _log, _t0 in running:
+        if proc.poll() is None:
+            proc.terminate()
+    deadline = time.perf_counter() + grace
+    for *_, proc, log, _t0 in running:
+        try:
+            proc.wait(timeout=max(0.0, deadline - time.perf_counter()))
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+        log.close()
+
+
+def _run_pending(pending, running, results, data, threads, workers, env, echo) -> None:
+    """Start the pending (row, seed) runs, ``workers`` at a time, and record each as it ends."""
     while pending or running:
         while pending and len(running) < max(1, workers):
             row, seed, path = pending.pop(0)
@@ -220,6 +247,4 @@ def run_table(protocol: Protocol, table_name: str, data, runs, *, seeds: int | N
                 why = err.read_text().strip() if err.exists() else f'exit status {proc.returncode}'
                 results.append(RunResult(row, seed, path, 'failed', dt, why))
                 echo(f'{row} seed {seed}: FAILED after {dt:.1f} s: {why} (log: {path / "log.txt"})')
-    order = {(r, s): i for i, (r, s) in enumerate((r, s) for r in names for s in range(n_seeds))}
-    return sorted(results, key=lambda r: order[(r.row, r.seed)])
 
