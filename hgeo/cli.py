@@ -116,6 +116,8 @@ def add_score(sub) -> None:
     p.add_argument('--split', default='auto',
                    help="GT split to score: a name (val, train, test), 'all', or 'auto' (default): "
                         'the split all submission tokens share, every split when they are mixed')
+    p.add_argument('--subset', default='', help='with a dataset directory as --gt: the data_dict_{SUBSET} to '
+                                                'score (needed where the directory holds several)')
     p.add_argument('--out', help='write the metrics as JSON here')
     p.set_defaults(func=score)
 
@@ -128,19 +130,25 @@ def score(args) -> int:
         evaluate_lanesegment,
         evaluate_vectormap,
     )
+    from hgeo.metrics.io import data_dict_of
 
     split = None if args.split == 'all' else args.split
     out_dir = os.path.dirname(os.path.abspath(args.out)) if args.out else None
     if out_dir and not os.path.isdir(out_dir):
         return _fail('score', f'cannot write {args.out}: no such directory {out_dir}')
     try:
+        gt = args.gt
+        if args.subset:
+            if not os.path.isdir(gt):
+                return _fail('score', f'--subset {args.subset} needs a dataset directory as --gt, got {gt}')
+            gt = data_dict_of(gt, args.subset)
         if args.benchmark == 'centerline':
-            metrics = evaluate_centerline(args.gt, args.pred, point_interval=args.point_interval, split=split,
+            metrics = evaluate_centerline(gt, args.pred, point_interval=args.point_interval, split=split,
                                           progress=True)
         elif args.benchmark == 'lanesegment':
-            metrics = evaluate_lanesegment(args.gt, args.pred, split=split, progress=True)
+            metrics = evaluate_lanesegment(gt, args.pred, split=split, progress=True)
         else:
-            metrics = evaluate_vectormap(args.gt, args.pred, split=split, progress=True)
+            metrics = evaluate_vectormap(gt, args.pred, split=split, progress=True)
     except SubmissionError as e:
         print(f'hgeo score: malformed submission: {e}', file=sys.stderr)
         return 2

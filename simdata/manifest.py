@@ -139,7 +139,8 @@ class Manifest:
 
     Segment records are kept sorted by id, so the file does not depend on the completion order.
     A split the manifest records as made from another preset or seed is refused (``--overwrite``
-    replaces it), and so is ``--resume`` when any of ``RESUME_KEYS`` differs.
+    replaces it), and so is ``--resume`` when any of ``RESUME_KEYS`` differs, and any run of another
+    subset than the one the folder holds.
     """
 
     def __init__(self, job: GenerateJob, cfg, json_version: str):
@@ -147,6 +148,7 @@ class Manifest:
         self.path = layout.manifest_path(job.out)
         self.json_version = json_version
         self.data = _read_for_update(self.path, job.overwrite)
+        self._check_same_subset()
         self.rendered = bool(job.render and cfg.render.enabled)
         self.head = {
             "versions": versions(),
@@ -163,6 +165,15 @@ class Manifest:
         same_run = all(old.get(k) == v for k, v in self.head.items())
         self.previous = {r["segment_id"]: r for r in old.get("segments", [])} if same_run else {}
         self.records: dict[str, dict] = {}
+
+    def _check_same_subset(self) -> None:
+        """Refuse a run of another subset into a folder that holds one: its ``data_dict_*`` would sit
+        beside the other subset's, and a reader could not tell which of them a split belongs to."""
+        have = self.data.get("subset", layout.DEFAULT_SUBSET) if self.data.get("splits") else None
+        if have is not None and have != self.job.subset:
+            raise ValueError(f"{self.path}: the folder holds {have} data, this run makes {self.job.subset} "
+                             "(--subset or the preset's rig.cameras): choose another --out; one folder holds "
+                             "one subset")
 
     def _check_same_inputs(self, old: dict) -> None:
         """Refuse to mix two runs in one split: another preset or seed, or ``--resume`` of other inputs."""

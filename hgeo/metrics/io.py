@@ -96,13 +96,29 @@ def _frame_from_json(path: str, point_interval: int, lanesegment: bool) -> dict:
     return {'annotation': ann}
 
 
-def _load_directory(root: str, benchmark: str, point_interval: int, split: str | None) -> dict:
+def data_dict_of(root: str, subset: str = '') -> str:
+    """The ``data_dict_{subset}.json`` of dataset directory ``root``: of ``subset``, or the only one there.
+
+    Raises:
+        GroundTruthError: none there, not that subset's, or several and no ``subset`` (one line).
+    """
     dicts = sorted(glob.glob(os.path.join(root, 'data_dict_*.json')))
-    preferred = [d for d in dicts if os.path.basename(d) == 'data_dict_subset_B.json']
-    if preferred:
-        dicts = preferred
+    names = [os.path.basename(d)[len('data_dict_'):-len('.json')] for d in dicts]
+    if subset:
+        if subset not in names:
+            raise GroundTruthError(f'{root} has no data_dict_{subset}.json (subsets there: '
+                                   f'{", ".join(names) or "none"})')
+        return dicts[names.index(subset)]
     if len(dicts) != 1:
-        raise GroundTruthError(f'expected one data_dict_*.json in {root}, found {len(dicts)}')
+        if not dicts:
+            raise GroundTruthError(f'{root} has no data_dict_*.json (expected a dataset in the OpenLane-V2 layout)')
+        raise GroundTruthError(f'{root} holds the index of several subsets ({", ".join(names)}): pick one with '
+                               '--subset')
+    return dicts[0]
+
+
+def _load_directory(root: str, benchmark: str, point_interval: int, split: str | None, subset: str = '') -> dict:
+    dicts = [data_dict_of(root, subset)]
     try:
         with open(dicts[0]) as f:
             index = json.load(f)
@@ -145,7 +161,9 @@ def load_ground_truth(source, benchmark: str = 'centerline', point_interval: int
     """Load GT as `{token: frame}`.
 
     Args:
-        source: collected `.pkl` path, dataset directory, or an already loaded dict.
+        source: collected `.pkl` path, dataset directory (the one subset whose `data_dict_*.json` it
+            holds), a dataset directory's `data_dict_{subset}.json` (that subset, where it holds several),
+            or an already loaded dict.
         benchmark: 'centerline' reads `{ts}.json`; 'lanesegment'/'vectormap' read `{ts}-ls.json`.
         point_interval: centerline subsampling for a directory (20 = the val/test collection).
         split: keep only the frames of this split (token[0], e.g. 'val'); None keeps all.
@@ -154,14 +172,18 @@ def load_ground_truth(source, benchmark: str = 'centerline', point_interval: int
         dict token -> frame with `frame['annotation']`.
 
     Raises:
-        GroundTruthError: unreadable file or directory, or no frame of `split`.
+        GroundTruthError: unreadable file or directory, a directory of several subsets, or no frame of `split`.
     """
     if isinstance(source, dict):
         gt = source
     else:
         path = os.fspath(source)
+        name = os.path.basename(path)
         if os.path.isdir(path):
             gt = _load_directory(path, benchmark, point_interval, split)
+        elif name.startswith('data_dict_') and name.endswith('.json'):  # one subset's index of a directory
+            gt = _load_directory(os.path.dirname(path) or '.', benchmark, point_interval, split,
+                                 name[len('data_dict_'):-len('.json')])
         else:
             gt = _load_pickle(path, 'GT')
     if not isinstance(gt, dict):

@@ -48,13 +48,17 @@ def gt_collection(data_root, split: str, point_interval: int = 20, subset: str =
     `subset` is empty), centerlines taken `[::point_interval]` when the collection keeps every point
     (train: 201 -> 11 points, as val/test)."""
     from hgeo.metrics import GroundTruthError, load_ground_truth
+    from hgeo.metrics.io import data_dict_of
     paths = [p for p in sorted(glob.glob(os.path.join(data_root, f'data_dict_{subset or "*"}_{split}.pkl')))
              if not p.endswith('_lanesegnet.pkl')]
-    if not paths:
-        if glob.glob(os.path.join(data_root, 'data_dict_*.json')):
-            return load_ground_truth(data_root, 'centerline', point_interval, split)
-        raise EvaluationError(f'no GT collection data_dict_*_{split}.pkl in {data_root}')
+    if len(paths) > 1:
+        raise EvaluationError(f'{data_root} holds the {split} collections of several subsets '
+                              f'({", ".join(os.path.basename(p) for p in paths)}): pick one with data.subset')
     try:
+        if not paths:
+            if glob.glob(os.path.join(data_root, 'data_dict_*.json')):
+                return load_ground_truth(data_dict_of(data_root, subset), 'centerline', point_interval, split)
+            raise EvaluationError(f'no GT collection data_dict_*_{split}.pkl in {data_root}')
         gt = load_ground_truth(paths[0], 'centerline', point_interval, split)
     except GroundTruthError as e:
         raise EvaluationError(str(e)) from None

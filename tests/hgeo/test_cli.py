@@ -106,6 +106,33 @@ def test_score_directory_with_train_and_val_uses_the_submission_split(tmp_path, 
     assert main(['score', '--gt', str(tmp_path), '--pred', str(tmp_path / 'both.pkl')]) == 0
 
 
+def test_score_a_directory_of_two_subsets_needs_subset(tmp_path, capsys):
+    """Both subsets' data_dict_* in one folder: refused in one line unless --subset picks one."""
+    from hgeo.metrics.oracle import oracle_submission
+    write_two_splits(tmp_path)
+    val = oracle_submission(tmp_path, 'centerline', split='val')
+    (tmp_path / 'val.pkl').write_bytes(pickle.dumps(val))
+    index = json.loads((tmp_path / 'data_dict_subset_B.json').read_text())
+    (tmp_path / 'data_dict_subset_A.json').write_text(json.dumps({'train': index['train']}))
+    args = ['score', '--gt', str(tmp_path), '--pred', str(tmp_path / 'val.pkl')]
+    capsys.readouterr()
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert err.count('\n') == 1 and str(tmp_path) in err and 'subset_A, subset_B' in err and '--subset' in err
+    out = tmp_path / 'm.json'
+    assert main(args + ['--subset', 'subset_B', '--out', str(out)]) == 0
+    assert abs(json.loads(out.read_text())['DET_l'] - 1) < 1e-6
+    capsys.readouterr()
+    assert main(args + ['--subset', 'subset_A']) == 2  # subset_A has no val split
+    assert "split 'val' not in" in capsys.readouterr().err
+    assert main(args + ['--subset', 'subset_C']) == 2
+    err = capsys.readouterr().err
+    assert err.count('\n') == 1 and 'data_dict_subset_C.json' in err
+    assert main(['score', '--gt', str(tmp_path / 'val.pkl'), '--pred', str(tmp_path / 'val.pkl'),
+                 '--subset', 'subset_B']) == 2
+    assert 'needs a dataset directory' in capsys.readouterr().err
+
+
 # --------------------------------------------------------------------------- error paths: one line, exit 2
 
 

@@ -108,3 +108,16 @@ def test_the_manifest_refuses_to_mix_runs_and_keeps_records_sorted(tmp_path):
     again = Manifest(_job(tmp_path, resume=True), cfg, "v2.1.0")  # same inputs: the records are offered again
     assert sorted(again.previous) == ["00000", "00001"]
     assert Manifest(_job(tmp_path, seed=5, overwrite=True), cfg, "v2.1.0").previous == {}
+
+
+def test_the_manifest_refuses_another_subset_in_the_folder(tmp_path):
+    """One folder holds one subset: a run of subset_A into a subset_B folder (any split, even with
+    --overwrite) is refused in one line before anything is written."""
+    cfg = load_scene("tiny")
+    Manifest(_job(tmp_path), cfg, "v2.1.0").start()
+    before = (tmp_path / "manifest.json").read_bytes()
+    for kw in ({}, {"split": "train"}, {"overwrite": True}):
+        with pytest.raises(ValueError, match=r"holds subset_B data, this run makes subset_A .*choose another --out"):
+            Manifest(_job(tmp_path, subset="subset_A", **kw), cfg, "v2.1.0")
+    assert (tmp_path / "manifest.json").read_bytes() == before
+    Manifest(_job(tmp_path, split="train"), cfg, "v2.1.0")  # the same subset: another split is fine
