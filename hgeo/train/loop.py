@@ -8,7 +8,8 @@ resumed run continues bit for bit.
 Run directory layout (`--out RUN`):
     RUN/last.pt        latest good checkpoint (model/optimizer/scheduler/step/RNG, flat config, git rev)
     RUN/config.json    the flat config of the run
-    RUN/metrics.jsonl  one JSON object per logged step (and per in-training evaluation)
+    RUN/metrics.jsonl  one JSON object per logged step (and per in-training evaluation); a new run into a
+                       folder of an old one starts it afresh, --resume appends
     RUN/tb/            TensorBoard events, when tensorboard is installed
 """
 
@@ -448,7 +449,8 @@ class _Run:
                              json.dumps({'config': self.flat, 'git_revision': self.revision}, indent=2))
             if new:
                 self.save(state, 0)  # a good checkpoint exists from the start
-            self.log = open(self.out / 'metrics.jsonl', 'a') if self.dist.main else None  # noqa: SIM115 - closed by close()
+            # a new run starts its log afresh (an old run's lines in the folder are not this run's); a resumed one appends
+            self.log = open(self.out / 'metrics.jsonl', 'w' if new else 'a') if self.dist.main else None  # noqa: SIM115 - closed by close()
             self.tb = _tensorboard(self.out / 'tb') if self.dist.main else None
         except OSError as e:
             if self.created:
