@@ -1,20 +1,31 @@
 """What the restricted unpickler and the submission limits cost on a realistic submission.
 
     OMP_NUM_THREADS=1 .venv/bin/python benchmarks/safe_loading.py [--frames 200] [--lanes 300] [--tes 100]
+                                                                  [--runs 3]
 
 Prints the pickle size, `pickle.loads` against `simdata.safe_pickle.loads`, and
-`hgeo.metrics.check_submission` (validation with the limits), best of three runs each.
+`hgeo.metrics.check_submission` (validation with the limits), the median of ``--runs`` runs each.
+Then the refusals that must not cost what the hostile input would (tests/hgeo/metrics/test_safe_loading.py
+checks that they happen, this how long they take): a small pickle of a million shared lane dicts and
+one of a 10^5 x 10^5 topology matrix of shared rows, each loaded and refused by `check_submission`
+with the file's value budget, and `hgeo.metrics.limits.exceeds` on 10^10 shared values; each as a
+median, and as a ratio to validating the realistic submission above.
 """
 
 from __future__ import annotations
 
 import argparse
 import pickle
+import statistics
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 
-from hgeo.metrics import check_submission
+from hgeo.metrics import SubmissionError, check_submission
+from hgeo.metrics.io import load_submission, value_budget
+from hgeo.metrics.limits import exceeds
 from simdata import safe_pickle
 
 
@@ -33,13 +44,34 @@ def submission(frames: int, lanes: int, tes: int, seed: int = 0) -> dict:
     return {'method': 'benchmark', 'results': results}
 
 
-def best_of(fn, runs: int = 3) -> float:
+def median_of(fn, runs: int = 3) -> float:
     times = []
     for _ in range(runs):
         start = time.perf_counter()
         fn()
         times.append(time.perf_counter() - start)
-    return min(times)
+    return statistics.median(times)
+
+
+def hostile(kind: str) -> dict:
+    """A one-frame submission that a small pickle holds and that would expand enormously: ``lanes``
+    (10^6 references to one lane dict) or ``matrix`` (a 10^5 x 10^5 topology of one shared row)."""
+    sub = submission(1, 2, 1)
+    preds = next(iter(sub['results'].values()))['predictions']
+    if kind == 'lanes':
+        preds['lane_centerline'] = [preds['lane_centerline'][0]] * 10 ** 6
+    else:
+        preds['topology_lclc'] = [[0.0] * 10 ** 5] * 10 ** 5
+    return sub
+
+
+def refuse(path: Path, tokens) -> str:
+    """Load the pickle at ``path`` and validate it as ``hgeo score`` does; the refusal's message."""
+    try:
+        check_submission(load_submission(path), tokens, max_values=value_budget(path))
+    except SubmissionError as e:
+        return str(e)
+    raise SystemExit(f'safe_loading: {path} was not refused')
 
 
 def main() -> None:
@@ -47,15 +79,30 @@ def main() -> None:
     ap.add_argument('--frames', type=int, default=200)
     ap.add_argument('--lanes', type=int, default=300)
     ap.add_argument('--tes', type=int, default=100)
+    ap.add_argument('--runs', type=int, default=3)
     args = ap.parse_args()
+    def timed(fn):
+        return median_of(fn, args.runs)
+
     sub = submission(args.frames, args.lanes, args.tes)
     blob = pickle.dumps(sub)
     tokens = list(sub['results'])
     print(f'{args.frames} frames x {args.lanes} lanes / {args.tes} traffic elements: {len(blob) / 2 ** 20:.1f} MiB')
-    print(f'pickle.loads       {best_of(lambda: pickle.loads(blob)) * 1e3:7.0f} ms')
-    print(f'safe_pickle.loads  {best_of(lambda: safe_pickle.loads(blob)) * 1e3:7.0f} ms')
-    t = best_of(lambda: check_submission(sub, tokens, max_values=len(blob) * 4))
+    print(f'pickle.loads       {timed(lambda: pickle.loads(blob)) * 1e3:7.0f} ms')
+    print(f'safe_pickle.loads  {timed(lambda: safe_pickle.loads(blob)) * 1e3:7.0f} ms')
+    t = timed(lambda: check_submission(sub, tokens, max_values=len(blob) * 4))
     print(f'check_submission   {t * 1e3:7.0f} ms ({t / args.frames * 1e3:.2f} ms per frame)')
+    with tempfile.TemporaryDirectory() as tmp:
+        for kind in ('lanes', 'matrix'):
+            bad = hostile(kind)
+            path = Path(tmp) / f'{kind}.pkl'
+            path.write_bytes(pickle.dumps(bad))
+            r = timed(lambda path=path, bad=bad: refuse(path, list(bad['results'])))
+            print(f'refuse {kind:6s}      {r * 1e3:7.0f} ms for a {path.stat().st_size / 2 ** 20:.1f} MiB pickle '
+                  f'(x{r / t:.2f} the realistic check): {refuse(path, list(bad["results"]))[:70]}')
+    row = [0.0] * 10 ** 5
+    e = timed(lambda: exceeds([row] * 10 ** 5, 10 ** 4))
+    print(f'exceeds 10^10      {e * 1e3:7.1f} ms (x{e / t:.4f} the realistic check)')
 
 
 if __name__ == '__main__':

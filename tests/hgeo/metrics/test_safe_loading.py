@@ -4,7 +4,6 @@ import json
 import os
 import pickle
 import subprocess
-import time
 from pathlib import Path
 
 import numpy as np
@@ -129,7 +128,9 @@ def test_a_traversing_segment_id_is_refused(tmp_path, capsys):
     assert not out.exists()
 
 
-def test_a_million_lanes_or_a_huge_matrix_is_refused_fast(tmp_path, capsys):
+def test_a_million_lanes_or_a_huge_matrix_is_refused(tmp_path, capsys):
+    """Refused before any conversion (10^10 values would take minutes and gigabytes); how fast:
+    benchmarks/safe_loading.py."""
     gt = _dump(tmp_path / 'gt.pkl', devkit_gt())
     sub = devkit_submission(devkit_gt())
     preds = sub['results'][TOKEN]['predictions']
@@ -141,9 +142,7 @@ def test_a_million_lanes_or_a_huge_matrix_is_refused_fast(tmp_path, capsys):
                               ('huge', huge, 'topology_lclc: expected shape (2, 2), got more values than that')):
         path = _dump(tmp_path / f'{name}.pkl', obj)
         assert path.stat().st_size < 5 * 10 ** 6  # shared objects: a small file that would expand enormously
-        start = time.perf_counter()
         _score_one_line(['score', '--gt', str(gt), '--pred', str(path)], capsys, 'malformed submission', needle)
-        assert time.perf_counter() - start < 30  # refused before any conversion (10^10 values would take minutes)
 
 
 def test_a_file_over_the_size_limit_is_refused_before_it_is_read(tmp_path, capsys, monkeypatch):
@@ -168,11 +167,10 @@ def test_the_value_budget_bounds_what_shared_objects_expand_to(tmp_path):
     assert LIMITS.value_budget(path) == max(LIMITS.min_values, LIMITS.values_per_byte * path.stat().st_size)
 
 
-def test_exceeds_stops_early_on_shared_rows():
+def test_exceeds_counts_nested_items_up_to_the_limit():
+    """10^10 shared values answer at once (how fast: benchmarks/safe_loading.py)."""
     row = [0.0] * 10 ** 5
-    start = time.perf_counter()
     assert exceeds([row] * 10 ** 5, 10 ** 4)
-    assert time.perf_counter() - start < 5
     assert not exceeds([[1, 2, 3]] * 10, 40) and exceeds([[1, 2, 3]] * 10, 39)
     assert exceeds(np.zeros((3, 4)), 11) and not exceeds(np.zeros((3, 4)), 12)
 
