@@ -8,7 +8,7 @@ STAMP  := $(VENV)/.installed
 LLVM19 := /usr/lib/x86_64-linux-gnu/libLLVM-19.so
 DEMO   ?= demo_out
 
-.PHONY: all install system-deps demo test lint clean
+.PHONY: all install system-deps demo test test-devkit lint clean
 
 all: test
 
@@ -40,8 +40,17 @@ demo: $(STAMP)
 	$(VENV)/bin/simdata preview $(DEMO) --sheet --out $(DEMO)/contact_sheet.png
 	@echo ">> wrote $(DEMO)/ (OpenLane-V2 layout), $(DEMO)/preview.png and $(DEMO)/contact_sheet.png"
 
-test: $(STAMP)
+# The suite, with the official devkit's environment built first (`devkit`, once) where a Python 3.8
+# is found, so that the parity and collection tests run; otherwise one line says why they skip.
+test: $(STAMP) test-devkit
 	$(VENV)/bin/python -m pytest -q -n 2 tests
+
+test-devkit:
+	@if [ -z "$(PYTHON38)" ]; then \
+	  echo "!! no Python 3.8 (python3.8 on PATH or \$$HOME/.pyenv/versions/3.8*): the devkit parity and collection tests skip"; \
+	elif ! $(MAKE) --no-print-directory devkit; then \
+	  echo "!! make devkit failed (see above; pip needs PyPI): the devkit parity and collection tests skip"; \
+	fi
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check simdata hgeo tests benchmarks
@@ -50,7 +59,8 @@ clean:
 	rm -rf $(DEMO) .pytest_cache .ruff_cache
 
 # The official OpenLane-V2 devkit (openlanev2==2.1.0) in its own Python 3.8 venv, for
-# `make parity` and tests/hgeo/metrics/test_devkit_parity.py (never needed by `make test`).
+# `make parity` and the devkit tests (tests/hgeo/metrics/test_devkit_parity.py and the collection
+# tests); `make test` builds it when a Python 3.8 is there (a few minutes, once).
 # Its own pin ortools==9.2.9972 is gone from PyPI; 9.3 still has pywrapgraph.
 DEVKIT_VENV := .venv-devkit
 # First interpreter that really is 3.8: python3.8 on PATH (a pyenv shim may exist but refuse), else pyenv's.
@@ -67,11 +77,13 @@ $(DEVKIT_VENV)/.installed:
 	  echo "!! make devkit needs Python 3.8: no working python3.8 on PATH and none in \$$HOME/.pyenv/versions/3.8*/bin/python" >&2; \
 	  exit 1; \
 	fi
-	"$(PYTHON38)" -m venv $(DEVKIT_VENV)
-	$(DEVKIT_VENV)/bin/pip install -q --no-deps openlanev2==2.1.0
+	@# a failed build leaves no half environment behind (the devkit tests look for its interpreter)
+	"$(PYTHON38)" -m venv $(DEVKIT_VENV) && \
+	$(DEVKIT_VENV)/bin/pip install -q --no-deps openlanev2==2.1.0 && \
 	$(DEVKIT_VENV)/bin/pip install -q numpy==1.23.5 scipy shapely==2.0.1 similaritymeasures tqdm \
-	  ortools==9.3.10497 scikit-learn iso3166 chardet opencv-python-headless==4.8.1.78
-	$(DEVKIT_VENV)/bin/python -c 'from openlanev2.centerline.evaluation import evaluate; from openlanev2.lanesegment.evaluation import evaluate'
+	  ortools==9.3.10497 scikit-learn iso3166 chardet opencv-python-headless==4.8.1.78 && \
+	$(DEVKIT_VENV)/bin/python -c 'from openlanev2.centerline.evaluation import evaluate; from openlanev2.lanesegment.evaluation import evaluate' \
+	  || { rm -rf $(DEVKIT_VENV); exit 1; }
 	@touch $@
 
 parity: $(STAMP) $(DEVKIT_VENV)/.installed

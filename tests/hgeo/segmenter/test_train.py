@@ -1,5 +1,5 @@
 """The segmenter on a freshly rendered tiny dataset (real SUMO + Mitsuba at 128x72): a few training
-steps, eval, the learned prior and its cache, and the one-line error paths."""
+steps, eval, the learned prior and its cache, and the one-line error paths; the class weights."""
 
 from __future__ import annotations
 
@@ -10,6 +10,8 @@ import pytest
 import torch
 
 from hgeo.cli import main
+from hgeo.segmenter.config import SEG_CLASSES, SegmenterConfig
+from hgeo.segmenter.train import class_weights
 
 ROOT = Path(__file__).resolve().parents[3]
 SCENE = ROOT / "configs" / "overfit_scene.toml"  # 128x72, 1 spp
@@ -123,3 +125,13 @@ def test_error_paths_are_one_line(data, tmp_path, capsys):
     _one_line(capsys, ["prior", str(data), "--source", "learned"], "prior.segmenter")
     _one_line(capsys, ["prior", str(data), "--source", "learned", "--segmenter", str(tmp_path / "none.pt")],
               "no segmenter checkpoint", "none.pt")
+
+
+def test_class_weights_favour_thin_classes():
+    cfg = SegmenterConfig()
+    freq = np.array([0.01, 0.005, 0.01, 0.0, 0.3, 0.675])
+    w = class_weights(freq, cfg)
+    assert w[SEG_CLASSES.index("divider")] > 5 * w[SEG_CLASSES.index("road")] > 0
+    assert w.max() == cfg.train.max_class_weight  # absent stop_line capped
+    fixed = cfg.replace_train(class_weights=(1.0,) * 6)
+    assert class_weights(freq, fixed).tolist() == [1.0] * 6

@@ -16,10 +16,8 @@ import os
 import sys
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).parent))
-
 import torch
-from standin import SyntheticDataset, standin_factory
+from standin import SyntheticDataset, standin_factory  # a script: its own folder is on sys.path
 
 from hgeo.config import Config
 from hgeo.train.loop import NonFiniteLoss, train

@@ -3,12 +3,13 @@
 import math
 
 import torch
-from standin import SyntheticDataset
 
 from hgeo.data import DataConfig, collate
 from hgeo.data.batch import CAMERAS
 from hgeo.ipm import camera_coverage, ipm, ipm_range_mask
 from hgeo.train.evaluate import drop_cameras, parse_cams
+
+from .standin import SyntheticDataset
 
 
 def _rig(H: int, W: int) -> tuple[torch.Tensor, torch.Tensor]:

@@ -1,12 +1,13 @@
 """hgeo.train.factory: the model, criterion and loss weights of a config belong together."""
 
 import torch
-from standin import sample
 
 from hgeo.data import collate
 from hgeo.models import Criterion, GCLConfig, TopoModel, loss_names, tiny_config
 from hgeo.models.criterion import total_loss
 from hgeo.train.factory import build_model
+
+from .standin import sample
 
 
 def test_build_model_gives_a_model_its_criterion_scores():

@@ -4,12 +4,13 @@ import json
 
 import pytest
 import torch
-from standin import StandInCriterion, StandInModel, SyntheticDataset, standin_factory
 
 from hgeo.config import Config
 from hgeo.train.checkpoint import load_checkpoint
 from hgeo.train.config import TrainConfig
 from hgeo.train.loop import NonFiniteLoss, TrainingError, train
+
+from .standin import StandInCriterion, StandInModel, SyntheticDataset, standin_factory
 
 
 def _cfg(**train):

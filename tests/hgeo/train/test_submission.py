@@ -1,11 +1,12 @@
 import numpy as np
 import pytest
 import torch
-from standin import StandInModel, sample
 
 from hgeo.data import collate
 from hgeo.metrics import check_submission, evaluate_centerline
 from hgeo.train.submission import submission, to_submission
+
+from .standin import StandInModel, sample
 
 
 def _outputs_and_batch():

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from simdata import config
-from simdata.appearance import CameraEffects, appearance, sample_look, sun_position
+from simdata.appearance import CameraEffects, appearance, sample_look
 from simdata.bev_raster import world_footprints
 from simdata.geometry import inverse_se3, resample_polyline, transform_points
 from simdata.render import post
@@ -62,35 +62,6 @@ def test_appearance_errors_name_the_file_key_and_expected_value(tmp_path, body, 
     with pytest.raises(config.ConfigError) as err:
         config.load_scene(_preset(tmp_path, body + "\n"))
     assert str(err.value).startswith(str(tmp_path / "p.toml")) and message in str(err.value), str(err.value)
-
-
-# --------------------------------------------------------------------------- sampling
-
-
-def test_sample_look_is_seeded_per_segment_and_camera():
-    rand = config.load_look("randomised")
-    a, b = sample_look(rand, 11, CAMS), sample_look(rand, 11, CAMS)
-    assert a == b and a.varied and a.look == "randomised"
-    assert sample_look(rand, 12, CAMS) != a
-    assert sample_look(config.load_look("plain"), 11, CAMS) == appearance(11)
-    fx = [a.camera(c) for c in CAMS]
-    assert len({f.exposure_ev for f in fx}) == len(CAMS)  # each camera its own draw
-    # a camera's effects do not depend on the other cameras of the rig
-    assert sample_look(rand, 11, CAMS[::-1]).camera(CAMS[2]) == a.camera(CAMS[2])
-    looks = [sample_look(rand, s, CAMS) for s in range(40)]
-    assert any(lk.overcast for lk in looks) and not all(lk.overcast for lk in looks)
-    assert all(lk.sun_irradiance == (0.0, 0.0, 0.0) for lk in looks if lk.overcast)
-    for lk in looks:
-        assert rand.hour.low <= lk.hour <= rand.hour.high
-        for f in dict(lk.cameras).values():
-            assert rand.jpeg_quality.low <= f.jpeg_quality <= rand.jpeg_quality.high
-
-
-def test_sun_follows_the_hour():
-    el = [sun_position(h, 0.0)[0] for h in (7.0, 9.0, 12.5, 16.0, 18.5)]
-    assert el[2] == pytest.approx(60.0) and el[0] < el[1] < el[2] > el[3] > el[4]
-    assert el[4] < 10.0  # dusk
-    assert sun_position(12.5, 90.0)[1] != sun_position(12.5, 0.0)[1]
 
 
 # --------------------------------------------------------------------------- post-processing

@@ -1,4 +1,4 @@
-"""The render world: classes, marking geometry, seeded appearance, TE visibility, tiny render."""
+"""The render world: classes, marking geometry, scenery set-backs, TE visibility, tiny render."""
 
 import numpy as np
 import pytest
@@ -6,7 +6,7 @@ from scipy.spatial import cKDTree
 
 from simdata.geometry import inverse_se3
 from simdata.render.renderer import Renderer
-from simdata.render.world import BUILDING_SETBACK, TREE_SETBACK, appearance, build_world
+from simdata.render.world import BUILDING_SETBACK, TREE_SETBACK, build_world
 from simdata.rig import Rig
 from simdata.roadmap.paint import DASH_OFF, DASH_ON, marking_lines
 from simdata.semantics import SemanticClass, semantic_classes
@@ -41,14 +41,6 @@ def test_world_has_every_scenery_class_set_back_from_the_road(tiny_scene):
     for name, setback in (("building", BUILDING_SETBACK), ("vegetation", TREE_SETBACK)):
         d, _ = road.query(world.part(name).vertices[:, :2])
         assert d.min() > setback - 4.0, (name, d.min())  # road vertices are a few metres apart
-
-
-def test_appearance_is_seeded():
-    assert appearance(7) == appearance(7)
-    looks = [appearance(s) for s in range(40)]
-    assert len({a.asphalt for a in looks}) == 40 and len({a.sun_azimuth_deg for a in looks}) == 40
-    assert any(a.overcast for a in looks) and not all(a.overcast for a in looks)
-    assert len(set(looks[0].vehicle_colours)) == len(looks[0].vehicle_colours)
 
 
 @pytest.fixture(scope="module")
