@@ -51,6 +51,39 @@ def tiny_renderers(tiny_scene):
     return mk
 
 
+@pytest.mark.parametrize(("preset", "seed"), [("crossroad", 0), ("crossroad", 7), ("t_junction", 7)])
+def test_kerbs_bands_and_sidewalks_never_reach_into_a_lane(preset, seed, tmp_path):
+    """At junction corners too (the junction outline and the lane shapes differ there): no vertex of a
+    kerb, boundary band or sidewalk lies inside a lane (road lanes and connectors alike, 0.2 m in from
+    its edges), and no band or sidewalk top covers any of that, so what is seen of a lane's middle is
+    road or paint; a kerb pixel under a projected centerline point is a nearer kerb hiding it. (A
+    sidewalk top may overlap a lane's outer 5 cm: SUMO's sidewalk beside a taper, clipped
+    only where the overlap is more than slivers.)"""
+    import shapely
+    from shapely.geometry import Polygon
+    from shapely.ops import unary_union
+
+    from simdata import config
+    from simdata.network import build_network
+    from simdata.roadmap import extract_roadmap
+
+    params = config.sample_segment(config.load_scene(preset), np.random.default_rng(seed))
+    net_path = build_network(params, tmp_path)
+    roadmap = extract_roadmap(net_path)
+    world = build_world(net_path, roadmap, seed=seed)
+    lanes = unary_union([Polygon(np.vstack([lane.left_laneline[:, :2], lane.right_laneline[::-1, :2]])).buffer(0)
+                         for lane in roadmap.lanes])
+    inner = lanes.buffer(-0.2)
+    raised = [p for p in world.parts if p.semantic in (SemanticClass.ROAD_BOUNDARY, SemanticClass.SIDEWALK)]
+    assert {p.name for p in raised} >= {"kerb", "boundary_band", "sidewalk"}
+    for part in raised:
+        inside = shapely.contains_xy(inner, part.vertices[:, 0], part.vertices[:, 1])
+        assert not inside.any(), (part.name, part.vertices[inside][:3])
+        tris = [Polygon(t) for t in part.vertices[part.faces][:, :, :2]]
+        cover = unary_union([t for t in tris if t.area > 1e-6])
+        assert cover.intersection(inner).area < 1e-3, part.name
+
+
 def test_tiny_render_same_seed_same_bytes(tiny_renderers, tiny_scene):
     ego = tiny_scene.frames[1]
     a, b, c = (r.render(ego) for r in tiny_renderers)
