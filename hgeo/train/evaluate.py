@@ -44,8 +44,8 @@ def drop_cameras(batch, cams, cameras=CAMERAS):
 
 
 def gt_collection(data_root, split: str, point_interval: int = 20, subset: str = '') -> dict:
-    """`{token: frame}` GT of `split` from `DATA/data_dict_{subset}_{split}.pkl` (any subset's when
-    `subset` is empty), centerlines taken `[::point_interval]` when the collection keeps every point
+    """`{token: frame}` GT of `split` from `DATA/data_dict_{subset}_{split}.pkl` (or `data_dict_{subset}.json`;
+    the one subset there when `subset` is empty, several refused), centerlines taken `[::point_interval]` when the collection keeps every point
     (train: 201 -> 11 points, as val/test)."""
     from hgeo.metrics import GroundTruthError, load_ground_truth
     from hgeo.metrics.io import data_dict_of

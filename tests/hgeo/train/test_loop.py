@@ -54,16 +54,14 @@ def test_a_new_run_into_an_old_run_folder_starts_its_log_afresh(tmp_path):
     """metrics.jsonl holds this run's steps only: a fresh run into the folder of an older (longer) run
     replaces its log; --resume appends to it."""
     ds = SyntheticDataset(4)
-    train(_cfg(steps=5, seed=1), None, tmp_path, model_factory=standin_factory, dataset=ds, progress=False)
-    train(_cfg(steps=3), None, tmp_path, model_factory=standin_factory, dataset=ds, progress=False)
+    _train(_cfg(steps=5, seed=1), tmp_path, dataset=ds, progress=False)
+    _train(_cfg(steps=3), tmp_path, dataset=ds, progress=False)
     assert sorted(_losses(tmp_path)) == [1, 2, 3]
     fresh = _losses(tmp_path)
-    train(_cfg(steps=3), None, tmp_path / 'alone', model_factory=standin_factory, dataset=ds, progress=False)
+    _train(_cfg(steps=3), tmp_path / 'alone', dataset=ds, progress=False)
     assert _losses(tmp_path / 'alone') == fresh  # the old run's lines are gone, not merely outnumbered
-    train(_cfg(steps=5), None, tmp_path / 'alone', stop_after=3, model_factory=standin_factory, dataset=ds,
-          progress=False)
-    train(_cfg(steps=5), None, tmp_path / 'alone', resume=True, model_factory=standin_factory, dataset=ds,
-          progress=False)
+    _train(_cfg(steps=5), tmp_path / 'alone', stop_after=3, dataset=ds, progress=False)
+    _train(_cfg(steps=5), tmp_path / 'alone', resume=True, dataset=ds, progress=False)
     assert sorted(_losses(tmp_path / 'alone')) == [1, 2, 3, 4, 5]
 
 
