@@ -75,7 +75,7 @@ def test_losses_under_bfloat16_autocast_are_float32_and_close_to_float32():
     for k, v in losses.items():
         torch.testing.assert_close(v, ref_losses[k], rtol=0.05, atol=0.02, msg=lambda m, k=k: f"{k}: {m}")
     total, ref_total = total_loss(losses, cfg.loss_weights), total_loss(ref_losses, cfg.loss_weights)
-    assert abs(float(total) - float(ref_total)) <= 0.01 * float(ref_total)
+    assert abs(float(total.detach()) - float(ref_total.detach())) <= 0.01 * float(ref_total.detach())
     total.backward()
     grads = [p.grad for p in model.parameters() if p.grad is not None]
     assert grads and all(torch.isfinite(g).all() for g in grads)
