@@ -8,21 +8,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-#: road-structure categories of the prior -> semantic class names (``manifest.json`` ``semantic_classes``)
-#: that make them up. The first names present in a dataset's manifest are used; older datasets
-#: (``lane_marking`` / ``crosswalk``) are covered by the fallbacks.
-CATEGORY_SOURCES: dict[str, tuple[str, ...]] = {
-    "divider": ("lane_divider_dashed", "lane_divider_solid", "lane_marking"),
-    "divider_dashed": ("lane_divider_dashed",),
-    "divider_solid": ("lane_divider_solid",),
-    "road_boundary": ("road_boundary",),
-    "ped_crossing": ("ped_crossing", "crosswalk"),
-    "stop_line": ("stop_line",),
-}
+from hgeo.dataformat import BEV_RANGE, CATEGORY_SOURCES, PRIOR_CLASSES
 
 PRIOR_SOURCES = ("gt", "noisy", "none", "learned")
 #: the prior categories a learned segmenter predicts (``hgeo.segmenter.config.SEG_CLASSES[:4]``)
-LEARNED_CLASSES = ("divider", "road_boundary", "ped_crossing", "stop_line")
+LEARNED_CLASSES = PRIOR_CLASSES
 PRIOR_CONTROLS = ("none", "zero", "shuffle")
 
 
@@ -50,7 +40,7 @@ class PriorConfig:
     """
 
     source: str = "noisy"
-    classes: tuple[str, ...] = ("divider", "road_boundary", "ped_crossing", "stop_line")
+    classes: tuple[str, ...] = PRIOR_CLASSES
     target_miou: float = 0.6
     seed: int = 0
     cache: bool = True
@@ -87,11 +77,11 @@ class DataConfig:
         bev_range: (x_half, y_half) metres: the grid covers x in [-x_half, x_half], y in [-y_half, y_half].
         ipm_range: (x_half, y_half) metres: IPM evidence is zeroed for |x| > x_half or |y| > y_half.
         z0: height of the flat ground plane in the ego frame, metres.
-        ipm_supersample: IPM samples ``s x s`` points per BEV cell and keeps the maximum (``hgeo.ipm.ipm``).
+        ipm_supersample: IPM samples ``s x s`` points per BEV cell and keeps the maximum (``hgeo.data.ipm.ipm``).
         ipm_foot_classes: prior categories that stand up from the ground (kerbs): IPM keeps their
-            evidence only near their foot (``hgeo.ipm.foot_mask``); ``[]`` projects every class as paint.
+            evidence only near their foot (``hgeo.data.ipm.foot_mask``); ``[]`` projects every class as paint.
         ipm_foot_radius: metres around the foot of a raised class (its foot pixels on the ground) within
-            which its evidence is kept (``hgeo.ipm.foot_mask``). 0.13 m, one 0.128 m bin of the
+            which its evidence is kept (``hgeo.data.ipm.foot_mask``). 0.13 m, one 0.128 m bin of the
             supersampled grid: of 0.05 / 0.13 / 0.2 / 0.25 / 0.3 / 0.4 m it scored best over the
             flat and graded presets (``benchmarks/ipm_prior.py``; docs/hgeo_design.md).
         max_lanes / max_te: instances kept per frame (extra ones are dropped with a warning-free cut).
@@ -108,7 +98,7 @@ class DataConfig:
 
     image_size: tuple[int, int] = (320, 180)
     bev_size: tuple[int, int] = (200, 100)
-    bev_range: tuple[float, float] = (51.2, 25.6)
+    bev_range: tuple[float, float] = BEV_RANGE
     ipm_range: tuple[float, float] = (30.0, 15.0)
     z0: float = 0.0
     ipm_supersample: int = 4

@@ -8,6 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from simdata.geometry import distance_to_polyline
+
 from .conftest import make_dataset
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -28,13 +30,6 @@ collect_ls(root, data_dict, 'devkit_val_ls',
 """
 
 
-def _distance_to_polyline(points: np.ndarray, line: np.ndarray) -> np.ndarray:
-    a, b = line[:-1].astype(float), line[1:].astype(float)
-    ab = b - a
-    t = np.clip(((points[:, None] - a[None]) * ab[None]).sum(-1) / np.maximum((ab * ab).sum(-1), 1e-12), 0, 1)
-    return np.linalg.norm(points[:, None] - (a[None] + t[..., None] * ab[None]), axis=-1).min(axis=1)
-
-
 def _assert_same(ours, theirs, path="", resampled=False):
     if isinstance(ours, dict):
         assert set(theirs) <= set(ours), f"{path}: devkit keys {set(theirs) - set(ours)} missing from ours"
@@ -48,7 +43,7 @@ def _assert_same(ours, theirs, path="", resampled=False):
         assert ours.dtype == theirs.dtype and ours.shape == theirs.shape, f"{path}: {ours.dtype}{ours.shape}"
         if resampled and ours.ndim == 2 and ours.shape[1] == 3:
             # the devkit resampled our curve again: its points must lie on ours, same endpoints
-            assert _distance_to_polyline(theirs.astype(float), ours).max() < 1e-4, path
+            assert distance_to_polyline(theirs.astype(float), ours).max() < 1e-4, path
             np.testing.assert_allclose(ours[[0, -1]], theirs[[0, -1]], atol=1e-5, err_msg=path)
         else:
             np.testing.assert_array_equal(ours, theirs, err_msg=path)

@@ -6,7 +6,7 @@ import torch
 
 from hgeo.data import DataConfig, collate
 from hgeo.data.batch import CAMERAS
-from hgeo.ipm import camera_coverage, ipm, ipm_range_mask
+from hgeo.data.ipm import camera_coverage, ipm, ipm_range_mask
 from hgeo.train.evaluate import drop_cameras, parse_cams
 
 from .standin import SyntheticDataset
