@@ -95,7 +95,7 @@ def test_gcl_with_the_batch_lane_groups_is_the_gcl_that_groups_itself(unmatched)
     groups = torch.stack([group_lanes(batch.lanes[b], batch.lane_valid[b], cfg.gcl) for b in range(len(batch))])
     assert {1, 2} <= set(groups.flatten().tolist())  # both straight orientations (and -1 padding)
     own, given = criterion(out, batch), criterion(out, replace(batch, lane_groups=groups.clone()))
-    assert float(own["gcl"]) > 0 or unmatched == "own_geometry"
+    assert float(own["gcl"].detach()) > 0 or unmatched == "own_geometry"
     assert all(torch.equal(own[k], given[k]) for k in own)
     rnd = Criterion(HungarianMatcher(cfg), replace(cfg, gcl=replace(cfg.gcl, groups="random")))
     torch.manual_seed(1)
