@@ -1,4 +1,6 @@
-"""The model a config describes: ``build_model(model_cfg) -> (model, criterion, loss weights)``.
+"""The model a config describes: ``build_model(model_cfg) -> (model, criterion, loss weights)``, and
+the data it reads: ``build_dataset(cfg, root, split)`` and ``collate_fn(model_cfg)`` (centerline frames, or
+lane-segment frames for ``model.task = "lanesegment"``).
 
 Training (`hgeo.train.loop`) builds it from the run's config, `hgeo.train.checkpoint.load_model`
 from the config stored in a checkpoint; tests pass a stand-in factory with the same signature.
@@ -8,13 +10,23 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from hgeo.data import OpenLaneDataset, collate
+from hgeo.data.segment_batch import collate_segments
+from hgeo.data.segment_dataset import LaneSegmentDataset
 from hgeo.models import Criterion, HungarianMatcher, TopoModel
+from hgeo.models.lanesegment import SegmentModel
+from hgeo.models.segment_criterion import SegmentCriterion
+from hgeo.models.segment_matcher import SegmentMatcher
 from hgeo.models.segmenter_backbone import SegmenterBackbone
 from hgeo.segmenter.checkpoint import SegCheckpointError, load
 
 
 def build_model(model_cfg):
-    """(model, criterion, loss weights) of the real model."""
+    """(model, criterion, loss weights) of the real model: ``TopoModel``, or ``SegmentModel`` for
+    ``model.task = "lanesegment"``."""
+    if model_cfg.task == "lanesegment":
+        model = SegmentModel(model_cfg, backbone=_backbone(model_cfg))
+        return model, SegmentCriterion(SegmentMatcher(model_cfg), model_cfg), model_cfg.loss_weights
     model = TopoModel(model_cfg, backbone=_backbone(model_cfg))
     criterion = Criterion(HungarianMatcher(model_cfg), model_cfg)
     return model, criterion, model_cfg.loss_weights
@@ -41,3 +53,17 @@ def _backbone(model_cfg):
 
 #: frozen segmenter features per checkpoint file (path, mtime, size), shared by the models built in this process
 _FEATURE_STORES: dict = {}
+
+
+def build_dataset(cfg, root, split: str, **kwargs):
+    """The dataset of ``split`` that the run config ``cfg``'s model reads: ``OpenLaneDataset`` or, for
+    ``model.task = "lanesegment"``, ``LaneSegmentDataset``. ``kwargs`` go to the dataset."""
+    if cfg.model.task == "lanesegment":
+        return LaneSegmentDataset(root, split, cfg.data, **kwargs)
+    return OpenLaneDataset(root, split, cfg.data, **kwargs)
+
+
+def collate_fn(model_cfg):
+    """The collate function of ``build_dataset``'s samples for the model config ``model_cfg``
+    (``ModelConfig``; None, a model without one: centerline batches): ``collate`` or ``collate_segments``."""
+    return collate_segments if getattr(model_cfg, "task", "centerline") == "lanesegment" else collate

@@ -272,11 +272,11 @@ def _denoising_queries(state: TrainState, batch, tc):
 def _loop(run: RunFolder, state: TrainState, tc, ds, sampler: EpochSampler, per_epoch: int, end: int,
           progress: bool, evaluator: InTrainingEval | None) -> dict:
     """Steps from `state.step` to `end`: log, checkpoint and evaluate at their intervals."""
-    from hgeo.data import collate
+    from hgeo.train.factory import collate_fn
 
     dist = run.dist
     cuda = state.device.type == 'cuda'
-    loader_kw = {'batch_size': tc.batch_size, 'sampler': sampler, 'collate_fn': collate, 'num_workers': tc.num_workers,
+    loader_kw = {'batch_size': tc.batch_size, 'sampler': sampler, 'collate_fn': collate_fn(getattr(state.model, 'cfg', None)), 'num_workers': tc.num_workers,
                  'pin_memory': cuda, 'drop_last': False}
     if tc.num_workers > 0:
         loader_kw['persistent_workers'] = False

@@ -27,15 +27,16 @@ def saved_state(ckpt_path: Path, flat: dict) -> dict:
 
 def training_set(cfg, data_root, dataset=None):
     """The training frames (`dataset`, or the train split of `data_root`), with their GT lanes' GCL
-    groups (`WithLaneGroups`, when the contrastive term is on), in a `MemoryCache` with
+    groups (`WithLaneGroups`, when the centerline model's contrastive term is on), in a `MemoryCache` with
     `train.cache_in_memory`, first frame loaded (so that unreadable data fails here). One warning
     line on stderr when frames will compute their prior at every load (no prior cache)."""
     ds = dataset if dataset is not None else _train_split(cfg, data_root)
     if len(ds) == 0:
         raise TrainingError(f'no training frames in {data_root}')
     _warn_uncached_priors(ds, cfg)
-    if getattr(cfg.model, 'gcl', None) is not None and cfg.model.gcl.contrastive:
-        ds = WithLaneGroups(ds, cfg.model.gcl)  # the GT lanes' GCL groups, once per frame
+    gcl = getattr(cfg.model, 'gcl', None)
+    if gcl is not None and gcl.contrastive and getattr(cfg.model, 'task', 'centerline') == 'centerline':
+        ds = WithLaneGroups(ds, gcl)  # the GT centerlines' GCL groups, once per frame (`Batch.lane_groups`)
     if cfg.train.cache_in_memory:
         ds = MemoryCache(ds)
     try:
@@ -57,9 +58,9 @@ def _warn_uncached_priors(ds, cfg) -> None:
 
 
 def _train_split(cfg, data_root):
-    from hgeo.data import OpenLaneDataset
+    from hgeo.train.factory import build_dataset
     try:
-        return OpenLaneDataset(data_root, 'train', cfg.data)
+        return build_dataset(cfg, data_root, 'train')
     except (FileNotFoundError, ValueError) as e:
         raise TrainingError(f'cannot read the train split of {data_root}: {e}') from None
 
