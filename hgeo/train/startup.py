@@ -29,7 +29,7 @@ def training_set(cfg, data_root, dataset=None):
     """The training frames (`dataset`, or the train split of `data_root`), with their GT lanes' GCL
     groups (`WithLaneGroups`, when the centerline model's contrastive term is on), in a `MemoryCache` with
     `train.cache_in_memory`, first frame loaded (so that unreadable data fails here). One warning
-    line on stderr when frames will compute their prior at every load (no prior cache)."""
+    line on stderr when frames will compute their prior at every load (no prior cache, not in memory)."""
     ds = dataset if dataset is not None else _train_split(cfg, data_root)
     if len(ds) == 0:
         raise TrainingError(f'no training frames in {data_root}')
@@ -48,7 +48,7 @@ def training_set(cfg, data_root, dataset=None):
 
 def _warn_uncached_priors(ds, cfg) -> None:
     count = getattr(ds, 'uncached_priors', None)
-    n = count() if count else 0
+    n = count() if count and not cfg.train.cache_in_memory else 0  # in memory: computed once per frame
     if n:
         how = ('prior.cache is off' if not cfg.data.prior.cache else
                f'no prior cache for this config (`hgeo prior {ds.root}` with the same [data] settings, or '
