@@ -226,3 +226,21 @@ def test_start_continues_a_checkpoint(tmp_path):
     state = start(cfg, Dist(), torch.device('cpu'), total=4, saved=saved, model_factory=standin_factory)
     assert state.step == 4 and state.scheduler.last_epoch == 4
     assert all(torch.equal(saved['model'][k], v) for k, v in state.model.state_dict().items())
+
+
+class _Uncached(SyntheticDataset):
+    """Frames whose prior is computed at every load (as `OpenLaneDataset.uncached_priors` reports)."""
+
+    root = 'DATA'
+
+    def uncached_priors(self):
+        return len(self)
+
+
+def test_training_without_a_prior_cache_warns_once(tmp_path, capsys):
+    _train(_cfg(steps=3), tmp_path / 'a', dataset=_Uncached(4), progress=False)
+    err = [line for line in capsys.readouterr().err.splitlines() if line.startswith('warning:')]
+    assert len(err) == 1 and '4 of 4 training frames' in err[0] and 'hgeo prior DATA' in err[0]
+    _train(_cfg(steps=3), tmp_path / 'b', dataset=SyntheticDataset(4), progress=False)
+    _train(_cfg(steps=3, cache_in_memory=True), tmp_path / 'c', dataset=_Uncached(4), progress=False)
+    assert 'warning:' not in capsys.readouterr().err  # a cached prior, or the frames kept in memory
