@@ -240,8 +240,8 @@ def compute(root: Path, cfg: DataConfig, splits: list[str] | None = None, out: P
     The IoU is pooled over the frames that have a reference (``reference_bev``); ``None`` per class
     where none has (``scored_frames`` 0: the official subset_B release)."""
     from hgeo.data.dataset import OpenLaneDataset, prior_cache_path
-    from hgeo.dataformat import read_index
     from hgeo.data.ipm import camera_coverage, ipm_range_mask
+    from hgeo.dataformat import read_index
 
     index = read_index(root, cfg.subset)
     splits = splits or sorted(index.splits)

@@ -39,6 +39,7 @@ def _preset_subset(scene: str, sets: dict) -> str:
 
 def _cmd_generate(args) -> int:
     from simdata.generate import GenerateJob, generate
+    from simdata.signals import sigterm_interrupts
     from simdata.tomlconfig import parse_assignments
 
     sets = parse_assignments(args.set)
@@ -49,7 +50,7 @@ def _cmd_generate(args) -> int:
                       render=not args.no_render, subset=subset, resume=args.resume,
                       backend="ray" if args.ray is not None else "process", ray_address=ray_address,
                       only_segment=args.only_segment, overwrite=args.overwrite, sets=sets)
-    with warnings.catch_warnings():
+    with warnings.catch_warnings(), sigterm_interrupts():
         warnings.simplefilter("always")
         warnings.formatwarning = lambda msg, *a, **k: f"simdata: warning: {msg}\n"
         summary = generate(job, progress=not args.quiet, raise_on_failure=False)
@@ -190,10 +191,13 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
-    except KeyboardInterrupt:
-        print("simdata: interrupted; finished segments are kept and unfinished ones removed "
-              "(rerun with --resume to reuse the finished ones)", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as exc:
+        from simdata.signals import Terminated
+
+        term = isinstance(exc, Terminated)
+        print(f"simdata: {'terminated (SIGTERM)' if term else 'interrupted'}; finished segments are kept and "
+              "unfinished ones removed (rerun with --resume to reuse the finished ones)", file=sys.stderr)
+        return 143 if term else 130
     except (ValueError, RuntimeError, OSError) as exc:
         print(f"simdata: error: {_one_line(exc)}", file=sys.stderr)
         return 2

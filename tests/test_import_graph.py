@@ -15,10 +15,10 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("simdata", "hgeo")
 #: the `simdata` modules hgeo may import: the dataset format, the safe readers, the pure geometry, the
-#: config reader and `simdata generate` run as a command
+#: config reader, `simdata generate` run as a command and SIGTERM handling
 SIMDATA_PUBLIC = {"simdata.files", "simdata.layout", "simdata.bev_raster", "simdata.semantics",
                   "simdata.safe_paths", "simdata.safe_pickle", "simdata.geometry", "simdata.tomlconfig",
-                  "simdata.invoke"}
+                  "simdata.invoke", "simdata.signals"}
 RENDER_EXTRA = ("mitsuba", "drjit", "trimesh")
 #: hgeo's floors, the ground floor first. A unit (``hgeo.X``: a subpackage or a top-level module)
 #: imports, at the top of a file or inside a function, only itself and units on lower floors.

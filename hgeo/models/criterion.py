@@ -32,7 +32,7 @@ from .bev_targets import centerline_cells
 from .config import LossWeights, ModelConfig
 from .coords import to_normalized
 from .gcl import assign_by_geometry, group_lanes, info_nce
-from .inputs import batch_field
+from .inputs import batch_field, optional_batch_field
 from .matcher import HungarianMatcher, box_cxcywh_to_xyxy, generalized_box_iou, lane_point_l1
 
 BASE_KEYS = ("lane_cls", "lane_pts", "te_cls", "te_l1", "te_giou", "topo_ll", "topo_lt", "center", "gcl", "bev_seg",
@@ -154,7 +154,7 @@ class Criterion(nn.Module):
                     center = center + (p - gc).abs().sum()
             center = center / n_lanes
         losses["center"] = center
-        losses["gcl"] = self._gcl(outputs, lanes, lane_valid, lm) if cfg.gcl.contrastive and "gcl_embed" in outputs else zero
+        losses["gcl"] = self._gcl(outputs, lanes, lane_valid, lm, optional_batch_field(batch, "lane_groups")) if cfg.gcl.contrastive and "gcl_embed" in outputs else zero
 
         losses["bev_seg"] = zero
         if cfg.bev_seg and "bev_seg" in outputs:
@@ -217,23 +217,27 @@ class Criterion(nn.Module):
         return (sigmoid_focal(topo_ll, t_ll, a, g) / t_ll.sum().clamp(min=1),
                 sigmoid_focal(topo_lt, t_lt, a, g) / t_lt.sum().clamp(min=1))
 
-    def _gcl(self, outputs, lanes, lane_valid, lm) -> torch.Tensor:
+    def _gcl(self, outputs, lanes, lane_valid, lm, lane_groups=None) -> torch.Tensor:
         return group_contrastive(outputs["gcl_embed"], outputs["lane_logits"], outputs["lane_points"], lanes,
-                                 lane_valid, lm, self.cfg)
+                                 lane_valid, lm, self.cfg, lane_groups)
 
 
 def group_contrastive(z: torch.Tensor, logits: torch.Tensor, points_m: torch.Tensor, lanes: torch.Tensor,
-                      lane_valid: torch.Tensor, matches: list, cfg: ModelConfig) -> torch.Tensor:
+                      lane_valid: torch.Tensor, matches: list, cfg: ModelConfig,
+                      lane_groups: torch.Tensor | None = None) -> torch.Tensor:
     """The GCL term of a batch: the per-frame group InfoNCE sums (``info_nce``), averaged over the frames.
 
-    Query groups: a matched query takes its GT lane's group; an unmatched query the group of the
+    Query groups: a matched query takes its GT lane's group (``lane_groups`` when given: the batch's,
+    computed once per frame by ``hgeo.train.lane_groups``; else ``group_lanes`` here); an unmatched
+    query the group of the
     nearest GT lane (lane L1 in normalised coordinates; ``gcl.unmatched = "nearest_gt"``) or of its
     own shape (``"own_geometry"``). ``gcl.groups = "random"`` permutes the GT groups first (same
     sizes). Anchors = matched queries. The lane-segment model passes its centerlines as the lanes.
 
     Shape:
         - z: :math:`(B, Q, Dz)`; logits: :math:`(B, Q)` (the scores of the threshold ``gcl.score_threshold``);
-          points_m: :math:`(B, Q, K, 3)` metres; lanes: :math:`(B, N, K, 3)` metres; lane_valid: :math:`(B, N)`.
+          points_m: :math:`(B, Q, K, 3)` metres; lanes: :math:`(B, N, K, 3)` metres; lane_valid: :math:`(B, N)`;
+          lane_groups: :math:`(B, N)` int64 or None.
     """
     scores = logits.detach().sigmoid()
     pts_m = points_m.detach()
@@ -243,7 +247,8 @@ def group_contrastive(z: torch.Tensor, logits: torch.Tensor, points_m: torch.Ten
     for b, (pi, gi) in enumerate(matches):
         if pi.numel() == 0:
             continue
-        gt_groups = group_lanes(lanes[b], lane_valid[b], gcfg)
+        gt_groups = (group_lanes(lanes[b], lane_valid[b], gcfg) if lane_groups is None
+                     else lane_groups[b].to(device=lanes.device, copy=True))
         cols = lane_valid[b].nonzero().flatten()
         if gcfg.groups == "random":
             gt_groups[cols] = gt_groups[cols][torch.randperm(len(cols)).to(cols.device)]

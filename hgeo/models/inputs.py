@@ -10,4 +10,9 @@ def batch_field(batch: Any, name: str):
     return batch[name] if isinstance(batch, dict) else getattr(batch, name)
 
 
-__all__ = ["batch_field"]
+def optional_batch_field(batch: Any, name: str):
+    """``batch_field``, or None where the batch does not carry ``name`` (e.g. ``Batch.lane_groups``)."""
+    return batch.get(name) if isinstance(batch, dict) else getattr(batch, name, None)
+
+
+__all__ = ["batch_field", "optional_batch_field"]

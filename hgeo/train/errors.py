@@ -39,6 +39,8 @@ def failed_step(error: BaseException, step: int, ckpt_path: Path, saved_step: in
 
 def unreadable_first_frame(error: BaseException, ds, data_root) -> TrainingError:
     """`error`, raised loading the first training frame of `ds`, as one line naming the frame."""
-    token = getattr(getattr(ds, 'ds', ds), 'tokens', [None])[0]
+    while hasattr(ds, 'ds'):  # the dataset inside MemoryCache / WithLaneGroups
+        ds = ds.ds
+    token = getattr(ds, 'tokens', [None])[0]
     where = f' ({"/".join(token)})' if token else ''
     return TrainingError(f'cannot load the first training frame{where} of {data_root}: {first_line(error)}')

@@ -2,7 +2,8 @@
 
     RUN/last.pt        latest good checkpoint (model/optimizer/scheduler/step/RNG, flat config, git rev)
     RUN/config.json    the flat config of the run
-    RUN/metrics.jsonl  one JSON object per logged step (and per in-training evaluation)
+    RUN/metrics.jsonl  one JSON object per logged step (and per in-training evaluation); a new run
+                       into a folder of an old one starts it afresh, --resume appends
     RUN/tb/            TensorBoard events, when tensorboard is installed
 """
 
@@ -70,7 +71,7 @@ class RunFolder:
                 atomic_write(self.out / 'config.json', text.encode())
             if new:
                 self.save(state, 0)  # a good checkpoint exists from the start
-            self.log = RunLog(self.out) if self.dist.main else None
+            self.log = RunLog(self.out, new) if self.dist.main else None
         except OSError as e:
             self.take_back()
             raise TrainingError(f'cannot write the run folder {self.out}: {e}') from None

@@ -28,14 +28,15 @@ def _tensorboard(path: Path):
 
 
 class RunLog:
-    """`out/metrics.jsonl` (appended to) and `out/tb/`.
+    """`out/metrics.jsonl` and `out/tb/`: a new run (`new`) starts `metrics.jsonl` afresh (an old run's
+    lines in the folder are not this run's), a resumed one appends to it.
 
     Raises:
         OSError: `metrics.jsonl` cannot be opened.
     """
 
-    def __init__(self, out: Path):
-        self.file = open(out / METRICS_FILE, 'a')  # noqa: SIM115 - closed by close()
+    def __init__(self, out: Path, new: bool = False):
+        self.file = open(out / METRICS_FILE, 'w' if new else 'a')  # noqa: SIM115 - closed by close()
         self.tb = _tensorboard(out / 'tb')
 
     def _line(self, rec: dict) -> None:

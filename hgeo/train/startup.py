@@ -4,10 +4,12 @@ weights of `--init-from`."""
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 from hgeo.train.checkpoint import load_checkpoint
 from hgeo.train.errors import TrainingError, unreadable_first_frame
+from hgeo.train.lane_groups import WithLaneGroups
 from hgeo.train.memory_cache import MemoryCache
 
 
@@ -24,11 +26,17 @@ def saved_state(ckpt_path: Path, flat: dict) -> dict:
 
 
 def training_set(cfg, data_root, dataset=None):
-    """The training frames (`dataset`, or the train split of `data_root`), in a `MemoryCache` with
-    `train.cache_in_memory`, first frame loaded (so that unreadable data fails here)."""
+    """The training frames (`dataset`, or the train split of `data_root`), with their GT lanes' GCL
+    groups (`WithLaneGroups`, when the centerline model's contrastive term is on), in a `MemoryCache` with
+    `train.cache_in_memory`, first frame loaded (so that unreadable data fails here). One warning
+    line on stderr when frames will compute their prior at every load (no prior cache, not in memory)."""
     ds = dataset if dataset is not None else _train_split(cfg, data_root)
     if len(ds) == 0:
         raise TrainingError(f'no training frames in {data_root}')
+    _warn_uncached_priors(ds, cfg)
+    gcl = getattr(cfg.model, 'gcl', None)
+    if gcl is not None and gcl.contrastive and getattr(cfg.model, 'task', 'centerline') == 'centerline':
+        ds = WithLaneGroups(ds, gcl)  # the GT centerlines' GCL groups, once per frame (`Batch.lane_groups`)
     if cfg.train.cache_in_memory:
         ds = MemoryCache(ds)
     try:
@@ -36,6 +44,17 @@ def training_set(cfg, data_root, dataset=None):
     except (OSError, KeyError, ValueError, TypeError) as e:
         raise unreadable_first_frame(e, ds, data_root) from None
     return ds
+
+
+def _warn_uncached_priors(ds, cfg) -> None:
+    count = getattr(ds, 'uncached_priors', None)
+    n = count() if count and not cfg.train.cache_in_memory else 0  # in memory: computed once per frame
+    if n:
+        how = ('prior.cache is off' if not cfg.data.prior.cache else
+               f'no prior cache for this config (`hgeo prior {ds.root}` with the same [data] settings, or '
+               '`hgeo experiment prepare`, writes it)')
+        print(f'warning: {n} of {len(ds)} training frames compute their {cfg.data.prior.source!r} prior at every '
+              f'load: {how}; training is slower', file=sys.stderr, flush=True)
 
 
 def _train_split(cfg, data_root):

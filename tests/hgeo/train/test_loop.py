@@ -4,13 +4,14 @@ import json
 
 import pytest
 import torch
-from standin import StandInCriterion, StandInModel, SyntheticDataset, standin_factory
 
 from hgeo.config import Config
 from hgeo.train.checkpoint import load_checkpoint
 from hgeo.train.config import TrainConfig
 from hgeo.train.errors import NonFiniteLoss, TrainingError
 from hgeo.train.loop import Harness, train_with
+
+from .standin import StandInCriterion, StandInModel, SyntheticDataset, standin_factory
 
 
 def _cfg(**train):
@@ -47,6 +48,21 @@ def test_resume_continues_exactly(tmp_path):
     for k in sa['model']:
         assert torch.equal(sa['model'][k], sb['model'][k])
     assert sa['config'] == cfg.flat() and sa['git_revision']
+
+
+def test_a_new_run_into_an_old_run_folder_starts_its_log_afresh(tmp_path):
+    """metrics.jsonl holds this run's steps only: a fresh run into the folder of an older (longer) run
+    replaces its log; --resume appends to it."""
+    ds = SyntheticDataset(4)
+    _train(_cfg(steps=5, seed=1), tmp_path, dataset=ds, progress=False)
+    _train(_cfg(steps=3), tmp_path, dataset=ds, progress=False)
+    assert sorted(_losses(tmp_path)) == [1, 2, 3]
+    fresh = _losses(tmp_path)
+    _train(_cfg(steps=3), tmp_path / 'alone', dataset=ds, progress=False)
+    assert _losses(tmp_path / 'alone') == fresh  # the old run's lines are gone, not merely outnumbered
+    _train(_cfg(steps=5), tmp_path / 'alone', stop_after=3, dataset=ds, progress=False)
+    _train(_cfg(steps=5), tmp_path / 'alone', resume=True, dataset=ds, progress=False)
+    assert sorted(_losses(tmp_path / 'alone')) == [1, 2, 3, 4, 5]
 
 
 def test_resume_refuses_a_different_config(tmp_path):
@@ -210,3 +226,21 @@ def test_start_continues_a_checkpoint(tmp_path):
     state = start(cfg, Dist(), torch.device('cpu'), total=4, saved=saved, model_factory=standin_factory)
     assert state.step == 4 and state.scheduler.last_epoch == 4
     assert all(torch.equal(saved['model'][k], v) for k, v in state.model.state_dict().items())
+
+
+class _Uncached(SyntheticDataset):
+    """Frames whose prior is computed at every load (as `OpenLaneDataset.uncached_priors` reports)."""
+
+    root = 'DATA'
+
+    def uncached_priors(self):
+        return len(self)
+
+
+def test_training_without_a_prior_cache_warns_once(tmp_path, capsys):
+    _train(_cfg(steps=3), tmp_path / 'a', dataset=_Uncached(4), progress=False)
+    err = [line for line in capsys.readouterr().err.splitlines() if line.startswith('warning:')]
+    assert len(err) == 1 and '4 of 4 training frames' in err[0] and 'hgeo prior DATA' in err[0]
+    _train(_cfg(steps=3), tmp_path / 'b', dataset=SyntheticDataset(4), progress=False)
+    _train(_cfg(steps=3, cache_in_memory=True), tmp_path / 'c', dataset=_Uncached(4), progress=False)
+    assert 'warning:' not in capsys.readouterr().err  # a cached prior, or the frames kept in memory

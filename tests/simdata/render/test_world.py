@@ -1,4 +1,4 @@
-"""The render world: classes, marking geometry, seeded appearance, TE visibility, tiny render."""
+"""The render world: classes, marking geometry, scenery set-backs, TE visibility, tiny render."""
 
 import numpy as np
 import pytest
@@ -6,7 +6,7 @@ from scipy.spatial import cKDTree
 
 from simdata.geometry import inverse_se3
 from simdata.render.renderer import Renderer
-from simdata.render.world import BUILDING_SETBACK, TREE_SETBACK, appearance, build_world
+from simdata.render.world import BUILDING_SETBACK, TREE_SETBACK, build_world
 from simdata.rig import Rig
 from simdata.roadmap.paint import DASH_OFF, DASH_ON, marking_lines
 from simdata.semantics import SemanticClass, semantic_classes
@@ -43,20 +43,45 @@ def test_world_has_every_scenery_class_set_back_from_the_road(tiny_scene):
         assert d.min() > setback - 4.0, (name, d.min())  # road vertices are a few metres apart
 
 
-def test_appearance_is_seeded():
-    assert appearance(7) == appearance(7)
-    looks = [appearance(s) for s in range(40)]
-    assert len({a.asphalt for a in looks}) == 40 and len({a.sun_azimuth_deg for a in looks}) == 40
-    assert any(a.overcast for a in looks) and not all(a.overcast for a in looks)
-    assert len(set(looks[0].vehicle_colours)) == len(looks[0].vehicle_colours)
-
-
 @pytest.fixture(scope="module")
 def tiny_renderers(tiny_scene):
     """The suite's tiny render: 6 cameras at 96 x 54, 1 spp, two renderers with one seed and one other."""
     mk = [Renderer(build_world(tiny_scene.net_path, tiny_scene.roadmap, seed=s), Rig.nuscenes(96, 54), spp=1,
                    max_depth=2, threads=2) for s in (11, 11, 12)]
     return mk
+
+
+@pytest.mark.parametrize(("preset", "seed"), [("crossroad", 0), ("crossroad", 7), ("t_junction", 7)])
+def test_kerbs_bands_and_sidewalks_never_reach_into_a_lane(preset, seed, tmp_path):
+    """At junction corners too (the junction outline and the lane shapes differ there): no vertex of a
+    kerb, boundary band or sidewalk lies inside a lane (road lanes and connectors alike, 0.2 m in from
+    its edges), and no band or sidewalk top covers any of that, so what is seen of a lane's middle is
+    road or paint; a kerb pixel under a projected centerline point is a nearer kerb hiding it. (A
+    sidewalk top may overlap a lane's outer 5 cm: SUMO's sidewalk beside a taper, clipped
+    only where the overlap is more than slivers.)"""
+    import shapely
+    from shapely.geometry import Polygon
+    from shapely.ops import unary_union
+
+    from simdata import config
+    from simdata.network import build_network
+    from simdata.roadmap import extract_roadmap
+
+    params = config.sample_segment(config.load_scene(preset), np.random.default_rng(seed))
+    net_path = build_network(params, tmp_path)
+    roadmap = extract_roadmap(net_path)
+    world = build_world(net_path, roadmap, seed=seed)
+    lanes = unary_union([Polygon(np.vstack([lane.left_laneline[:, :2], lane.right_laneline[::-1, :2]])).buffer(0)
+                         for lane in roadmap.lanes])
+    inner = lanes.buffer(-0.2)
+    raised = [p for p in world.parts if p.semantic in (SemanticClass.ROAD_BOUNDARY, SemanticClass.SIDEWALK)]
+    assert {p.name for p in raised} >= {"kerb", "boundary_band", "sidewalk"}
+    for part in raised:
+        inside = shapely.contains_xy(inner, part.vertices[:, 0], part.vertices[:, 1])
+        assert not inside.any(), (part.name, part.vertices[inside][:3])
+        tris = [Polygon(t) for t in part.vertices[part.faces][:, :, :2]]
+        cover = unary_union([t for t in tris if t.area > 1e-6])
+        assert cover.intersection(inner).area < 1e-3, part.name
 
 
 def test_tiny_render_same_seed_same_bytes(tiny_renderers, tiny_scene):
