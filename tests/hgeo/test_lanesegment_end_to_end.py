@@ -29,15 +29,11 @@ def _max_segments(data: Path) -> int:
 
 
 def test_train_then_eval_overfits_four_frames(scenes, tmp_path, pinned):  # noqa: F811
-    import sys
-    sys.path.insert(0, str(ROOT / 'benchmarks'))
-    try:
-        from overfit import logged_losses, untrained_checkpoint
-    finally:
-        sys.path.remove(str(ROOT / 'benchmarks'))
     from hgeo.cli import main
     from hgeo.config import Config
+    from hgeo.experiment.references import untrained_checkpoint
     from hgeo.metrics import check_submission
+    from hgeo.train.run_log import logged as logged_losses
 
     cfg = Config.load(CONFIG)
     assert cfg.model.task == 'lanesegment' and cfg.model.gal.enabled and cfg.model.gcl.gad

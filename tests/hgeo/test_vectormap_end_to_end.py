@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import json
 import pickle
-import sys
 from pathlib import Path
 
 from tests.hgeo.test_end_to_end import pinned, scenes  # noqa: F401 - the shared fixtures
@@ -25,15 +24,6 @@ POINTS_FALL = 2.0  # first / last logged point loss
 STEPS = 300
 
 
-def _overfit_helpers():
-    sys.path.insert(0, str(ROOT / 'benchmarks'))
-    try:
-        from overfit import logged_losses, untrained_checkpoint
-    finally:
-        sys.path.remove(str(ROOT / 'benchmarks'))
-    return logged_losses, untrained_checkpoint
-
-
 def _score(main, ckpt, data, out):
     assert main(['eval', '--ckpt', str(ckpt), '--data', str(data), '--benchmark', 'vectormap', '--out', str(out)]) == 0
     return json.loads(out.read_text()), pickle.loads(out.with_suffix('.pkl').read_bytes())
@@ -43,9 +33,10 @@ def test_train_then_eval_overfits_four_frames(scenes, tmp_path, pinned):  # noqa
     from hgeo.cli import main
     from hgeo.config import Config
     from hgeo.data.vectors import vector_targets
+    from hgeo.experiment.references import untrained_checkpoint
     from hgeo.metrics import check_submission
+    from hgeo.train.run_log import logged as logged_losses
 
-    logged_losses, untrained_checkpoint = _overfit_helpers()
     cfg = Config.load(CONFIG)
     assert cfg.model.task == 'vectormap' and cfg.model.gal.enabled and not cfg.model.vectormap.streaming
     most = max(len(vector_targets(json.loads(p.read_text())['annotation'], 20, 10_000)['vectors'])
@@ -72,12 +63,11 @@ def test_streaming_trains_on_clips_and_evaluates_over_the_segment(scenes, tmp_pa
 
     ds = VectorMapDataset(scenes, 'train', Config.load(CONFIG).data, num_points=20, clip=2, with_images=False)
     assert [ds.clip_indices(i) for i in range(4)] == [[0, 1], [0, 1], [1, 2], [2, 3]]
-    config = tmp_path / 'stream.toml'
-    config.write_text(CONFIG.read_text().replace('streaming = false', 'streaming = true'))
-    logged_losses, _ = _overfit_helpers()
+    from hgeo.train.run_log import logged as logged_losses
+
     run = tmp_path / 'run'
-    assert main(['train', '--config', str(config), '--data', str(scenes), '--out', str(run), '--steps', '30',
-                 '--no-progress']) == 0
+    assert main(['train', '--config', str(CONFIG), '--set', 'model.vectormap.streaming=true', '--data', str(scenes),
+                 '--out', str(run), '--steps', '30', '--no-progress']) == 0
     pts = logged_losses(run, 'vm_pts')
     assert pts[-1] < pts[0], pts
     metrics, sub = _score(main, run / 'last.pt', scenes, tmp_path / 'stream.json')

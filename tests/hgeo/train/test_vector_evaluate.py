@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import pytest
@@ -12,14 +11,10 @@ ROOT = Path(__file__).resolve().parents[3]
 
 def test_a_checkpoint_of_another_task_or_none_is_refused_in_one_line(tmp_path):
     from hgeo.config import Config
+    from hgeo.experiment.references import untrained_checkpoint
     from hgeo.train.evaluate import EvaluationError
     from hgeo.train.vector_evaluate import evaluate_vectors
 
-    sys.path.insert(0, str(ROOT / 'benchmarks'))
-    try:
-        from overfit import untrained_checkpoint
-    finally:
-        sys.path.remove(str(ROOT / 'benchmarks'))
     ckpt = untrained_checkpoint(Config.load(ROOT / 'configs' / 'lanesegment_tiny.toml'), tmp_path / 'ls.pt')
     with pytest.raises(EvaluationError, match="model.task is 'lanesegment'; the vector-map benchmark"):
         evaluate_vectors(ckpt, tmp_path, split='val')
