@@ -35,9 +35,11 @@ def test_an_interrupted_worker_starts_no_queued_segment(monkeypatch):
     monkeypatch.setattr(executors, "build_segment", lambda *a: calls.append(a) or ("record", {}))
     assert executors._build_segment("job", 0, None) == ("record", {})
     monkeypatch.setattr(executors, "_interrupted", False)
+    monkeypatch.setattr(executors, "_busy", True)  # the signal arrives while a segment is being built
     with pytest.raises(KeyboardInterrupt):
-        executors._on_sigint(2, None)
+        executors._on_signal(2, None)
     assert executors._interrupted
+    monkeypatch.setattr(executors, "_busy", False)
     with pytest.raises(KeyboardInterrupt):
         executors._build_segment("job", 1, None)
     assert calls == [("job", 0, None)]

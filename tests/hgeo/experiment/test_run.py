@@ -9,6 +9,7 @@ import pytest
 
 
 def test_an_interrupt_stops_the_running_workers(prepared, tiny_protocol, tmp_path, monkeypatch):
+    from hgeo.experiment import pool
     from hgeo.experiment import run as run_mod
     from hgeo.experiment.protocol import load_protocol
 
@@ -19,7 +20,7 @@ def test_an_interrupt_stops_the_running_workers(prepared, tiny_protocol, tmp_pat
         started.append(popen(*args, **kwargs))
         return started[-1]
 
-    monkeypatch.setattr(run_mod.subprocess, "Popen", spy)
+    monkeypatch.setattr(pool.subprocess, "Popen", spy)  # the pool starts the workers
 
     def echo(line):
         if len(started) == 2:  # both workers started: interrupt, as Ctrl-C would in the parent
