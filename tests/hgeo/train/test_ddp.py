@@ -26,8 +26,9 @@ def _torchrun(out: Path, steps: int, stop: int = 0, resume: bool = False, nan_ra
 
 
 def _losses(run: Path) -> dict[int, float]:
-    return {r['step']: r['loss'] for r in map(json.loads, (run / 'metrics.jsonl').read_text().splitlines())
-            if 'loss' in r}
+    from hgeo.train.run_log import training_rows
+
+    return {r['step']: r['loss'] for r in training_rows(run)}
 
 
 def test_two_ranks_stay_in_sync_and_split_the_data(tmp_path):

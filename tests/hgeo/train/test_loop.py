@@ -1,6 +1,5 @@
 """Loop tests with the stand-in model (tests/hgeo/train/standin.py): exact resume, NaN stop."""
 
-import json
 
 import pytest
 import torch
@@ -27,8 +26,9 @@ def _train(cfg, out, *, dataset, stop_after=None, model_factory=standin_factory,
 
 
 def _losses(run):
-    return {r['step']: r['loss'] for r in map(json.loads, (run / 'metrics.jsonl').read_text().splitlines())
-            if 'loss' in r}
+    from hgeo.train.run_log import training_rows
+
+    return {r['step']: r['loss'] for r in training_rows(run)}
 
 
 def test_resume_continues_exactly(tmp_path):
