@@ -19,11 +19,13 @@ class Dist:
         rank: global rank.
         world: number of processes.
         local_rank: rank on this machine (its CUDA device).
+        owned: this process group was created by `init_distributed` (and `shutdown` destroys it).
     """
 
     rank: int = 0
     world: int = 1
     local_rank: int = 0
+    owned: bool = False
 
     @property
     def main(self) -> bool:
@@ -39,9 +41,19 @@ def init_distributed() -> Dist:
     local = int(os.environ.get('LOCAL_RANK', '0'))
     if torch.cuda.is_available():
         torch.cuda.set_device(local)
-    if not dist.is_initialized():
+    owned = not dist.is_initialized()
+    if owned:
         dist.init_process_group('nccl' if torch.cuda.is_available() else 'gloo')
-    return Dist(dist.get_rank(), world, local)
+    return Dist(dist.get_rank(), world, local, owned)
+
+
+def shutdown(d: Dist) -> None:
+    """Destroy the process group `init_distributed` created (a no-op otherwise): a process that exits
+    with a live gloo group can abort in the group's threads at interpreter exit."""
+    if d.owned:
+        import torch.distributed as dist
+        if dist.is_initialized():
+            dist.destroy_process_group()
 
 
 def ddp(model: torch.nn.Module, dist: Dist, cuda: bool) -> torch.nn.Module:

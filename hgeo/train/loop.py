@@ -122,6 +122,7 @@ def train_with(harness: Harness, cfg, data_root, out_dir, *, resume: bool = Fals
         return {**result, 'init_from': report} if report else result
     finally:
         torch.backends.mkldnn.enabled = mkldnn_before
+        distributed.shutdown(dist)
 
 
 @dataclass
