@@ -194,6 +194,12 @@ def evaluate(ckpt, data_root, *, split: str = 'val', drop_cams=(), out=None, bat
         loader = frame_loader(source, batch_size)
     metrics, sub = score(model, gt, loader, device, split, drop_cams=drop_cams, score_threshold=score_threshold,
                          progress=progress, cameras=ds.cameras)
+    return write_scores(metrics, sub, out, ckpt, state, split, drop_cams)
+
+
+def write_scores(metrics: dict, sub: dict, out, ckpt, state: dict, split: str, drop_cams) -> dict:
+    """``metrics`` with the checkpoint's provenance (step, split, dropped cameras, path, git revision);
+    with ``out``, the submission beside it as ``out.pkl`` and the metrics as ``out`` (JSON), atomically."""
     metrics.update(step=int(state['step']), split=split, drop_cams=list(drop_cams),
                    checkpoint=str(ckpt), git_revision=state.get('git_revision'))
     if out:

@@ -8,15 +8,13 @@ from __future__ import annotations
 
 import glob
 import os
-import pickle
 from pathlib import Path
 
 import torch
 
-from hgeo.train.evaluate import EvaluationError, drop_cameras, parse_cams
+from hgeo.train.evaluate import EvaluationError, drop_cameras, parse_cams, write_scores
 from hgeo.train.segment_submission import to_segment_submission
 from hgeo.train.submission import submission
-from simdata.files import atomic_write, atomic_write_json
 
 #: the benchmarks' names in messages, by model.task
 BENCHMARK_NAMES = {'lanesegment': 'lane-segment', 'vectormap': 'vector-map'}
@@ -95,14 +93,8 @@ def score_and_write(results: dict, gt: dict, score, *, state: dict, split: str, 
         metrics = score({t: gt[t] for t in results}, sub, split=split)
     except SubmissionError as e:
         raise EvaluationError(f'malformed submission: {e}') from None
-    metrics = {k: float(v) for k, v in metrics.items()}
-    metrics.update(frames=len(results), step=int(state['step']), split=split, drop_cams=list(drop_cams),
-                   checkpoint=str(ckpt), git_revision=state.get('git_revision'))
-    if out:
-        out = Path(out)
-        atomic_write(out.with_suffix('.pkl'), pickle.dumps(sub))
-        atomic_write_json(out, metrics, indent=2, allow_nan=True)
-    return metrics
+    metrics = {k: float(v) for k, v in metrics.items()} | {'frames': len(results)}
+    return write_scores(metrics, sub, out, ckpt, state, split, drop_cams)
 
 
 def evaluate_segments(ckpt, data_root, *, split: str = 'val', drop_cams=(), out=None, batch_size: int = 1,

@@ -95,7 +95,7 @@ _BLOCKING_CLI = (
 
 
 def _start_blocking(tmp_path, *args):
-    """The blocking ``simdata`` (``_BLOCKING_CLI``) in its own session, once it has recorded a segment."""
+    """The blocking ``simdata`` (``_BLOCKING_CLI``) in its own process group, once it has recorded a segment."""
     import os
     import time
 
