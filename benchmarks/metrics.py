@@ -19,10 +19,8 @@ for var in ('OMP_NUM_THREADS', 'OPENBLAS_NUM_THREADS', 'MKL_NUM_THREADS'):
     os.environ[var] = '1'
 
 import argparse
-import json
 import pickle
 import statistics
-import subprocess
 import tempfile
 import time
 import tracemalloc
@@ -30,6 +28,7 @@ import tracemalloc
 import numpy as np
 
 from hgeo.metrics import evaluate_centerline
+from hgeo.metrics.devkit_parity import DevkitJob, run_devkit
 
 
 def scene(num_frames=100, num_gt=50, num_pred=300, seed=0):
@@ -108,8 +107,7 @@ DEVKIT_META = {'method': 'bench', 'e-mail': 'bench@example.com', 'institution / 
 
 
 def devkit_ms_per_frame(python, gt, sub, tokens):
-    """The real devkit's evaluate() on each token alone (benchmarks/_devkit_eval.py): ms per frame."""
-    env = dict(os.environ, OMP_NUM_THREADS='1', OPENBLAS_NUM_THREADS='1', MKL_NUM_THREADS='1')
+    """The real devkit's evaluate() on each token alone (`hgeo.metrics.devkit_parity.run_devkit`): ms per frame."""
     with tempfile.TemporaryDirectory() as tmp:
         jobs = []
         for i, t in enumerate(tokens):
@@ -118,14 +116,8 @@ def devkit_ms_per_frame(python, gt, sub, tokens):
                 pickle.dump({t: gt[t]}, f)
             with open(pp, 'wb') as f:
                 pickle.dump(dict(DEVKIT_META, results={t: sub['results'][t]}), f)
-            jobs.append({'id': str(i), 'benchmark': 'centerline', 'gt': gp, 'pred': pp, 'argsort': 'default'})
-        manifest, out = os.path.join(tmp, 'manifest.json'), os.path.join(tmp, 'out.json')
-        with open(manifest, 'w') as f:
-            json.dump(jobs, f)
-        subprocess.run([python, os.path.join(HERE, '_devkit_eval.py'), manifest, out], env=env, check=True,
-                       stdout=subprocess.DEVNULL)
-        with open(out) as f:
-            results = json.load(f)
+            jobs.append(DevkitJob(str(i), 'centerline', gp, pp))
+        results = run_devkit(python, jobs, tmp).values()
     errors = [r['error'] for r in results if 'error' in r]
     if errors:
         raise SystemExit(f'devkit failed: {errors[0]}')

@@ -185,7 +185,7 @@ def permute_frame(p, lane_perm, te_perm):
 @contextlib.contextmanager
 def stable_argsort():
     """Every default-kind np.argsort stable: equal confidences keep list order (what the devkit's
-    argsort does on a stable sort; benchmarks/devkit_parity.py applies the same to both evaluators)."""
+    argsort does on a stable sort; `hgeo.metrics.devkit_parity` applies the same to both evaluators)."""
     original = np.argsort
 
     def argsort(a, axis=-1, kind=None, order=None, **kw):

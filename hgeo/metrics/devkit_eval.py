@@ -1,17 +1,18 @@
 """Score parity cases with the official OpenLane-V2 devkit (openlanev2==2.1.0).
 
-Run by `benchmarks/devkit_parity.py` under the devkit's own interpreter
+Run by path by `hgeo.metrics.devkit_parity.run_devkit` under the devkit's own interpreter
 (Python 3.8, numpy 1.23; see `make devkit`); it must stay Python 3.8 compatible
 and import nothing from this project.
 
-    python _devkit_eval.py MANIFEST.json OUT.json
+    python -I devkit_eval.py MANIFEST.json OUT.json
 
 MANIFEST is a JSON list of {"id", "benchmark": "centerline"|"lanesegment",
 "gt": path, "pred": path, "argsort": "default"|"stable"}; with "stable", every
 default-kind `np.argsort` the devkit makes is run with kind='stable', so that
-equal confidences keep index order (the harness does the same to ours). OUT receives a JSON list of {"id", "metrics",
-"seconds", "frames"} (or {"id", "error"}), where "seconds" times the devkit's
-`evaluate()` alone (pickles already loaded). The centerline F-score (not an
+equal confidences keep index order (`devkit_parity.stable_argsort` does the same to
+ours). OUT receives a JSON list of {"id", "metrics", "seconds", "frames"} (or
+{"id", "error"}), where "seconds" times the devkit's `evaluate()` alone (pickles
+already loaded). The centerline F-score (not an
 OpenLane-V2 Score component, and not implemented by hgeo.metrics) is stubbed
 out unless --with-fscore is given.
 
@@ -91,7 +92,7 @@ def _load_copy(obj):
 
 
 def _stable_argsort():
-    """Make every default-kind np.argsort stable (ties keep index order), as the harness does for ours."""
+    """Make every default-kind np.argsort stable (ties keep index order), as `devkit_parity` does for ours."""
     original = np.argsort
 
     def argsort(a, axis=-1, kind=None, order=None):
@@ -121,7 +122,7 @@ def main(argv):
             finally:
                 np.argsort = original
             results.append({'id': case['id'], 'metrics': metrics, 'seconds': seconds, 'frames': len(gt)})
-        except Exception as e:  # noqa: BLE001 -- reported per case, the harness decides
+        except Exception as e:  # noqa: BLE001 -- reported per case, the caller decides
             results.append({'id': case['id'], 'error': f'{type(e).__name__}: {e}'})
     with open(out_path, 'w') as f:
         json.dump(results, f)
