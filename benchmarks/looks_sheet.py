@@ -3,8 +3,9 @@
     .venv/bin/python benchmarks/looks_sheet.py [--out docs/figures/looks.png --scene crossroad
                                                 --width 640 --height 360 --spp 16 --cam CAM_FRONT]
 
-Builds the preset's first segment (seed 0) and drives it as ``simdata generate`` does
-(``simdata.segment.segment_inputs`` and ``drive_segment``), and renders one camera of one frame under:
+Builds the preset's first segment (seed 0), drives it and builds its world and renderer as
+``simdata generate`` does (``simdata.segment.segment_inputs``, ``drive_segment``, ``segment_rig``,
+``segment_renderer`` with the look in place of the preset's), and renders one camera of one frame under:
 plain (the original look), randomised (``scenes/looks/randomised.toml`` as sampled for the
 segment), randomised + overcast, randomised + wet at midday, randomised + thick haze, and the
 held-out look (``scenes/looks/heldout.toml``: dusk, wet, vivid paints). Same network, traffic and
@@ -25,16 +26,15 @@ from simdata import config
 from simdata.config import Range
 from simdata.files import atomic_write
 from simdata.job import GenerateJob
-from simdata.rig import Rig
-from simdata.segment import drive_segment, segment_inputs
+from simdata.segment import drive_segment, segment_inputs, segment_renderer, segment_rig
 
 
 def looks() -> list[tuple[str, object]]:
-    """``[(label, AppearanceConfig or None for plain)]`` of the sheet."""
+    """``[(label, AppearanceConfig)]`` of the sheet."""
     base = config.load_look("randomised")
     held = config.load_look("heldout")
     return [
-        ("plain", None),
+        ("plain", config.load_look("plain")),
         ("randomised", base),
         ("randomised, overcast", dataclasses.replace(base, overcast=1.0, haze=Range(0.0, 0.0))),
         ("randomised, wet, midday", dataclasses.replace(base, wet=1.0, overcast=0.0, hour=Range(11.5, 12.5))),
@@ -54,23 +54,21 @@ def main() -> None:
     ap.add_argument("--frame", type=int, default=2)
     args = ap.parse_args()
 
-    from simdata.appearance import sample_look
-    from simdata.render.renderer import Renderer
-    from simdata.render.world import build_world
-
-    cfg = config.load_scene(args.scene)
-    rig = Rig.nuscenes(args.width, args.height)
-    names = tuple(c.name for c in rig.cameras)
+    # the sheet's size and samples, set on the preset as `simdata generate --set` would
+    sets = {"rig.image_size": [args.width, args.height], "render.spp": args.spp, "render.max_depth": 2,
+            "render.resolution_scale": 1.0}
+    cfg = config.load_scene(args.scene, sets)
     tiles, labels = [], None
     with tempfile.TemporaryDirectory() as tmp:
-        job = GenerateJob(scene=args.scene, out=Path(tmp), split="train", frames=args.frame + 1, segments=1, seed=0)
+        job = GenerateJob(scene=args.scene, out=Path(tmp), split="train", frames=args.frame + 1, segments=1, seed=0,
+                          sets=sets)
         _, seed, params, _ = segment_inputs(job, cfg, 0)
         net, roadmap, frames = drive_segment(job, cfg, params, seed, 0, Path(tmp))
+        rig = segment_rig(job, cfg, seed)
         ego = frames[min(args.frame, len(frames) - 1)]
         for title, app in looks():
-            look = None if app is None else sample_look(app, seed, names)
-            world = build_world(net, roadmap, seed=seed, look=look)
-            images = Renderer(world, rig, spp=args.spp, max_depth=2, threads=2).render(ego)
+            renderer = segment_renderer(job, cfg, net, roadmap, rig, seed, look=app, threads=2)
+            images = renderer.render_frame(ego)
             im = images[args.cam]
             # the labels of the shared static world are the same under every look; vehicles differ in shape
             static = ~np.isin(im.semantic, [9])

@@ -5,14 +5,17 @@
 
 Builds the preset's first segment (seed 0) and drives it as ``simdata generate`` does
 (``simdata.segment.segment_inputs`` and ``drive_segment``: the preset's frame rate, ego start and
-speed, lane instances), builds the seeded world and loads the scene once. Then, over ``--runs`` frames (after one warm-up frame that compiles the kernels), times
+speed, lane instances), then builds its rig, seeded world and loaded scene once, as ``simdata
+generate`` does too (``segment_rig``, ``segment_renderer``; ``--width``, ``--height``, ``--spp`` and
+``--max-depth`` are set on the preset as ``--set`` would). Then, over ``--runs`` frames (after one
+warm-up frame that compiles the kernels), times
 
 * **full**: per-frame update (cameras, vehicles, lamps) + RGB (batch sensor, six cameras) +
   pixel-centre seg + depth cast + sRGB + writing JPEG / PNG / 16-bit PNG for all six cameras;
 * **bare**: ``mi.render(scene, seed, spp)`` of the same loaded scene (no update, no cast, no I/O);
 
-Writing runs on one background thread as ``SegmentRenderer.write_async`` does (``--sync-write``:
-in line); a frame's time includes writing its own files.
+Writing runs on ``SegmentRenderer.write_async``'s background thread (``--sync-write``: in line,
+``SegmentRenderer.write``); a frame's time includes writing its own files.
 
 and prints the medians, frames/s (full), the overhead ratio full / bare, and peak RSS.
 Targets: >= 0.5 frames/s and overhead <= 1.25x at 640x360, 16 spp, 6 cameras, 2 threads.
@@ -36,8 +39,7 @@ import numpy as np
 
 from simdata import config
 from simdata.job import GenerateJob
-from simdata.rig import Rig
-from simdata.segment import drive_segment, segment_inputs
+from simdata.segment import drive_segment, segment_inputs, segment_renderer, segment_rig
 
 
 def main() -> None:
@@ -58,64 +60,50 @@ def main() -> None:
                          "one background writer, flushed before the clock stops)")
     args = ap.parse_args()
 
-    from concurrent.futures import ThreadPoolExecutor
+    from simdata.render.renderer import frame_seed
 
-    from simdata.appearance import sample_look
-    from simdata.render.io import write_camera_images
-    from simdata.render.renderer import Renderer, frame_seed
-    from simdata.render.world import build_world
-
-    cfg = config.load_scene(args.scene)
-    rig = Rig.nuscenes(args.width, args.height)
+    # the benchmark's size and samples, set on the preset as `simdata generate --set` would
+    sets = {"rig.image_size": [args.width, args.height], "render.spp": args.spp,
+            "render.max_depth": args.max_depth, "render.resolution_scale": 1.0}
+    cfg = config.load_scene(args.scene, sets)
     looks = ["plain"] + ([args.look] if args.look != "plain" else [])
-    worlds, t_world = {}, {}
+    renderers, t_setup = {}, {}
     with tempfile.TemporaryDirectory() as tmp:
-        job = GenerateJob(scene=args.scene, out=Path(tmp), split="train", frames=args.runs + 1, segments=1, seed=0)
+        job = GenerateJob(scene=args.scene, out=Path(tmp), split="train", frames=args.runs + 1, segments=1, seed=0,
+                          sets=sets)
         _, seed, params, _ = segment_inputs(job, cfg, 0)
         net, roadmap, frames = drive_segment(job, cfg, params, seed, 0, Path(tmp))
+        rig = segment_rig(job, cfg, seed)
         for name in looks:
             t = time.perf_counter()
-            look = None if name == "plain" else sample_look(config.load_look(name), seed,
-                                                            tuple(c.name for c in rig.cameras))
-            worlds[name] = build_world(net, roadmap, seed=seed, look=look)
-            t_world[name] = time.perf_counter() - t
-    renderers, t_load = {}, {}
-    threads = args.threads if (args.variant or "llvm").startswith("llvm") else None
-    for name in looks:
-        t = time.perf_counter()
-        try:
-            renderers[name] = Renderer(worlds[name], rig, spp=args.spp, max_depth=args.max_depth, threads=threads,
-                                       variant=args.variant)
-        except (ImportError, RuntimeError, ValueError) as exc:  # e.g. cuda_ad_rgb without a GPU
-            raise SystemExit(f"benchmarks/render.py: --variant {args.variant}: {str(exc).splitlines()[0]}") from None
-        t_load[name] = time.perf_counter() - t
-    r = renderers["plain"]
+            try:
+                renderers[name] = segment_renderer(job, cfg, net, roadmap, rig, seed, look=config.load_look(name),
+                                                   threads=args.threads, variant=args.variant)
+            except (ImportError, RuntimeError, ValueError) as exc:  # e.g. cuda_ad_rgb without a GPU
+                if args.variant is None:
+                    raise
+                raise SystemExit(f"benchmarks/render.py: --variant {args.variant}: "
+                                 f"{str(exc).splitlines()[0]}") from None
+            t_setup[name] = time.perf_counter() - t
+    r = renderers["plain"].renderer
     mi = r.mi
     n = min(args.runs, len(frames) - 1)
     out = Path(tempfile.mkdtemp(prefix="hgeo-render-bench-"))
 
-    writer = ThreadPoolExecutor(max_workers=1)
-    pending = []
-
-    def full(rr, ego):
-        if pending:  # the previous frame's files must be out before this frame counts as done
-            pending.pop().result()
-        images = rr.render(ego)  # update + RGB + seg/depth cast + post (sRGB, the look's camera effects)
+    def full(sr, ego):
+        sr.flush()  # the previous frame's files must be out before this frame counts as done
+        images = sr.render_frame(ego)  # update + RGB + seg/depth cast + post (sRGB, the look's camera effects)
         if args.sync_write:
-            write_camera_images(out, ego.timestamp, images)
+            sr.write(out, ego.timestamp, images)
         else:
-            pending.append(writer.submit(write_camera_images, out, ego.timestamp, images))
-
-    def flush():
-        if pending:
-            pending.pop().result()
+            sr.write_async(out, ego.timestamp, images)
 
     def bare(ego):
         np.asarray(mi.render(r.scene, seed=frame_seed(ego.timestamp), spp=args.spp))
 
     for name in looks:  # warm-up: compile the kernels
         full(renderers[name], frames[0])
-        flush()
+        renderers[name].flush()
     bare(frames[0])
     t_bare = []
     for k in range(n):
@@ -127,19 +115,20 @@ def main() -> None:
         for name in looks:
             t = time.perf_counter()
             full(renderers[name], frames[1 + k])
-            flush()
+            renderers[name].flush()
             t_full[name].append(time.perf_counter() - t)
-    writer.shutdown()
+    for sr in renderers.values():
+        sr.close()
     med = {name: statistics.median(v) for name, v in t_full.items()}
     m_bare = statistics.median(t_bare)
     rss_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(f"variant            {r.variant}")
-    print(f"setup              {args.scene}, {args.width}x{args.height} x {len(rig.cameras)} cameras, {args.spp} spp, "
-          f"max_depth {args.max_depth}, {args.threads if threads else '-'} threads, {n} runs")
+    print(f"setup              {args.scene}, {args.width}x{args.height} x {len(r.rig.cameras)} cameras, {args.spp} spp, "
+          f"max_depth {args.max_depth}, {args.threads if r.variant.startswith('llvm') else '-'} threads, {n} runs")
     for name in looks:
-        w = worlds[name]
+        w = renderers[name].world
         print(f"[{name}] scene       {len(w.parts)} meshes, {sum(len(p.faces) for p in w.parts)} triangles; "
-              f"world build {t_world[name]:.2f} s, scene load {t_load[name]:.2f} s (once per segment)")
+              f"world build + scene load {t_setup[name]:.2f} s (once per segment)")
         print(f"[{name}] full frame  {med[name]:.3f} s median  ({', '.join(f'{x:.2f}' for x in t_full[name])}); "
               f"{1.0 / med[name]:.2f} frames/s")
     print(f"bare mi.render     {m_bare:.3f} s median (plain)  ({', '.join(f'{x:.2f}' for x in t_bare)})")

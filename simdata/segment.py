@@ -96,17 +96,41 @@ def drive_segment(job: GenerateJob, cfg, params, seed: int, index: int, sumo_dir
     return net_path, roadmap, ego_frames
 
 
-def _start_renderer(job: GenerateJob, cfg, net_path: Path, roadmap, rig, seed: int):
-    """(renderer or None, the rig at the rendered size, the BEV raster's marking footprints or None).
+def segment_rig(job: GenerateJob, cfg, seed: int):
+    """The camera rig of a segment (seed ``seed``) at the preset's ``rig.image_size``: the cameras of
+    ``job.subset`` (else the preset's), jittered per segment when the preset asks (the seed's
+    `RIG_STREAM`)."""
+    return cfg.rig.make_rig(np.random.default_rng([seed, RIG_STREAM]),
+                            cameras=subset_rig_name(job.subset, cfg.rig.cameras))
 
-    The one place that talks to `simdata.render` (Mitsuba is imported only when rendering).
+
+def segment_renderer(job: GenerateJob, cfg, net_path: Path, roadmap, rig, seed: int, *, look=None,
+                     threads: int | None = None, variant: str | None = None):
+    """The seeded world and the renderer of a driven segment (`drive_segment`, `segment_rig`), as
+    `simdata generate` renders it: ``cfg.render``'s samples, depth and scale, the preset's look sampled
+    with the segment seed. Also what the render benchmarks time. Imports Mitsuba.
+
+    Args:
+        look: an ``AppearanceConfig`` in place of the preset's ``[appearance]``
+            (``simdata.config.load_look(name)``; ``load_look("plain")`` for the plain look).
+        threads: drjit threads (default ``job.render_threads``).
+        variant: the Mitsuba variant (default: ``llvm_ad_rgb``, else ``scalar_rgb``).
+
+    Returns:
+        a ``SegmentRenderer`` (its ``world``, its ``renderer`` and the rig at the rendered size, ``rig``).
     """
-    if not (job.render and cfg.render.enabled):
-        return None, rig, None
     from simdata.render.segment_renderer import SegmentRenderer
 
-    renderer = SegmentRenderer(net_path, roadmap, rig, cfg.render, threads=job.render_threads, seed=seed,
-                               appearance=cfg.appearance)
+    return SegmentRenderer(net_path, roadmap, rig, cfg.render, seed=seed,
+                           threads=job.render_threads if threads is None else threads,
+                           appearance=cfg.appearance if look is None else look, variant=variant)
+
+
+def _start_renderer(job: GenerateJob, cfg, net_path: Path, roadmap, rig, seed: int):
+    """(renderer or None, the rig at the rendered size, the BEV raster's marking footprints or None)."""
+    if not (job.render and cfg.render.enabled):
+        return None, rig, None
+    renderer = segment_renderer(job, cfg, net_path, roadmap, rig, seed)
     # the rig at the rendered size: boxes and K must match the images; the footprints are built once
     return renderer, renderer.rig, world_footprints(renderer.world)
 
@@ -157,9 +181,7 @@ def build_segment(job: GenerateJob, index: int, previous: dict | None = None) ->
         sumo_dir = layout.sumo_dir(tmp)
         sumo_dir.mkdir()
         net_path, roadmap, ego_frames = drive_segment(job, cfg, params, seed, index, sumo_dir)
-        # the segment's camera rig: jittered per segment when the preset asks (its own stream of the seed)
-        rig = cfg.rig.make_rig(np.random.default_rng([seed, RIG_STREAM]),
-                               cameras=subset_rig_name(job.subset, cfg.rig.cameras))
+        rig = segment_rig(job, cfg, seed)
         write_sdmap(tmp, net_path)  # the release's sdmap.json, from the SUMO network
         renderer, rig, footprints = _start_renderer(job, cfg, net_path, roadmap, rig, seed)
         written = cfg.rig.written_rig(rig, np.random.default_rng([seed, CALIBRATION_STREAM]))

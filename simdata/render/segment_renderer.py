@@ -33,18 +33,21 @@ class SegmentRenderer:
     Attributes:
         rig: the rig **at the rendered size** (K scaled by ``resolution_scale``). The ``sensor``
             block written next to the images must come from this rig so that K matches them.
+        world: the segment's seeded `World` (meshes, lamps, the look).
+        renderer: the `Renderer` (the loaded Mitsuba scene).
         variant: the Mitsuba variant in use (``llvm_ad_rgb`` or the ``scalar_rgb`` fallback).
     """
 
     def __init__(self, net_path, roadmap: RoadMap, rig: Rig, render_cfg: RenderConfig, *,
-                 threads: int | None = None, seed: int | None = None, appearance: AppearanceConfig | None = None):
+                 threads: int | None = None, seed: int | None = None, appearance: AppearanceConfig | None = None,
+                 variant: str | None = None):
         self.roadmap = roadmap
         look = None
         if appearance is not None and not appearance.plain:
             look = sample_look(appearance, 0 if seed is None else seed, tuple(c.name for c in rig.cameras))
         self.world = build_world(Path(net_path), roadmap, seed=seed, look=look)
         self.renderer = Renderer(self.world, rig, spp=render_cfg.spp, max_depth=render_cfg.max_depth,
-                                 resolution_scale=render_cfg.resolution_scale, threads=threads)
+                                 resolution_scale=render_cfg.resolution_scale, threads=threads, variant=variant)
         self.rig = self.renderer.rig
         self.variant = self.renderer.variant
         self._pool: ThreadPoolExecutor | None = None
