@@ -48,7 +48,7 @@ def dataset(data: Path, scene: Path, frames: int) -> Path:
 
 def config(steps: int):
     """configs/tiny.toml with the noisy prior, no prior cache, no memory cache."""
-    from hgeo.config import Config
+    from hgeo.train.config import Config
 
     cfg = Config.load(TINY)
     prior = replace(cfg.data.prior, source="noisy", cache=False)

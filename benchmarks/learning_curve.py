@@ -142,9 +142,10 @@ def main(argv=None) -> int:
 
     import torch
 
-    from hgeo.config import Config, ConfigError
+    from hgeo.config import ConfigError
     from hgeo.experiment.protocol import load_protocol
     from hgeo.experiment.references import constant_predictor
+    from hgeo.train.config import Config
     from hgeo.train.errors import TrainingError
     from hgeo.train.evaluate import EvaluationError
     from hgeo.train.loop import Harness, train_with

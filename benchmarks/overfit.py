@@ -48,7 +48,7 @@ def run_one(data: Path, out: Path, seed: int, threads: int, steps: int | None) -
     """Train and score one (seed, threads) pair in this process; the result row."""
     import time
 
-    from hgeo.config import Config
+    from hgeo.train.config import Config
     from hgeo.train.evaluate import evaluate
     from hgeo.train.loop import train
     from hgeo.train.run_log import logged
@@ -103,8 +103,8 @@ def main(argv=None) -> int:
             raise RuntimeError(f'seed {f.job.key[0]}, {f.job.key[1]} threads failed; see {f.job.log}')
     rows = [json.loads((dirs[p] / 'result.json').read_text()) for p in pairs]
 
-    from hgeo.config import Config
     from hgeo.experiment.references import untrained_checkpoint
+    from hgeo.train.config import Config
     from hgeo.train.evaluate import evaluate
     pin(threads[0])
     untrained = evaluate(untrained_checkpoint(Config.load(TINY), out / 'untrained.pt'), data, split='train',

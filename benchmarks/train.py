@@ -47,8 +47,8 @@ def synthetic_batch(cfg, seed: int = 0):
 
 
 def bench(config: Path, device: str, steps: int, warmup: int) -> dict:
-    from hgeo.config import Config
     from hgeo.models.summary import parameter_counts
+    from hgeo.train.config import Config
     from hgeo.train.factory import build_model
     from hgeo.train.loop import seed_everything, weighted_total
 

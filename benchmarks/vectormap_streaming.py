@@ -29,8 +29,8 @@ from dataclasses import replace
 def _variant(config: str, data: str, streaming: bool, steps: int, batch: int) -> dict:
     import torch
 
-    from hgeo.config import Config
     from hgeo.models.criterion import total_loss
+    from hgeo.train.config import Config
     from hgeo.train.factory import build_dataset, build_model, collate_fn
 
     cfg = Config.load(config)

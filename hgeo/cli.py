@@ -187,7 +187,8 @@ def add_train(sub) -> None:
 
 
 def train(args) -> int:
-    from hgeo.config import Config, ConfigError
+    from hgeo.config import ConfigError
+    from hgeo.train.config import Config
     from hgeo.train.errors import TrainingError
     from hgeo.train.loop import train as run
     from simdata.tomlconfig import override, parse_assignments, unflatten
@@ -362,7 +363,8 @@ def add_summary(sub) -> None:
 
 
 def summary(args) -> int:
-    from hgeo.config import Config, ConfigError
+    from hgeo.config import ConfigError
+    from hgeo.train.config import Config
 
     try:
         cfg = Config.load(args.config)

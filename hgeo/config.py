@@ -1,46 +1,20 @@
-"""TOML configuration: one builder from TOML tables to frozen dataclasses, and the run's `Config`.
+"""TOML configuration: one builder from TOML tables to frozen dataclasses.
 
 `build(cls, table, where, source)` maps a TOML table onto dataclass `cls` (`simdata.tomlconfig.build`,
 the reader of simdata's scene presets too): nested dataclass fields are nested tables (`[model.gal]`),
 unknown keys and values of the wrong type (checked against the resolved annotations: `bev_h = "50"`
 where an integer is expected) are a `ConfigError` naming the file, the dotted key and the expected
-type, in one line. `Tables` gives a dataclass of such tables
-(`Config`, `hgeo.segmenter.config.SegmenterConfig`) its `load`, `from_dict`, and the flat
-`{"model.gal.enabled": ...}` dict stored in checkpoints (`flat`, `from_flat`).
-
-`Config(data, model, train)` is a training run: `DataConfig`, `ModelConfig`, `TrainConfig`, imported
-when first needed (the model's module pulls in torch).
+type, in one line. `Tables` gives a dataclass of such tables (the run's
+`hgeo.train.config.Config`, `hgeo.segmenter.config.SegmenterConfig`) its `load`, `from_dict`, and the
+flat `{"model.gal.enabled": ...}` dict stored in checkpoints (`flat`, `from_flat`).
 """
 
 from __future__ import annotations
 
 import dataclasses
-import typing
-from dataclasses import dataclass, field
 
 from simdata import tomlconfig
 from simdata.tomlconfig import ConfigError, field_types, read_toml, unflatten
-
-if typing.TYPE_CHECKING:
-    from hgeo.data.config import DataConfig
-    from hgeo.models.config import ModelConfig
-    from hgeo.train.config import TrainConfig
-
-
-def _deferred() -> dict:
-    """The annotations of `Config`, imported under TYPE_CHECKING only (the model's module pulls in torch)."""
-    from hgeo.data.config import DataConfig
-    from hgeo.models.config import ModelConfig
-    from hgeo.train.config import TrainConfig
-    return {'DataConfig': DataConfig, 'ModelConfig': ModelConfig, 'TrainConfig': TrainConfig}
-
-
-def _field_types(cls) -> dict:
-    """Field name -> resolved annotation of dataclass `cls` (the `_deferred` names imported on demand)."""
-    try:
-        return field_types(cls)
-    except NameError:
-        return field_types(cls, _deferred())
 
 
 def build(cls, table: dict, where: str, source: str):
@@ -82,11 +56,11 @@ class Tables:
         names = cls.tables()
         tomlconfig.check_table(table, '', source)
         tomlconfig.check_keys(table, names, '', source)
-        annotations = _field_types(cls)
+        annotations = field_types(cls)
         parts = {name: build(annotations[name], table.get(name, {}), name, source) for name in names}
         try:
             return cls(**parts, source=source)
-        except ValueError as e:  # a check across tables (Config: the BEV grid)
+        except ValueError as e:  # a check across tables (the run config: the BEV grid)
             raise ConfigError(f'{source}: {" ".join(str(e).split())}') from None
 
     @classmethod
@@ -111,32 +85,3 @@ class Tables:
 
     def replace_train(self, **changes):
         return dataclasses.replace(self, train=dataclasses.replace(self.train, **changes))
-
-
-def _default(name: str):
-    return lambda: _deferred()[name]()
-
-
-@dataclass(frozen=True)
-class Config(Tables):
-    """A training run: ``[data]``, ``[model]`` and ``[train]`` of one TOML file.
-
-    Attributes:
-        data: what the dataset produces, and the BEV grid (``DataConfig``).
-        model: the network (``ModelConfig``); its copy of the BEV grid is derived from ``data``
-            (``ModelConfig.resolved``: a disagreeing value is an error).
-        train: optimisation and bookkeeping (``TrainConfig``).
-        source: where it was read from (not compared).
-    """
-
-    data: DataConfig = field(default_factory=_default('DataConfig'))
-    model: ModelConfig = field(default_factory=_default('ModelConfig'))
-    train: TrainConfig = field(default_factory=_default('TrainConfig'))
-    source: str = field(default='<defaults>', compare=False)
-
-    def __post_init__(self):
-        object.__setattr__(self, 'model', self.model.resolved(self.data))
-        if self.model.task == 'lanesegment' and self.train.eval_interval:
-            raise ValueError("train.eval_interval: the in-training evaluation scores centerline models only; with "
-                             "model.task = 'lanesegment' set it to 0 and score checkpoints with "
-                             "`hgeo eval --benchmark lanesegment`")

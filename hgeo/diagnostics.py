@@ -366,8 +366,8 @@ def summary_columns(ckpt, data_root, split: str = 'val', *, submission=None, sub
     Returns:
         {'median_matched_frechet_m', 'recall_3m'}.
     """
-    from hgeo.config import Config
     from hgeo.train.checkpoint import load_checkpoint
+    from hgeo.train.config import Config
     from hgeo.train.evaluate import gt_collection
 
     if submission is None:

@@ -1,6 +1,6 @@
 """TOML tables to frozen dataclasses: the one reader of every config file of simdata and hgeo.
 
-Scene presets (`simdata.config`), run configs (`hgeo.config`), segmenter configs and experiment
+Scene presets (`simdata.config`), run configs (`hgeo.train.config`), segmenter configs and experiment
 protocols (`hgeo.experiment.protocol`) are frozen dataclasses whose fields say what a file may
 hold. `build(cls, table, where, source)` maps a parsed TOML table onto `cls`, driven by the
 resolved field annotations:

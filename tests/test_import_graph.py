@@ -33,10 +33,6 @@ HGEO_FLOORS = (
     ("hgeo.sweep",),
     ("hgeo.cli",),
 )
-#: imports that go up, and why: `hgeo.config.Config` (the builder's one composed table) resolves the
-#: annotations of its three tables on first use, since importing the model's package loads torch
-HGEO_UPWARD = {("hgeo.config", "hgeo.data.config"), ("hgeo.config", "hgeo.models.config"),
-               ("hgeo.config", "hgeo.train.config")}
 
 
 def _modules() -> dict[str, Path]:
@@ -181,7 +177,7 @@ def test_hgeo_imports_go_down_the_floors():
     placed = {u for units in HGEO_FLOORS for u in units}
     unplaced = sorted({_unit(m) for m in graph} - placed)
     assert not unplaced, f"hgeo units on no floor (add them to HGEO_FLOORS): {unplaced}"
-    bad = _upward(graph, HGEO_FLOORS, HGEO_UPWARD)
+    bad = _upward(graph, HGEO_FLOORS)
     assert not bad, f"imports up or across hgeo's floors (move what both need a floor down): {bad}"
 
 

@@ -1,6 +1,6 @@
 """Frozen configuration of the data pipeline: image size, road-structure prior, IPM grid.
 
-``DataConfig`` is one table of ``hgeo.config.Config`` (``[data]`` with a ``[data.prior]`` sub-table),
+``DataConfig`` is one table of ``hgeo.train.config.Config`` (``[data]`` with a ``[data.prior]`` sub-table),
 read by ``hgeo.config.build``.
 """
 

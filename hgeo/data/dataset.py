@@ -57,7 +57,7 @@ def _manifest_classes(root: str) -> dict[str, int] | None:
 
 
 def with_dataset_cameras(cfg, root: str | Path, split: str = "train"):
-    """The run config ``cfg`` (``hgeo.config.Config``) with ``data.cameras`` set to the cameras of
+    """The run config ``cfg`` (``hgeo.train.config.Config``) with ``data.cameras`` set to the cameras of
     ``split``'s first frame JSON when it lists none, and ``model.num_cams`` to their number, so that a
     run's stored config says which cameras it was trained on, in which order.
 

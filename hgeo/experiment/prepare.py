@@ -174,9 +174,9 @@ def prior_configs(protocol: Protocol, data) -> list:
     `data.prior.cache = false`) and a learned prior whose segmenter is not there (its runs report it).
     A learned prior's relative segmenter is the one `prepare` trains inside `data`.
     """
-    from hgeo.config import Config
     from hgeo.data.dataset import prior_cache_key
     from hgeo.experiment.worker import data_segmenter
+    from hgeo.train.config import Config
 
     candidates = [('the baseline', protocol.config())]
     for table in protocol.tables.values():

@@ -232,7 +232,7 @@ class Protocol:
         return self.tables[name]
 
     def config(self, overrides: dict | None = None, where: str = 'the run config'):
-        """The `hgeo.config.Config` of the run tables with `overrides` (`{dotted key: value}`) set."""
+        """The `hgeo.train.config.Config` of the run tables with `overrides` (`{dotted key: value}`) set."""
         return run_config(self.run, overrides or {}, f'{self.path} {where}' if overrides else str(self.path))
 
 
@@ -245,9 +245,9 @@ def resolve(name_or_path) -> Path:
 
 
 def run_config(run: dict, overrides: dict, source: str):
-    """The `hgeo.config.Config` of the run tables `run` with `overrides` (dotted keys) set
+    """The `hgeo.train.config.Config` of the run tables `run` with `overrides` (dotted keys) set
     (`simdata.tomlconfig.override`), checked like the file."""
-    from hgeo.config import Config
+    from hgeo.train.config import Config
 
     try:
         return Config.from_dict(override(run, overrides), source)
@@ -326,7 +326,7 @@ def load_protocol(name_or_path) -> Protocol:
 def config_hash(config: dict) -> str:
     """sha256 (hex, 16 digits) of a flat config: what makes two runs the same run.
 
-    Keys whose value is the code's default (``hgeo.config.Config().flat()``) are left out, so a new
+    Keys whose value is the code's default (``hgeo.train.config.Config().flat()``) are left out, so a new
     switch whose default keeps the old behaviour leaves the finished runs valid. Changing a default is
     a change of the code, like any other: it does not change the hash (run ``check`` on fresh runs)."""
     defaults = _default_flat()
@@ -341,7 +341,7 @@ def _plain(value):
 
 @functools.lru_cache(maxsize=1)
 def _default_flat() -> dict:
-    from hgeo.config import Config
+    from hgeo.train.config import Config
 
     return Config().flat()
 

@@ -68,9 +68,9 @@ def data_segmenter(cfg, data):
 def run_one(run_dir: Path, data: str) -> dict:
     """Train and score the run described by `run_dir/run.json`; returns (and writes) its metrics (the
     metrics of its `model.task`, `hgeo.experiment.tasks`)."""
-    from hgeo.config import Config
     from hgeo.experiment.tasks import METRICS as TASK_METRICS
     from hgeo.experiment.tasks import evaluate_run, task_of
+    from hgeo.train.config import Config
 
     spec = json.loads((run_dir / 'run.json').read_text())
     task = task_of(spec['config'])

@@ -315,7 +315,7 @@ class ModelConfig:
 
     The BEV grid is defined once, in ``[data]`` (``DataConfig.bev_range``, ``bev_size``,
     ``prior.classes``): ``bev_x_range``, ``bev_y_range`` and ``prior_channels`` are derived from it
-    by ``resolved`` (``hgeo.config.Config`` calls it); a config that sets them to other values is
+    by ``resolved`` (``hgeo.train.config.Config`` calls it); a config that sets them to other values is
     rejected. Left unset (None) outside a ``Config``, they are ``DataConfig()``'s. ``bev_h`` x
     ``bev_w`` is the BEV encoder's own (coarser) feature grid over that same range. ``z_range``
     normalises heights.

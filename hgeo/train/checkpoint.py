@@ -27,7 +27,7 @@ from hgeo.checkpoint_file import (  # re-exported: the checkpoint API in one pla
     git_revision,
     load_checkpoint,
 )
-from hgeo.config import Config
+from hgeo.train.config import Config
 from hgeo.train.factory import build_model
 from simdata.files import atomic_write
 

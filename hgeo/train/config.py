@@ -1,8 +1,13 @@
-"""`TrainConfig`: the `[train]` table of a run config."""
+"""The run config `Config` (``[data]``, ``[model]`` and ``[train]`` of one TOML file) and its
+``[train]`` table, `TrainConfig`. Importing it loads no torch."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+
+from hgeo.config import Tables
+from hgeo.data.config import DataConfig
+from hgeo.models.config import ModelConfig
 
 
 @dataclass(frozen=True)
@@ -71,3 +76,29 @@ class TrainConfig:
         for name, ok in checks:
             if not ok:
                 raise ValueError(f'train.{name}: invalid value {getattr(self, name)!r}')
+
+
+@dataclass(frozen=True)
+class Config(Tables):
+    """A training run: ``[data]``, ``[model]`` and ``[train]`` of one TOML file (`Tables`: ``load``,
+    ``from_dict``, and the flat dict a checkpoint stores, ``flat`` / ``from_flat``).
+
+    Attributes:
+        data: what the dataset produces, and the BEV grid (``DataConfig``).
+        model: the network (``ModelConfig``); its copy of the BEV grid is derived from ``data``
+            (``ModelConfig.resolved``: a disagreeing value is an error).
+        train: optimisation and bookkeeping (``TrainConfig``).
+        source: where it was read from (not compared).
+    """
+
+    data: DataConfig = field(default_factory=DataConfig)
+    model: ModelConfig = field(default_factory=ModelConfig)
+    train: TrainConfig = field(default_factory=TrainConfig)
+    source: str = field(default='<defaults>', compare=False)
+
+    def __post_init__(self):
+        object.__setattr__(self, 'model', self.model.resolved(self.data))
+        if self.model.task == 'lanesegment' and self.train.eval_interval:
+            raise ValueError("train.eval_interval: the in-training evaluation scores centerline models only; with "
+                             "model.task = 'lanesegment' set it to 0 and score checkpoints with "
+                             "`hgeo eval --benchmark lanesegment`")

@@ -90,7 +90,7 @@ def open_frames(cfg, data_root, split: str, *, point_interval: int = 20, subset:
     """The GT and the frames of `data_root`'s `split` that a model of `cfg` is scored on.
 
     Args:
-        cfg: the run's `hgeo.config.Config` (its `data` reads the frames; `model.views` is checked).
+        cfg: the run's `hgeo.train.config.Config` (its `data` reads the frames; `model.views` is checked).
         subset: the `data_dict_{subset}` index to read (default: `cfg.data.subset`, else any).
         source: what the model came from, for the camera-count message.
 

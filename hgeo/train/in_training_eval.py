@@ -17,7 +17,7 @@ class InTrainingEval:
     """Scores a run's model on `cfg.train.eval_split` of `data_root` (OpenLane-V2 centerline metrics).
 
     Args:
-        cfg: the run's `hgeo.config.Config`; with `train.cache_in_memory` the eval frames are kept too.
+        cfg: the run's `hgeo.train.config.Config`; with `train.cache_in_memory` the eval frames are kept too.
         data_root: the dataset root.
         ckpt_path: the run's checkpoint, named in the metrics and the messages.
     """

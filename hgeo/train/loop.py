@@ -55,7 +55,7 @@ def train(cfg, data_root, out_dir, *, resume: bool = False, progress: bool = Tru
     """Train `cfg` on `data_root`'s train split into `out_dir` (`hgeo train`).
 
     Args:
-        cfg: `hgeo.config.Config`.
+        cfg: `hgeo.train.config.Config`.
         resume: continue from `out_dir/last.pt` exactly (same data order, RNG, optimiser state).
         init_from: a new run starts from this checkpoint's weights where names and shapes match
             (`hgeo.train.checkpoint.init_from`; the skipped ones are printed and returned).

@@ -6,11 +6,11 @@ from dataclasses import dataclass, field
 
 import pytest
 
-from hgeo.config import Config, ConfigError, Tables, build
+from hgeo.config import ConfigError, Tables, build
 from hgeo.data.config import DataConfig, PriorConfig
 from hgeo.models.config import ModelConfig
 from hgeo.segmenter.config import SegmenterConfig
-from hgeo.train.config import TrainConfig
+from hgeo.train.config import Config, TrainConfig
 
 
 @dataclass(frozen=True)

@@ -163,8 +163,8 @@ def tiny_run(tmp_path_factory):
     """Two rendered val frames of configs/overfit_scene.toml and two untrained configs/tiny.toml checkpoints."""
     pytest.importorskip('mitsuba')
     pytest.importorskip('libsumo')
-    from hgeo.config import Config
     from hgeo.experiment.references import untrained_checkpoint
+    from hgeo.train.config import Config
     from simdata.generate import GenerateJob, generate
 
     root = tmp_path_factory.mktemp('diagnose')

@@ -62,8 +62,8 @@ def _max_lanes(data: Path) -> int:
 
 def test_train_then_eval_overfits_four_frames(scenes, tmp_path, pinned):
     from hgeo.cli import main
-    from hgeo.config import Config
     from hgeo.experiment.references import untrained_checkpoint
+    from hgeo.train.config import Config
     from hgeo.train.run_log import logged
 
     cfg = Config.load(TINY)
@@ -131,7 +131,7 @@ def test_torchrun_two_ranks_train_the_real_model(scenes, tmp_path):
 def test_in_training_eval_scores_the_model_as_hgeo_eval_scores_its_checkpoint(scenes, tmp_path, pinned):
     """`train.eval_interval`: the evaluation logged at the last step, run on the model in memory, is
     what `hgeo eval` gives for the checkpoint written at that step."""
-    from hgeo.config import Config
+    from hgeo.train.config import Config
     from hgeo.train.evaluate import evaluate
     from hgeo.train.loop import train
 

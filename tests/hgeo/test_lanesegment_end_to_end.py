@@ -30,9 +30,9 @@ def _max_segments(data: Path) -> int:
 
 def test_train_then_eval_overfits_four_frames(scenes, tmp_path, pinned):  # noqa: F811
     from hgeo.cli import main
-    from hgeo.config import Config
     from hgeo.experiment.references import untrained_checkpoint
     from hgeo.metrics import check_submission
+    from hgeo.train.config import Config
     from hgeo.train.run_log import logged as logged_losses
 
     cfg = Config.load(CONFIG)

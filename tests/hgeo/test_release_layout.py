@@ -163,8 +163,8 @@ def test_pretrain_on_synthetic_then_fine_tune_on_the_release_copy(release, tmp_p
     """The README's recipe with a small model: the learned prior's segmenter trained on the synthetic
     labels, pretraining on the synthetic data (here on six cameras and four traffic-element queries),
     fine-tuning on the release with --init-from (all cameras, six queries)."""
-    from hgeo.config import Config
     from hgeo.train.checkpoint import init_from, load_checkpoint
+    from hgeo.train.config import Config
     from hgeo.train.factory import build_model
 
     cams = tuple(json.loads(_frame_jsons(release.syn)[0].read_text())["sensor"])
@@ -306,8 +306,9 @@ def test_the_index_and_subset_come_from_the_files_present(tmp_path):
 
 
 def test_cameras_front_first_and_the_camera_count_config():
-    from hgeo.config import Config, ConfigError
+    from hgeo.config import ConfigError
     from hgeo.dataformat import frame_cameras
+    from hgeo.train.config import Config
 
     sensor = {c: {} for c in ("ring_side_left", "ring_front_center", "ring_rear_left")}
     assert frame_cameras({"sensor": sensor}) == ("ring_front_center", "ring_side_left", "ring_rear_left")

@@ -31,10 +31,10 @@ def _score(main, ckpt, data, out):
 
 def test_train_then_eval_overfits_four_frames(scenes, tmp_path, pinned):  # noqa: F811
     from hgeo.cli import main
-    from hgeo.config import Config
     from hgeo.data.vectors import vector_targets
     from hgeo.experiment.references import untrained_checkpoint
     from hgeo.metrics import check_submission
+    from hgeo.train.config import Config
     from hgeo.train.run_log import logged as logged_losses
 
     cfg = Config.load(CONFIG)
@@ -58,8 +58,8 @@ def test_train_then_eval_overfits_four_frames(scenes, tmp_path, pinned):  # noqa
 
 def test_streaming_trains_on_clips_and_evaluates_over_the_segment(scenes, tmp_path, pinned):  # noqa: F811
     from hgeo.cli import main
-    from hgeo.config import Config
     from hgeo.data.vector_dataset import VectorMapDataset
+    from hgeo.train.config import Config
 
     ds = VectorMapDataset(scenes, 'train', Config.load(CONFIG).data, num_points=20, clip=2, with_images=False)
     assert [ds.clip_indices(i) for i in range(4)] == [[0, 1], [0, 1], [1, 2], [2, 3]]

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from hgeo.cli import main
-from hgeo.config import Config
 from hgeo.data import OpenLaneDataset
 from hgeo.train.checkpoint import save_checkpoint
+from hgeo.train.config import Config
 from hgeo.train.factory import build_model
 from simdata.rig import Rig
 from simdata.safe_paths import UnsafePathError

@@ -145,8 +145,8 @@ def test_cpu_tables_are_the_papers():
 
 def test_cpu_vector_map_table_builds_vector_map_models():
     """vm_core: every row a valid vector-map run config; GAL and streaming each on and off, the learned prior."""
-    from hgeo.config import Config
     from hgeo.experiment.tasks import METRICS, task_of
+    from hgeo.train.config import Config
 
     p = load_protocol('cpu')
     rows = p.tables['vm_core'].rows
@@ -162,7 +162,7 @@ def test_cpu_vector_map_table_builds_vector_map_models():
 
 def test_cpu_lane_segment_tables_build_lane_segment_models():
     """ls_core and ls_gal_position: every row a valid lane-segment run config; the GAL / GCL switches."""
-    from hgeo.config import Config
+    from hgeo.train.config import Config
 
     p = load_protocol('cpu')
     for table in ('ls_core', 'ls_gal_position'):
@@ -180,7 +180,7 @@ def test_cpu_lane_segment_tables_build_lane_segment_models():
 class TestConfigHash:
     def test_a_key_at_its_default_leaves_the_hash_alone(self):
         """A new switch whose default keeps the old behaviour must not invalidate finished runs."""
-        from hgeo.config import Config
+        from hgeo.train.config import Config
 
         flat = Config().flat()
         old = {k: v for k, v in flat.items() if k != 'model.bev_input'}

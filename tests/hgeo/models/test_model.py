@@ -122,7 +122,8 @@ def test_outputs_of_a_gal_layer_come_from_the_gal_queries():
 
 
 def test_the_bev_grid_is_defined_once_in_data():
-    from hgeo.config import Config, ConfigError
+    from hgeo.config import ConfigError
+    from hgeo.train.config import Config
 
     cfg = Config.from_dict({"data": {"bev_range": [40.0, 20.0], "prior": {"classes": ["divider", "stop_line"]}}})
     assert cfg.model.x_range == (-40.0, 40.0) and cfg.model.y_range == (-20.0, 20.0)

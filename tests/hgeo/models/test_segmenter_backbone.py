@@ -5,11 +5,11 @@ from __future__ import annotations
 import pytest
 import torch
 
-from hgeo.config import Config
 from hgeo.models.config import BackboneConfig
 from hgeo.models.segmenter_backbone import SegmenterBackbone
 from hgeo.segmenter.config import SegmenterConfig, SegModelConfig
 from hgeo.segmenter.model import UNet
+from hgeo.train.config import Config
 
 
 def _unet() -> UNet:

@@ -11,11 +11,12 @@ import numpy as np
 import pytest
 import torch
 
-from hgeo.config import Config, read_toml
+from hgeo.config import read_toml
 from hgeo.sweep.prepare import prepare
 from hgeo.sweep.run import predictors, run_sweep
 from hgeo.sweep.sweepfile import load_sweep
 from hgeo.train.checkpoint import load_checkpoint
+from hgeo.train.config import Config
 
 from .conftest import HEAD, ROOT, write_sweep
 

@@ -19,7 +19,7 @@ from pathlib import Path
 import torch
 from standin import SyntheticDataset, standin_factory  # a script: its own folder is on sys.path
 
-from hgeo.config import Config
+from hgeo.train.config import Config
 from hgeo.train.errors import NonFiniteLoss
 from hgeo.train.loop import Harness, train_with
 

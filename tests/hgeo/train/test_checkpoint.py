@@ -11,7 +11,6 @@ import pytest
 import torch
 
 from hgeo.cli import main
-from hgeo.config import Config
 from hgeo.train.checkpoint import (
     CheckpointError,
     convert_checkpoint,
@@ -20,6 +19,7 @@ from hgeo.train.checkpoint import (
     save_checkpoint,
     set_rng_state,
 )
+from hgeo.train.config import Config
 
 
 class RunsCommand:

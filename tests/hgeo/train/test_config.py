@@ -1,9 +1,12 @@
 import math
+import os
+import subprocess
+import sys
 
 import pytest
 
-from hgeo.config import Config, ConfigError
-from hgeo.train.config import TrainConfig
+from hgeo.config import ConfigError
+from hgeo.train.config import Config, TrainConfig
 
 ROOT = __import__('pathlib').Path(__file__).resolve().parents[3]
 
@@ -15,6 +18,17 @@ def test_shipped_configs_load_and_roundtrip(name):
     flat = cfg.flat()
     assert 'model.gal.enabled' in flat and 'train.lr' in flat and 'data.prior.source' in flat
     assert Config.from_flat(flat) == cfg
+
+
+def test_the_run_config_reads_and_validates_without_torch():
+    """Reading a run config (and `hgeo.data`'s and `hgeo.models`' configs) imports no torch."""
+    code = ("import sys; from hgeo.train.config import Config; from hgeo.data import DataConfig; "
+            "from hgeo.models import ModelConfig; "
+            f"cfg = Config.load({str(ROOT / 'configs' / 'tiny.toml')!r}); assert Config.from_flat(cfg.flat()) == cfg; "
+            "sys.exit('torch' in sys.modules)")
+    env = {**os.environ, 'PYTHONPATH': str(ROOT)}
+    run = subprocess.run([sys.executable, '-c', code], env=env, capture_output=True, text=True, check=False)
+    assert run.returncode == 0, run.stderr[-2000:] or 'torch was imported'
 
 
 @pytest.mark.parametrize('text, key', [

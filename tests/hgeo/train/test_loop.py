@@ -4,9 +4,8 @@
 import pytest
 import torch
 
-from hgeo.config import Config
 from hgeo.train.checkpoint import load_checkpoint
-from hgeo.train.config import TrainConfig
+from hgeo.train.config import Config, TrainConfig
 from hgeo.train.errors import NonFiniteLoss, TrainingError
 from hgeo.train.loop import Harness, train_with
 

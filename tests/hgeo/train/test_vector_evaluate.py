@@ -10,8 +10,8 @@ ROOT = Path(__file__).resolve().parents[3]
 
 
 def test_a_checkpoint_of_another_task_or_none_is_refused_in_one_line(tmp_path):
-    from hgeo.config import Config
     from hgeo.experiment.references import untrained_checkpoint
+    from hgeo.train.config import Config
     from hgeo.train.evaluate import EvaluationError
     from hgeo.train.vector_evaluate import evaluate_vectors
 
