@@ -4,7 +4,7 @@
         RUN_A/learning_curve.json:"label A" RUN_B/learning_curve.json:"label B" ...
 
 Draws train and held-out val DET_l against steps, one colour per run (train dashed, val solid), the
-best constant predictor of the first run as a grey line, and prints a Markdown table: DET_l (train /
+best constant predictor and the nearest-prior predictor of the first run as grey lines, and prints a Markdown table: DET_l (train /
 val), val TOP_ll and val OLS at every step the runs share, and each run's median s/step.
 """
 
@@ -51,6 +51,9 @@ def figure(runs: list[tuple[str, dict]], out: Path) -> None:
     const = runs[0][1].get('constant', {}).get('best', {}).get('DET_l')
     if const is not None:
         ax.axhline(const, color='0.5', lw=1, label=f'constant predictor (val) {const:.3f}')
+    near = (runs[0][1].get('nearest_prior') or {}).get('metrics', {}).get('DET_l')
+    if near is not None:
+        ax.axhline(near, color='0.5', ls=':', lw=1, label=f'nearest prior (val) {near:.3f}')
     ax.set_xlabel('step')
     ax.set_ylabel('DET_l')
     ax.grid(alpha=0.3)

@@ -4,12 +4,16 @@
         [--steps S] [--stop S] [--every N] [--set KEY=VALUE ...] [--const-frames K] [--threads T]
     .venv/bin/python benchmarks/learning_curve.py --protocol configs/experiments/cpu.toml --preset crossroad
         --out OUT [--data DIR] [...]
+    .venv/bin/python benchmarks/learning_curve.py --protocol configs/experiments/cpu.toml
+        --data experiments/cpu/data --out OUT [...]
 
 With `--protocol`, the run config is the protocol file's [data], [model] and [train] tables, and the
 preset's data (`[experiment.presets.NAME]`: scene file, train / val segments, frames; train seed 0,
 val seed 1) is generated once into `--data` (default `OUT/data`) with `simdata generate --workers W
 --resume` (`[experiment] workers`, default 1; `simdata.invoke.generate`). The protocol file is read
-by `hgeo.experiment.protocol.load_protocol`, the reader of `hgeo experiment`.
+by `hgeo.experiment.protocol.load_protocol`, the reader of `hgeo experiment`. With `--protocol` and
+`--data` but no `--preset`, the curve trains and scores on the protocol's own prepared splits
+(`hgeo experiment prepare`: the train mixture and its held-out val).
 
 Training is `hgeo.train.loop.train_with` run in chunks (`Harness.stop_after`, then `resume`: the
 schedule follows `train.steps`, the data order and RNG continue exactly), and each point of the curve is
@@ -20,7 +24,9 @@ Beside the curve, the constant predictor (`hgeo.experiment.references.constant_p
 training frame's centerlines and lane-lane topology, copied with confidence 1 into every held-out
 frame (no traffic elements). It is scored for `--const-frames` training frames spread over the
 split; the best and the median are reported. A model whose val DET_l does not clearly beat the best
-constant guess has learnt a fixed layout, not to see lanes.
+constant guess has learnt a fixed layout, not to see lanes. When the run reads a prior, the
+nearest-prior predictor (`hgeo.experiment.references.nearest_prior_predictor`: the lanes of the
+training frame whose prior overlaps most, over shifts of up to 3 m) is scored beside it.
 
 `--set model.num_queries=48` (repeatable) overrides a key of the run config as `hgeo train --set`
 does; values are TOML (`true`, `3e-3`, `"global"`, `[1]`).
@@ -98,6 +104,8 @@ def plot(path: Path, report: dict) -> None:
             ax.plot(steps, [p[split][metric] for p in pts], style, ms=3, label=split)
         if const:
             ax.axhline(const['best'][metric], color='k', ls='--', lw=1, label='constant (best frame)')
+        if report.get('nearest_prior'):
+            ax.axhline(report['nearest_prior']['metrics'][metric], color='k', ls=':', lw=1, label='nearest prior')
         ax.set_xlabel('step')
         ax.set_title(metric)
         ax.set_ylim(bottom=0)
@@ -144,7 +152,7 @@ def main(argv=None) -> int:
 
     from hgeo.config import Config, ConfigError
     from hgeo.experiment.protocol import load_protocol
-    from hgeo.experiment.references import constant_predictor
+    from hgeo.experiment.references import constant_predictor, nearest_prior_predictor
     from hgeo.train.errors import TrainingError
     from hgeo.train.evaluate import EvaluationError
     from hgeo.train.loop import Harness, train_with
@@ -161,7 +169,10 @@ def main(argv=None) -> int:
             sets.update({'train.steps': args.steps, 'train.epochs': 0})
         if args.protocol:
             proto = load_protocol(args.protocol)
-            if args.preset not in proto.presets:
+            if args.preset is None and args.data is None:
+                raise ValueError(f'{args.protocol}: expected --preset (one of {", ".join(proto.presets)}) or '
+                                 '--data (the prepared data of `hgeo experiment prepare`)')
+            if args.preset is not None and args.preset not in proto.presets:
                 raise ValueError(f'{args.protocol}: --preset: expected one of {", ".join(proto.presets)}, '
                                  f'got {args.preset!r}')
             cfg, every, const_frames = proto.config(sets, '--set'), proto.every, proto.const_frames
@@ -176,7 +187,7 @@ def main(argv=None) -> int:
         return 2
     args.every = args.every or every
     args.const_frames = args.const_frames or const_frames
-    if args.protocol:
+    if args.protocol and args.preset is not None:
         try:
             generate(proto, args.preset, args.data)
         except GenerateCommandError as e:
@@ -193,6 +204,12 @@ def main(argv=None) -> int:
         print(f'constant predictor (best of {report["constant"]["frames"]} frames): val DET_l {c["DET_l"]:.4f} '
               f'TOP_ll {c["TOP_ll"]:.4f} OLS {c["OLS"]:.4f}; median DET_l {report["constant"]["median_DET_l"]:.4f}',
               flush=True)
+        if cfg.data.prior.source != 'none':
+            near = nearest_prior_predictor(args.data, cfg.data)
+            report['nearest_prior'] = {k: near[k] for k in ('metrics', 'frames', 'mean_iou', 'mean_shift_m')}
+            m = near['metrics']
+            print(f'nearest-prior predictor: val DET_l {m["DET_l"]:.4f} TOP_ll {m["TOP_ll"]:.4f} OLS {m["OLS"]:.4f}',
+                  flush=True)
         cache = cfg.train.cache_in_memory
         splits = {'train': Split(args.data, 'train', cfg.data, args.train_eval_frames, cache),
                   'val': Split(args.data, 'val', cfg.data, 0, cache)}
