@@ -23,6 +23,7 @@ from typing import Annotated, Any
 
 import numpy as np
 
+from simdata.semantics import semantic_classes
 from simdata.tomlconfig import (
     ConfigError,
     Number,
@@ -550,6 +551,12 @@ class RigConfig:
                                  lever_arm_m=self.calibration_lever_arm_m)
 
 
+#: semantic class names (``simdata.semantics``), the values ``[render] label_thin_classes`` may hold
+SEMANTIC_NAMES = tuple(semantic_classes())
+#: the render keys of the coverage-aware labels; left out of the records while ``label_supersample = 1``
+LABEL_KEYS = ("label_supersample", "label_coverage", "label_thin_classes")
+
+
 @dataclass(frozen=True)
 class RenderConfig:
     """``[render]``: validated here, consumed by the renderer.
@@ -560,12 +567,32 @@ class RenderConfig:
         spp: samples per pixel.
         resolution_scale: image size factor relative to ``rig.image_size``.
         max_depth: path-tracer bounce depth.
+        label_supersample: ``k``: the semantic pass also casts ``k x k`` sub-pixel rays per pixel
+            and a thin class wins a pixel it covers enough of (coverage-aware labels); 1 (the
+            default) = exact pixel-centre labels. RGB and depth are the same either way.
+        label_coverage: the fraction of a pixel's ``k x k`` sub-samples a thin class needs to win
+            it (a pixel whose centre already hits a thin class keeps it).
+        label_thin_classes: the semantic class names that may win a pixel by coverage, in
+            tie-break order (names of ``simdata.semantics.SemanticClass``, lower case).
     """
 
     enabled: bool = True
     spp: _number(1, 4096, integer=True) = 16
     resolution_scale: _number(0.05, 1.0) = 1.0
     max_depth: _number(1, 64, integer=True) = 2
+    label_supersample: _number(1, 8, integer=True) = 1
+    label_coverage: _number(0.01, 1.0) = 0.25
+    label_thin_classes: tuple[Annotated[str, OneOf(SEMANTIC_NAMES)], ...] = (
+        "lane_divider_dashed", "lane_divider_solid", "ped_crossing", "stop_line")
+
+    def record(self) -> dict:
+        """The table as the manifest and the segment records store it: the label keys only when
+        ``label_supersample > 1`` (so exact-label datasets keep the records they had)."""
+        out = asdict(self)
+        if self.label_supersample == 1:
+            for k in LABEL_KEYS:
+                out.pop(k)
+        return out
 
 
 LANE_INSTANCE_RULES = ("merged", "sumo")  # simdata.roadmap.instances.LANE_INSTANCE_RULES

@@ -153,7 +153,7 @@ class Manifest:
         self.head = {
             "versions": versions(),
             "scene": job.scene,
-            "config": json.loads(json.dumps(to_jsonable(dataclasses.asdict(cfg)))),
+            "config": json.loads(json.dumps(to_jsonable({**dataclasses.asdict(cfg), "render": cfg.render.record()}))),
             "seed": job.seed,
             "frames_per_segment": job.frames,
             "rendered": self.rendered,

@@ -7,7 +7,6 @@ hidden folder next to its final place and renamed into place when complete, so r
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import os
 import resource
@@ -51,7 +50,7 @@ def segment_inputs(job: GenerateJob, cfg, index: int):
     params = scene_config.sample_segment(cfg, np.random.default_rng(seed))
     expected = json.loads(json.dumps(to_jsonable({
         "segment_id": seg_id, "seed": seed, "frames_requested": job.frames, "params": params.to_dict(),
-        "rendered": bool(job.render and cfg.render.enabled), "render": dataclasses.asdict(cfg.render),
+        "rendered": bool(job.render and cfg.render.enabled), "render": cfg.render.record(),
         "generator": versions().get("hgeo-sim", "")})))
     rig = subset_rig_name(job.subset, cfg.rig.cameras)
     if rig != "nuscenes":  # recorded so that --resume under another rig rebuilds the segment

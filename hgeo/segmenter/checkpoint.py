@@ -2,7 +2,9 @@
 
 Written atomically with ``torch.save`` and read with ``hgeo.checkpoint_file.load_checkpoint``
 (``weights_only=True``: tensors, containers, numbers and strings, no code runs). Nothing
-time-dependent is stored, so the same data, config and seed give the same bytes.
+time-dependent is stored, so the same data, config and seed give the same bytes. The thin-class
+training keys (``LEVER_KEYS``) are stored only when they differ from their defaults, so a
+checkpoint trained without them has the bytes it had before they existed.
 ``checkpoint_sha256`` is the file's hash, part of the learned prior's cache key.
 """
 
@@ -22,6 +24,8 @@ from hgeo.segmenter.config import SEG_CLASSES, SegmenterConfig
 from hgeo.segmenter.model import UNet
 
 KIND = "hgeo-segmenter"
+#: config keys left out of a checkpoint while at their defaults (``from_flat`` restores them)
+LEVER_KEYS = ("train.dice_weight", "train.lovasz_weight", "train.rare_fraction", "train.rare_classes")
 
 
 class SegCheckpointError(ValueError):
@@ -30,7 +34,9 @@ class SegCheckpointError(ValueError):
 
 def save(path: Path, model: torch.nn.Module, cfg: SegmenterConfig, step: int, class_weights: list[float]) -> None:
     """Atomically write a segmenter checkpoint to ``path``."""
-    state = {"kind": KIND, "model": model.state_dict(), "config": cfg.flat(), "step": int(step),
+    flat, default = cfg.flat(), SegmenterConfig().flat()
+    config = {k: v for k, v in flat.items() if k not in LEVER_KEYS or v != default[k]}
+    state = {"kind": KIND, "model": model.state_dict(), "config": config, "step": int(step),
              "classes": list(SEG_CLASSES), "class_weights": [float(w) for w in class_weights],
              "git_revision": git_revision()}
     buf = io.BytesIO()

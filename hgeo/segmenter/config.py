@@ -63,6 +63,13 @@ class SegTrainConfig:
             of the training pixel frequencies ``f``, normalised to a mean of 1 and capped at
             ``max_class_weight`` (thin classes weigh more).
         max_class_weight: cap of the automatic weights.
+        dice_weight: weight of the soft Dice loss beside the cross-entropy (0: not computed;
+            ``hgeo.segmenter.losses``).
+        lovasz_weight: weight of the Lovász-softmax loss beside the cross-entropy (0: not computed).
+        rare_fraction: probability that a batch slot is given to an image holding a pixel of a
+            ``rare_classes`` class (drawn uniformly among those images) instead of the next of the
+            epoch, its crop placed to contain such a pixel (0: plain epochs, the default).
+        rare_classes: the ``SEG_CLASSES`` names ``rare_fraction`` draws for.
         seed: seeds the weights, the batch order and the augmentation.
         threads: torch CPU threads (0: torch's default; on a busy CPU one thread can be the
             fastest).
@@ -77,6 +84,10 @@ class SegTrainConfig:
     weight_decay: float = 1e-4
     class_weights: tuple[float, ...] = ()
     max_class_weight: float = 10.0
+    dice_weight: float = 0.0
+    lovasz_weight: float = 0.0
+    rare_fraction: float = 0.0
+    rare_classes: tuple[str, ...] = ("stop_line",)
     seed: int = 0
     threads: int = 1
 
@@ -91,6 +102,13 @@ class SegTrainConfig:
                              f"got {len(self.class_weights)}")
         if not self.lr > 0 or not 0 < self.min_lr_ratio <= 1 or self.max_class_weight < 1:
             raise ValueError("train.lr must be > 0, train.min_lr_ratio in (0, 1] and train.max_class_weight >= 1")
+        if min(self.dice_weight, self.lovasz_weight) < 0 or not 0 <= self.rare_fraction <= 1:
+            raise ValueError(f"train.dice_weight and train.lovasz_weight must be >= 0 and train.rare_fraction in "
+                             f"[0, 1], got {self.dice_weight}, {self.lovasz_weight}, {self.rare_fraction}")
+        bad = [c for c in self.rare_classes if c not in SEG_CLASSES]
+        if bad or not self.rare_classes:
+            raise ValueError(f"train.rare_classes must be names of {', '.join(SEG_CLASSES)}, got "
+                             f"{list(self.rare_classes)!r}")
 
 
 @dataclass(frozen=True)

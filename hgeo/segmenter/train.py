@@ -1,9 +1,12 @@
 """Train the perspective segmenter on a dataset's rendered ``semantic/`` labels.
 
 Every camera image of the ``train`` split is one sample. Each step draws ``batch_size`` of them
-(seeded epochs of permutations), augments them (``Photometric``) and takes an AdamW step on the
-class-weighted cross-entropy on a random crop of each (``class_weights``: thin classes weigh more). The learning rate warms
-up linearly and decays on a cosine. ``OUT/last.pt`` is the checkpoint, ``OUT/log.jsonl`` one line
+and a random crop of each (``hgeo.segmenter.sampling.Batches``: seeded epochs, optionally slots
+given to images of a rare class), augments them (``Photometric``) and takes an AdamW step on the
+class-weighted cross-entropy (``class_weights``: thin classes weigh more), plus, when their weights
+are set, the soft Dice and Lovász-softmax losses (``hgeo.segmenter.losses``). ``losses`` returns
+the named unweighted terms, ``total`` weighs them. The learning rate warms up linearly and decays
+on a cosine. ``OUT/last.pt`` is the checkpoint, ``OUT/log.jsonl`` one line
 per logged step, ``OUT/train.json`` the summary (frames, weights, wall time).
 """
 
@@ -23,6 +26,7 @@ from hgeo.segmenter.checkpoint import save
 from hgeo.segmenter.config import SEG_CLASSES, SegmenterConfig
 from hgeo.segmenter.data import class_frequencies, load_split
 from hgeo.segmenter.model import UNet
+from hgeo.segmenter.sampling import Batches
 
 LOG_EVERY = 25
 
@@ -46,24 +50,30 @@ def _lr(step: int, cfg: SegmenterConfig) -> float:
     return t.lr * (t.min_lr_ratio + (1 - t.min_lr_ratio) * 0.5 * (1 + math.cos(math.pi * min(p, 1.0))))
 
 
-def _batches(n: int, batch: int, gen: torch.Generator):
-    while True:
-        perm = torch.randperm(n, generator=gen)
-        for i in range(0, n - batch + 1 if n >= batch else 1, batch):
-            yield perm[i: i + batch]
+def losses(logits: torch.Tensor, labels: torch.Tensor, weight: torch.Tensor, cfg: SegmenterConfig) -> dict:
+    """Named unweighted loss terms: ``ce`` (class-weighted cross-entropy) always, ``dice`` and
+    ``lovasz`` when their ``train`` weight is above 0.
+
+    Shape:
+        - logits: :math:`(B, K, h, w)`; labels: :math:`(B, h, w)` int64; weight: :math:`(K,)`.
+    """
+    from hgeo.segmenter.losses import lovasz_softmax_loss, soft_dice_loss
+
+    out = {"ce": F.cross_entropy(logits, labels, weight=weight)}
+    if cfg.train.dice_weight > 0:
+        out["dice"] = soft_dice_loss(logits, labels)
+    if cfg.train.lovasz_weight > 0:
+        out["lovasz"] = lovasz_softmax_loss(logits, labels)
+    return out
 
 
-def _crop(images: np.ndarray, labels: np.ndarray, crop: tuple[int, int], gen: torch.Generator):
-    """A random ``crop = (width, height)`` window of every image and its label (whole images when
-    ``crop`` is (0, 0) or not smaller than them)."""
-    h, w = labels.shape[1:]
-    cw, ch = min(crop[0] or w, w), min(crop[1] or h, h)
-    if (cw, ch) == (w, h):
-        return images, labels
-    x0 = torch.randint(0, w - cw + 1, (len(labels),), generator=gen).tolist()
-    y0 = torch.randint(0, h - ch + 1, (len(labels),), generator=gen).tolist()
-    return (np.stack([im[y: y + ch, x: x + cw] for im, x, y in zip(images, x0, y0)]),
-            np.stack([lab[y: y + ch, x: x + cw] for lab, x, y in zip(labels, x0, y0)]))
+def total(terms: dict, cfg: SegmenterConfig) -> torch.Tensor:
+    """The training loss: ``ce + dice_weight * dice + lovasz_weight * lovasz`` (the one place terms are weighed)."""
+    loss = terms["ce"]
+    for name, w in (("dice", cfg.train.dice_weight), ("lovasz", cfg.train.lovasz_weight)):
+        if name in terms:
+            loss = loss + w * terms[name]
+    return loss
 
 
 def to_tensor(images: np.ndarray) -> torch.Tensor:
@@ -95,21 +105,23 @@ def train(cfg: SegmenterConfig, data: Path, out: Path, log=print) -> dict:
     w = torch.tensor(weights, dtype=torch.float32)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    lines, batches, loss = [], _batches(len(ds.names), cfg.train.batch_size, gen), torch.tensor(0.0)
+    lines, batches, loss = [], Batches(ds.images, ds.labels, cfg.train, gen), torch.tensor(0.0)
     for step in range(cfg.train.steps):
-        idx = next(batches).numpy()
-        im, lab = _crop(ds.images[idx], ds.labels[idx], cfg.train.crop, gen)
+        im, lab = next(batches)
         x, y = aug(to_tensor(im), torch.from_numpy(lab).long())
         for g in opt.param_groups:
             g["lr"] = _lr(step, cfg)
-        loss = F.cross_entropy(model(x), y, weight=w)
+        terms = losses(model(x), y, w, cfg)
+        loss = total(terms, cfg)
         opt.zero_grad(set_to_none=True)
         loss.backward()
         opt.step()
         if step % LOG_EVERY == 0 or step == cfg.train.steps - 1:
             value = float(loss.detach())
-            lines.append(json.dumps({"step": step + 1, "loss": round(value, 5), "lr": _lr(step, cfg)}))
-            log(f"  step {step + 1:5d}/{cfg.train.steps}  loss {value:.4f}")
+            parts = {k: round(float(v.detach()), 5) for k, v in terms.items()} if len(terms) > 1 else {}
+            lines.append(json.dumps({"step": step + 1, "loss": round(value, 5), **parts, "lr": _lr(step, cfg)}))
+            log(f"  step {step + 1:5d}/{cfg.train.steps}  loss {value:.4f}"
+                + "".join(f"  {k} {v:.4f}" for k, v in parts.items()))
     save(out / "last.pt", model, cfg, cfg.train.steps, weights.tolist())
     atomic_write(out / "log.jsonl", ("\n".join(lines) + "\n").encode())
     n_frames = len({n.rsplit("/", 1)[0] for n in ds.names})
@@ -121,4 +133,4 @@ def train(cfg: SegmenterConfig, data: Path, out: Path, log=print) -> dict:
     return summary
 
 
-__all__ = ["class_weights", "to_tensor", "train"]
+__all__ = ["class_weights", "losses", "to_tensor", "total", "train"]

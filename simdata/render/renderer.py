@@ -16,6 +16,12 @@ Segmentation and depth: one ray per pixel centre from the same batch sensor
 (``sensor.sample_ray`` at film position ``((i W + col + 0.5) / (n W), (row + 0.5) / H)``),
 ``scene.ray_intersect``, then a registry-id -> class table built from ``scene.shapes_dr()``.
 Depth is the hit point's camera z (along the optical axis), metres; 0 where nothing is hit.
+Coverage-aware labels (``LabelSampling`` with ``samples = k > 1``, off by default): the semantic
+pass also casts ``k x k`` rays per pixel at the sub-pixel centres ``((a + 0.5) / k, (b + 0.5) / k)``;
+a pixel whose centre ray hits none of the ``thin`` classes takes the thin class that covers the
+largest fraction of its sub-samples, when that fraction is at least ``coverage`` (ties: the first
+in ``thin``). A pixel-centre hit of a thin class is kept, so every thin class only gains pixels;
+depth and RGB are the pixel-centre / path-traced ones either way.
 
 Per frame only the camera poses, the vehicle boxes and the lit lamps change; they are written
 through ``mi.traverse`` + ``params.update()`` (no scene reload, the compiled kernels are reused).
@@ -114,6 +120,32 @@ def _size_groups(cameras) -> list[tuple[tuple[int, int], list[int]]]:
     return list(groups.items())
 
 
+@dataclass(frozen=True)
+class LabelSampling:
+    """How the semantic pass samples a pixel (see the module docstring).
+
+    Attributes:
+        samples: ``k``: ``k x k`` sub-pixel rays per pixel; 1 = the pixel-centre ray alone (exact
+            labels, the default).
+        coverage: the fraction of a pixel's sub-samples a thin class needs to win the pixel, in (0, 1].
+        thin: ``SemanticClass`` ids of the thin classes, in tie-break order.
+    """
+
+    samples: int = 1
+    coverage: float = 0.25
+    thin: tuple[int, ...] = ()
+
+    def __post_init__(self):
+        if self.samples < 1 or not 0.0 < self.coverage <= 1.0:
+            raise ValueError(f"label sampling needs samples >= 1 and coverage in (0, 1], got {self.samples}, "
+                             f"{self.coverage}")
+
+    @property
+    def exact(self) -> bool:
+        """True when the labels are the pixel-centre samples alone."""
+        return self.samples == 1 or not self.thin
+
+
 def frame_seed(timestamp: int) -> int:
     """The RGB sampler seed of a frame (CRC32 of its timestamp)."""
     return zlib.crc32(str(int(timestamp)).encode())
@@ -133,11 +165,12 @@ class Renderer:
             rendered one after the other; for the benchmark).
         variant: a Mitsuba variant to use (``cuda_ad_rgb`` on a GPU); None: ``llvm_ad_rgb`` when a
             working libLLVM is found, else ``scalar_rgb``.
+        labels: how the semantic pass samples a pixel (``LabelSampling``; None: pixel centres).
     """
 
     def __init__(self, world: World, rig: Rig, *, spp: int = 16, max_depth: int = 3,
                  resolution_scale: float = 1.0, threads: int | None = None, layout: str = "batch",
-                 variant: str | None = None):
+                 variant: str | None = None, labels: LabelSampling | None = None):
         if layout not in ("batch", "separate"):
             raise ValueError(f"layout must be 'batch' or 'separate', got {layout!r}")
         self.mi, self.dr = mitsuba(variant)
@@ -155,6 +188,7 @@ class Renderer:
         self._dynamic = [p.name for p in world.parts if p.dynamic]
         self._class_lut = self._class_table()
         self._pixel_samples = self._pixel_centres()
+        self.labels = labels or LabelSampling()
 
     # ------------------------------------------------------------------ scene
     def _to_world(self, world_SE3_ego: np.ndarray, cam: Camera):
@@ -220,15 +254,15 @@ class Renderer:
             return [members for _, members in self._groups]
         return [[k] for k in range(len(self.rig.cameras))]
 
-    def _pixel_centres(self):
-        """Per scene sensor: film positions ``(u, v)`` of every pixel centre of its cameras,
-        camera-major, row-major."""
+    def _pixel_centres(self, offset: tuple[float, float] = (0.5, 0.5)):
+        """Per scene sensor: film positions ``(u, v)`` of the point ``offset`` (in pixels from its
+        top-left corner; default the centre) of every pixel of its cameras, camera-major, row-major."""
         out = []
         for members in self._sensor_cameras():
             n, w, h = len(members), self.rig.cameras[members[0]].width, self.rig.cameras[members[0]].height
             cols, rows = np.meshgrid(np.arange(w, dtype=np.float64), np.arange(h, dtype=np.float64))
-            u = np.concatenate([(i * w + cols.ravel() + 0.5) / (n * w) for i in range(n)])
-            v = np.tile((rows.ravel() + 0.5) / h, n)
+            u = np.concatenate([(i * w + cols.ravel() + offset[0]) / (n * w) for i in range(n)])
+            v = np.tile((rows.ravel() + offset[1]) / h, n)
             out.append((u.astype(np.float32), v.astype(np.float32)))
         return out
 
@@ -259,25 +293,60 @@ class Renderer:
                 images[k] = img[:, j * w:(j + 1) * w, :3]
         return np.stack(images) if len(self._groups) == 1 else images
 
+    def _hits(self, s: int, u: np.ndarray, v: np.ndarray):
+        """``(valid (N,) bool, hit points (N, 3), class ids (N,))`` of the rays of scene sensor ``s``
+        at film positions ``(u, v)`` (the scene as currently updated)."""
+        mi, dr = self.mi, self.dr
+        if self.variant.startswith("scalar"):
+            by_name = {p.name: int(p.semantic) for p in self.world.parts}
+            sensor = self.scene.sensors()[s]
+            cls, hit, ok = np.zeros(len(u), dtype=np.uint8), np.zeros((len(u), 3)), np.zeros(len(u), dtype=bool)
+            for j in range(len(u)):
+                ray, _ = sensor.sample_ray(0.0, 0.5, mi.Point2f(float(u[j]), float(v[j])), mi.Point2f(0.5, 0.5))
+                si = self.scene.ray_intersect(ray)
+                if si.is_valid():
+                    ok[j] = True
+                    cls[j] = by_name.get(si.shape.id(), 0)
+                    hit[j] = np.asarray(si.p)
+            return ok, hit, cls
+        ray, _ = self.scene.sensors()[s].sample_ray(0.0, 0.5, mi.Point2f(u, v), mi.Point2f(0.5, 0.5))
+        si = self.scene.ray_intersect(ray)
+        valid = np.asarray(si.is_valid(), dtype=bool)
+        rid = np.asarray(dr.reinterpret_array(mi.UInt32, si.shape), dtype=np.int64)
+        p = np.asarray(si.p, dtype=np.float64)
+        p = p.T if p.shape[0] == 3 and p.ndim == 2 and p.shape[1] != 3 else p
+        cls = np.where(valid, self._class_lut[np.clip(rid, 0, len(self._class_lut) - 1)], 0)
+        return valid, p.reshape(-1, 3), cls
+
     def cast(self, ego: EgoFrame):
         """Pixel-centre rays of the current state: ``(semantic (n, H, W) uint8, depth (n, H, W) float32)``;
-        lists of (H_i, W_i) arrays, one per camera in rig order, when the cameras differ in size."""
-        if self.variant.startswith("scalar"):
-            return self._cast_scalar(ego)
-        mi, dr = self.mi, self.dr
-        sensors = self.scene.sensors()
+        lists of (H_i, W_i) arrays, one per camera in rig order, when the cameras differ in size.
+        With coverage-aware ``labels`` the semantic ids are those of :meth:`_coverage_labels`."""
         per_sensor = []
         for s, members in enumerate(self._sensor_cameras()):
-            u, v = self._pixel_samples[s]
-            ray, _ = sensors[s].sample_ray(0.0, 0.5, mi.Point2f(u, v), mi.Point2f(0.5, 0.5))
-            si = self.scene.ray_intersect(ray)
-            valid = np.asarray(si.is_valid(), dtype=bool)
-            rid = np.asarray(dr.reinterpret_array(mi.UInt32, si.shape), dtype=np.int64)
-            p = np.asarray(si.p, dtype=np.float64)
-            p = p.T if p.shape[0] == 3 and p.ndim == 2 and p.shape[1] != 3 else p
-            cls = np.where(valid, self._class_lut[np.clip(rid, 0, len(self._class_lut) - 1)], 0)
-            per_sensor.append((members, valid, p.reshape(-1, 3), cls))
+            valid, p, cls = self._hits(s, *self._pixel_samples[s])
+            if not self.labels.exact:
+                cls = self._coverage_labels(s, cls)
+            per_sensor.append((members, valid, p, cls))
         return self._per_camera(ego, per_sensor)
+
+    def _coverage_labels(self, s: int, centre: np.ndarray) -> np.ndarray:
+        """(N,) class ids of scene sensor ``s``'s pixels: the pixel-centre ids ``centre``, where a
+        thin class of ``labels`` covering at least ``labels.coverage`` of the ``k x k`` sub-samples
+        wins a pixel whose centre ray hits no thin class."""
+        k, thin = self.labels.samples, np.asarray(self.labels.thin, dtype=np.int64)
+        counts = np.zeros((len(thin), len(centre)), dtype=np.int32)
+        for a in range(k):
+            for b in range(k):
+                u, v = self._pixel_centres(((b + 0.5) / k, (a + 0.5) / k))[s]
+                cls = self._hits(s, u, v)[2]
+                counts += cls[None, :] == thin[:, None]
+        best = counts.argmax(axis=0)  # first of the most-covering thin classes
+        wins = counts[best, np.arange(len(centre))] >= self.labels.coverage * k * k - 1e-9
+        out = np.asarray(centre).copy()
+        take = wins & ~np.isin(out, thin)
+        out[take] = thin[best[take]]
+        return out
 
     def _per_camera(self, ego: EgoFrame, per_sensor):
         """Split each sensor's ray results ``(members, valid, hit points, class ids)`` into the
@@ -296,27 +365,6 @@ class Renderer:
         if len(self._groups) == 1:
             return np.stack(semantic), np.stack(depth)
         return semantic, depth
-
-    def _cast_scalar(self, ego: EgoFrame):
-        """Per-pixel Python loop for the scalar fallback (slow, same semantics)."""
-        mi = self.mi
-        by_name = {p.name: int(p.semantic) for p in self.world.parts}
-        sensors = self.scene.sensors()
-        per_sensor = []
-        for s, members in enumerate(self._sensor_cameras()):
-            u, v = self._pixel_samples[s]
-            semantic = np.zeros(len(u), dtype=np.uint8)
-            hit = np.zeros((len(u), 3))
-            ok = np.zeros(len(u), dtype=bool)
-            for j in range(len(u)):
-                ray, _ = sensors[s].sample_ray(0.0, 0.5, mi.Point2f(float(u[j]), float(v[j])), mi.Point2f(0.5, 0.5))
-                si = self.scene.ray_intersect(ray)
-                if si.is_valid():
-                    ok[j] = True
-                    semantic[j] = by_name.get(si.shape.id(), 0)
-                    hit[j] = np.asarray(si.p)
-            per_sensor.append((members, ok, hit, semantic))
-        return self._per_camera(ego, per_sensor)
 
     def _intersect(self, origins: np.ndarray, dirs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``(valid (N,) bool, hit points (N, 3))`` of world rays (the scene as currently updated)."""
@@ -407,5 +455,5 @@ class Renderer:
                 for i, cam in enumerate(self.rig.cameras)}
 
 
-__all__ = ["CV_TO_MITSUBA", "CameraImages", "Renderer", "SemanticClass", "frame_seed", "linear_to_srgb8",
+__all__ = ["CV_TO_MITSUBA", "CameraImages", "LabelSampling", "Renderer", "SemanticClass", "frame_seed", "linear_to_srgb8",
            "mitsuba", "mitsuba_to_world"]

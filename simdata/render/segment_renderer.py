@@ -10,10 +10,17 @@ from simdata.config import AppearanceConfig, RenderConfig
 from simdata.records import EgoFrame, RoadMap
 from simdata.render.io import write_camera_images
 from simdata.render.overlay import semantic_palette, write_palette
-from simdata.render.renderer import CameraImages, Renderer
+from simdata.render.renderer import CameraImages, LabelSampling, Renderer
 from simdata.render.world import build_world
 from simdata.rig import Rig
 from simdata.semantics import semantic_classes
+
+
+def label_sampling(render_cfg: RenderConfig) -> LabelSampling:
+    """The renderer's ``LabelSampling`` of ``[render]``'s ``label_*`` keys (class names to ids)."""
+    ids = semantic_classes()
+    return LabelSampling(samples=render_cfg.label_supersample, coverage=render_cfg.label_coverage,
+                         thin=tuple(ids[n] for n in render_cfg.label_thin_classes))
 
 
 class SegmentRenderer:
@@ -23,7 +30,7 @@ class SegmentRenderer:
         net_path: the segment's SUMO ``.net.xml``.
         roadmap: ``extract_roadmap(net_path)``.
         rig: the full-size rig (``Rig.nuscenes(*cfg.rig.image_size)``).
-        render_cfg: ``[render]`` (``spp``, ``max_depth``, ``resolution_scale``).
+        render_cfg: ``[render]`` (``spp``, ``max_depth``, ``resolution_scale``, the ``label_*`` keys).
         threads: drjit worker threads (None: drjit's default, all cores).
         seed: the segment seed: appearance (asphalt, marking wear, car paints, sun / sky /
             overcast) and the buildings and trees derive from it alone. None: a fixed default look.
@@ -47,7 +54,8 @@ class SegmentRenderer:
             look = sample_look(appearance, 0 if seed is None else seed, tuple(c.name for c in rig.cameras))
         self.world = build_world(Path(net_path), roadmap, seed=seed, look=look)
         self.renderer = Renderer(self.world, rig, spp=render_cfg.spp, max_depth=render_cfg.max_depth,
-                                 resolution_scale=render_cfg.resolution_scale, threads=threads, variant=variant)
+                                 resolution_scale=render_cfg.resolution_scale, threads=threads, variant=variant,
+                                 labels=label_sampling(render_cfg))
         self.rig = self.renderer.rig
         self.variant = self.renderer.variant
         self._pool: ThreadPoolExecutor | None = None

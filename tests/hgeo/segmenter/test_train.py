@@ -3,6 +3,8 @@ steps, eval, the learned prior and its cache, and the one-line error paths; the 
 
 from __future__ import annotations
 
+import json
+import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -125,6 +127,24 @@ def test_error_paths_are_one_line(data, tmp_path, capsys):
     _one_line(capsys, ["prior", str(data), "--source", "learned"], "prior.segmenter")
     _one_line(capsys, ["prior", str(data), "--source", "learned", "--segmenter", str(tmp_path / "none.pt")],
               "no segmenter checkpoint", "none.pt")
+
+
+def test_thin_class_levers_train_and_are_stored_only_when_set(data, tmp_path):
+    from hgeo.segmenter.checkpoint import load
+    from hgeo.segmenter.train import train
+
+    base = SegmenterConfig.from_dict(tomllib.loads(TINY.format(seed=0)))
+    levers = base.replace_train(dice_weight=0.5, lovasz_weight=0.5, rare_fraction=0.5,
+                                rare_classes=("stop_line", "ped_crossing"), steps=2)
+    out = train(levers, data, tmp_path / "levers", log=lambda *_: None)
+    assert np.isfinite(out["final_loss"])
+    logged = json.loads((tmp_path / "levers" / "log.jsonl").read_text().splitlines()[0])
+    assert {"ce", "dice", "lovasz"} <= set(logged) and 0 <= logged["dice"] <= 1 and 0 <= logged["lovasz"] <= 1
+    _, cfg, state = load(tmp_path / "levers" / "last.pt")
+    assert cfg.train == levers.train and state["config"]["train.rare_fraction"] == 0.5
+    train(base.replace_train(steps=1), data, tmp_path / "plain", log=lambda *_: None)
+    _, cfg, state = load(tmp_path / "plain" / "last.pt")
+    assert "train.dice_weight" not in state["config"] and cfg.train.dice_weight == 0.0  # left out at defaults
 
 
 def test_class_weights_favour_thin_classes():
