@@ -293,9 +293,10 @@ class Renderer:
                 images[k] = img[:, j * w:(j + 1) * w, :3]
         return np.stack(images) if len(self._groups) == 1 else images
 
-    def _hits(self, s: int, u: np.ndarray, v: np.ndarray):
+    def _hits(self, s: int, u: np.ndarray, v: np.ndarray, points: bool = True):
         """``(valid (N,) bool, hit points (N, 3), class ids (N,))`` of the rays of scene sensor ``s``
-        at film positions ``(u, v)`` (the scene as currently updated)."""
+        at film positions ``(u, v)`` (the scene as currently updated); the points are None when
+        not ``points``."""
         mi, dr = self.mi, self.dr
         if self.variant.startswith("scalar"):
             by_name = {p.name: int(p.semantic) for p in self.world.parts}
@@ -313,9 +314,11 @@ class Renderer:
         si = self.scene.ray_intersect(ray)
         valid = np.asarray(si.is_valid(), dtype=bool)
         rid = np.asarray(dr.reinterpret_array(mi.UInt32, si.shape), dtype=np.int64)
+        cls = np.where(valid, self._class_lut[np.clip(rid, 0, len(self._class_lut) - 1)], 0)
+        if not points:
+            return valid, None, cls
         p = np.asarray(si.p, dtype=np.float64)
         p = p.T if p.shape[0] == 3 and p.ndim == 2 and p.shape[1] != 3 else p
-        cls = np.where(valid, self._class_lut[np.clip(rid, 0, len(self._class_lut) - 1)], 0)
         return valid, p.reshape(-1, 3), cls
 
     def cast(self, ego: EgoFrame):
@@ -339,7 +342,7 @@ class Renderer:
         for a in range(k):
             for b in range(k):
                 u, v = self._pixel_centres(((b + 0.5) / k, (a + 0.5) / k))[s]
-                cls = self._hits(s, u, v)[2]
+                cls = self._hits(s, u, v, points=False)[2]
                 counts += cls[None, :] == thin[:, None]
         best = counts.argmax(axis=0)  # first of the most-covering thin classes
         wins = counts[best, np.arange(len(centre))] >= self.labels.coverage * k * k - 1e-9

@@ -1,0 +1,84 @@
+"""The segmenter's thin-class levers, one at a time against the baseline, at the same step count.
+
+    python benchmarks/segmenter_levers.py --data DATA --out OUT [--cover-data DATA2] [--steps N]
+        [--levers baseline dice lovasz rare cover]
+
+``DATA`` is a rendered dataset with train and val splits (``benchmarks/segmenter.py``'s:
+``configs/segmenter_scene.toml``, 8 train segments x 8 frames seed 0, 2 val x 8 seed 1);
+``DATA2`` the same segments rendered with coverage-aware labels (``--set
+render.label_supersample=4``: the same RGB, other labels). Every lever is ``configs/segmenter.toml``
+with one change:
+
+* ``baseline``: as it is;
+* ``dice``: ``train.dice_weight = 1``;
+* ``lovasz``: ``train.lovasz_weight = 1``;
+* ``rare``: ``train.rare_fraction = 0.25`` (stop_line);
+* ``cover``: trained on ``DATA2``'s labels.
+
+Each is trained (``hgeo.segmenter.train``) into ``OUT/<lever>`` and scored on ``DATA``'s val split
+(exact pixel-centre labels; ``cover`` also on ``DATA2``'s val labels) with
+``hgeo.segmenter.evaluate``. A lever already trained in ``OUT`` is scored again, not retrained.
+Prints one line per lever (perspective IoU per class, train seconds) and writes
+``OUT/levers.json``. One seed: a direction, not a verdict.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+LEVERS = {"baseline": {}, "dice": {"dice_weight": 1.0}, "lovasz": {"lovasz_weight": 1.0},
+          "rare": {"rare_fraction": 0.25}, "cover": {}}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--data", type=Path, required=True, help="rendered dataset with train and val")
+    ap.add_argument("--cover-data", type=Path, help="the same segments with coverage-aware labels (lever cover)")
+    ap.add_argument("--out", type=Path, required=True)
+    ap.add_argument("--steps", type=int, help="override train.steps (the same for every lever)")
+    ap.add_argument("--levers", nargs="+", default=list(LEVERS), choices=list(LEVERS))
+    args = ap.parse_args(argv)
+    if "cover" in args.levers and args.cover_data is None:
+        ap.error("--levers cover needs --cover-data")
+
+    from hgeo.dataformat import atomic_write_json
+    from hgeo.segmenter.config import SEG_CLASSES, SegmenterConfig
+    from hgeo.segmenter.evaluate import evaluate
+    from hgeo.segmenter.train import train
+
+    base = SegmenterConfig.load(ROOT / "configs" / "segmenter.toml")
+    if args.steps:
+        base = base.replace_train(steps=args.steps)
+    path = args.out / "levers.json"
+    report = json.loads(path.read_text()) if path.exists() else {}
+    for lever in args.levers:
+        cfg = dataclasses.replace(base, train=dataclasses.replace(base.train, **LEVERS[lever]))
+        data = args.cover_data if lever == "cover" else args.data
+        run = args.out / lever
+        if not (run / "last.pt").exists():
+            train(cfg, data, run, log=lambda *_: None)
+        summary = json.loads((run / "train.json").read_text())
+        row = {"steps": summary["steps"], "train_seconds": summary["seconds"],
+               "val_exact": evaluate(run / "last.pt", args.data, "val", png=run / "seg_eval.png")}
+        if lever == "cover":
+            row["val_cover"] = evaluate(run / "last.pt", args.cover_data, "val")
+        report[lever] = row
+        atomic_write_json(path, report, indent=1, allow_nan=True)
+
+    fmt = lambda v: "  -  " if v is None else f"{v:.3f}"
+    print(f"{'lever':9s} {'labels':6s} " + " ".join(f"{c[:13]:>13s}" for c in SEG_CLASSES) + "   steps  train s")
+    for lever, row in report.items():
+        for key in ("val_exact", "val_cover"):
+            if key in row:
+                print(f"{lever:9s} {key[4:]:6s} " + " ".join(f"{fmt(row[key]['iou'][c]):>13s}" for c in SEG_CLASSES)
+                      + f"   {row['steps']:5d}  {row['train_seconds']:7.0f}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
