@@ -13,10 +13,11 @@ with one change:
 * ``dice``: ``train.dice_weight = 1``;
 * ``lovasz``: ``train.lovasz_weight = 1``;
 * ``rare``: ``train.rare_fraction = 0.25`` (stop_line);
-* ``cover``: trained on ``DATA2``'s labels.
+* ``cover``: trained on ``DATA2``'s labels;
+* levers joined with ``+`` (``dice+rare+cover``): all of their changes at once.
 
 Each is trained (``hgeo.segmenter.train``) into ``OUT/<lever>`` and scored on ``DATA``'s val split
-(exact pixel-centre labels; ``cover`` also on ``DATA2``'s val labels) with
+(exact pixel-centre labels; with ``--cover-data`` also on ``DATA2``'s coverage-aware val labels) with
 ``hgeo.segmenter.evaluate``. A lever already trained in ``OUT`` is scored again, not retrained.
 Prints one line per lever (perspective IoU per class, train seconds) and writes
 ``OUT/levers.json``. One seed: a direction, not a verdict.
@@ -41,9 +42,13 @@ def main(argv=None) -> int:
     ap.add_argument("--cover-data", type=Path, help="the same segments with coverage-aware labels (lever cover)")
     ap.add_argument("--out", type=Path, required=True)
     ap.add_argument("--steps", type=int, help="override train.steps (the same for every lever)")
-    ap.add_argument("--levers", nargs="+", default=list(LEVERS), choices=list(LEVERS))
+    ap.add_argument("--levers", nargs="+", default=list(LEVERS),
+                    help=f"levers to run, of {', '.join(LEVERS)}, or several joined with + (default: each alone)")
     args = ap.parse_args(argv)
-    if "cover" in args.levers and args.cover_data is None:
+    for lever in args.levers:
+        if any(part not in LEVERS for part in lever.split("+")):
+            ap.error(f"--levers {lever}: expected names of {', '.join(LEVERS)} joined with +")
+    if any("cover" in lever.split("+") for lever in args.levers) and args.cover_data is None:
         ap.error("--levers cover needs --cover-data")
 
     from hgeo.dataformat import atomic_write_json
@@ -57,25 +62,28 @@ def main(argv=None) -> int:
     path = args.out / "levers.json"
     report = json.loads(path.read_text()) if path.exists() else {}
     for lever in args.levers:
-        cfg = dataclasses.replace(base, train=dataclasses.replace(base.train, **LEVERS[lever]))
-        data = args.cover_data if lever == "cover" else args.data
+        parts = lever.split("+")
+        changes = {k: v for part in parts for k, v in LEVERS[part].items()}
+        cfg = dataclasses.replace(base, train=dataclasses.replace(base.train, **changes))
+        data = args.cover_data if "cover" in parts else args.data
         run = args.out / lever
         if not (run / "last.pt").exists():
             train(cfg, data, run, log=lambda *_: None)
         summary = json.loads((run / "train.json").read_text())
         row = {"steps": summary["steps"], "train_seconds": summary["seconds"],
                "val_exact": evaluate(run / "last.pt", args.data, "val", png=run / "seg_eval.png")}
-        if lever == "cover":
+        if args.cover_data is not None:
             row["val_cover"] = evaluate(run / "last.pt", args.cover_data, "val")
         report[lever] = row
         atomic_write_json(path, report, indent=1, allow_nan=True)
 
     fmt = lambda v: "  -  " if v is None else f"{v:.3f}"
-    print(f"{'lever':9s} {'labels':6s} " + " ".join(f"{c[:13]:>13s}" for c in SEG_CLASSES) + "   steps  train s")
+    width = max(9, *(len(k) for k in report))
+    print(f"{'lever':{width}s} {'labels':6s} " + " ".join(f"{c[:13]:>13s}" for c in SEG_CLASSES) + "   steps  train s")
     for lever, row in report.items():
         for key in ("val_exact", "val_cover"):
             if key in row:
-                print(f"{lever:9s} {key[4:]:6s} " + " ".join(f"{fmt(row[key]['iou'][c]):>13s}" for c in SEG_CLASSES)
+                print(f"{lever:{width}s} {key[4:]:6s} " + " ".join(f"{fmt(row[key]['iou'][c]):>13s}" for c in SEG_CLASSES)
                       + f"   {row['steps']:5d}  {row['train_seconds']:7.0f}")
     return 0
 
