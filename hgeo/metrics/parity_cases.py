@@ -190,6 +190,14 @@ def _lane_preds(rng, gt_lines: list, n: int, make_random):
     return out
 
 
+def _frame_counts(rng) -> tuple[int, int, int, int]:
+    """(GT lanes, predicted lanes, GT traffic elements, predicted traffic elements) of one random frame."""
+    n_gt, n_pred = _counts(rng, 10), _counts(rng, 16)
+    k_gt = 0 if rng.random() < 0.3 else int(rng.integers(1, 6))
+    k_pred = 0 if rng.random() < 0.15 else int(rng.integers(1, 8))
+    return n_gt, n_pred, k_gt, k_pred
+
+
 def centerline_case(seed: int) -> tuple[dict, dict]:
     """(GT, submission) of random centerline case ``seed``: 1 to 4 frames."""
     rng = np.random.default_rng(seed)
@@ -197,9 +205,7 @@ def centerline_case(seed: int) -> tuple[dict, dict]:
     far_prob, tie_mode, attrs = _frame_layout(rng)
     for f in range(int(rng.integers(1, 5))):
         token = ('val', f'{seed:06d}', str(1000 + f))
-        n_gt, n_pred = _counts(rng, 10), _counts(rng, 16)
-        k_gt = 0 if rng.random() < 0.3 else int(rng.integers(1, 6))
-        k_pred = 0 if rng.random() < 0.15 else int(rng.integers(1, 8))
+        n_gt, n_pred, k_gt, k_pred = _frame_counts(rng)
         lanes = [_curve(rng, rng.random() < far_prob, 201, 11, 20) for _ in range(n_gt)]
         if n_gt > 1 and rng.random() < 0.1:  # a duplicated GT lane: equal distances, first index wins
             lanes[-1] = lanes[0].copy()
@@ -257,9 +263,7 @@ def lanesegment_case(seed: int) -> tuple[dict, dict]:
     far_prob, tie_mode, attrs = _frame_layout(rng)
     for f in range(int(rng.integers(1, 5))):
         token = ('val', f'{seed:06d}', str(1000 + f))
-        n_gt, n_pred = _counts(rng, 10), _counts(rng, 16)
-        k_gt = 0 if rng.random() < 0.3 else int(rng.integers(1, 6))
-        k_pred = 0 if rng.random() < 0.15 else int(rng.integers(1, 8))
+        n_gt, n_pred, k_gt, k_pred = _frame_counts(rng)
         a_gt, a_pred = _counts(rng, 6), _counts(rng, 8)
         segs = [_segment(rng, rng.random() < far_prob) for _ in range(n_gt)]
         areas = [(int(c), _area(rng, rng.random() < far_prob, int(c))) for c in rng.integers(1, 3, a_gt)]

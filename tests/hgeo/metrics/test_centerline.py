@@ -1,4 +1,3 @@
-import contextlib
 import itertools
 
 import numpy as np
@@ -7,6 +6,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from hgeo.metrics import evaluate_centerline
+from hgeo.metrics.devkit_parity import stable_argsort
 
 T = ('val', 'seg', '1')
 LANES_Y = (-3.5, 0.0, 3.5)
@@ -180,22 +180,6 @@ def permute_frame(p, lane_perm, te_perm):
     p['traffic_element'] = [p['traffic_element'][i] for i in te_perm]
     p['topology_lclc'] = p['topology_lclc'][np.ix_(lane_perm, lane_perm)]
     p['topology_lcte'] = p['topology_lcte'][np.ix_(lane_perm, te_perm)]
-
-
-@contextlib.contextmanager
-def stable_argsort():
-    """Every default-kind np.argsort stable: equal confidences keep list order (what the devkit's
-    argsort does on a stable sort; `hgeo.metrics.devkit_parity` applies the same to both evaluators)."""
-    original = np.argsort
-
-    def argsort(a, axis=-1, kind=None, order=None, **kw):
-        return original(a, axis=axis, kind='stable' if kind is None else kind, order=order, **kw)
-
-    np.argsort = argsort
-    try:
-        yield
-    finally:
-        np.argsort = original
 
 
 @settings(max_examples=10, deadline=None)
