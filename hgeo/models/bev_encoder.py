@@ -158,9 +158,10 @@ class PriorEmbedding(nn.Module):
 
 
 def camera_bev(backbone: nn.Module, encoder: BEVEncoder, prior_embed: PriorEmbedding | None, cfg: ModelConfig,
-               batch) -> torch.Tensor:
+               batch, neck: nn.Module | None = None) -> torch.Tensor:
     """The BEV features a decoder reads (``ModelConfig.bev_input``): the camera images through
-    ``backbone`` and ``encoder``, the embedded prior (``prior_embed``), or their sum. Reads ``images``,
+    ``backbone`` and ``encoder``, the embedded prior (``prior_embed``), or their sum, then through
+    ``neck`` when given (``hgeo.models.bev_neck.BEVNeck``, ``ModelConfig.bev_neck``). Reads ``images``,
     ``intrinsics``, ``ego_SE3_cam``, ``prior_bev`` and ``tokens`` (the backbone's feature-cache keys) of
     ``batch`` (a dict or a batch dataclass).
 
@@ -182,4 +183,4 @@ def camera_bev(backbone: nn.Module, encoder: BEVEncoder, prior_embed: PriorEmbed
     if prior_embed is not None:
         emb = prior_embed(field("prior_bev"))
         bev = emb if bev is None else bev + emb
-    return bev
+    return bev if neck is None else neck(bev)

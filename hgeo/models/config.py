@@ -329,6 +329,10 @@ class ModelConfig:
         bev_seg: an auxiliary head on the BEV encoder's features predicts which BEV cells a GT
             centerline crosses (loss ``bev_seg``, sigmoid focal; ``hgeo.models.bev_targets``): dense
             supervision of the BEV encoder. Not in TopoLogic or the paper; off by default.
+        bev_neck: residual dilated 3x3 convolution blocks on the BEV features before the decoder
+            reads them (``hgeo.models.bev_neck.BEVNeck``), in every ``bev_input`` mode; 0 (the default)
+            runs none. They widen what each BEV cell sees (4 blocks: 39 cells), so the sampled
+            points of a query carry the lane's context. Not in TopoLogic or the paper.
         backbone: where the image backbone comes from (``BackboneConfig``: random, or a trained
             perspective segmenter, optionally frozen with cached features).
         bev_input: what the lane decoder reads. ``cameras`` (the default, the paper): the BEV encoder's
@@ -386,6 +390,7 @@ class ModelConfig:
     denoise: DenoiseConfig = field(default_factory=DenoiseConfig)
     cross_attention: str = "deformable"
     bev_seg: bool = False
+    bev_neck: int = 0
     bev_input: str = "cameras"
     deform_points: int = 4
     num_queries: int = 32
@@ -440,6 +445,8 @@ class ModelConfig:
             raise ValueError(f"bev_input must be one of {', '.join(repr(v) for v in BEV_INPUTS)}, got {self.bev_input!r}")
         if self.num_points < 2 or self.decoder_layers < 1 or self.bev_layers < 0 or self.deform_points < 1:
             raise ValueError("num_points >= 2, decoder_layers >= 1, bev_layers >= 0, deform_points >= 1 required")
+        if self.bev_neck < 0:
+            raise ValueError(f"bev_neck must be >= 0 (residual blocks), got {self.bev_neck}")
 
     def _check_lanesegment(self) -> None:
         if self.decoder != "refine" or self.num_points != SEGMENT_POINTS:

@@ -8,6 +8,7 @@ from torch import nn
 
 from .backbone import Backbone
 from .bev_encoder import BEVEncoder, PriorEmbedding
+from .bev_neck import BEVNeck
 from .config import ModelConfig
 from .coords import to_meters
 from .decoder import LaneDecoder, topk_seeds
@@ -48,6 +49,7 @@ class TopoModel(nn.Module):
         self.backbone = backbone if backbone is not None else Backbone(cfg.backbone_channels, cfg.embed_dim)
         self.bev_encoder = BEVEncoder(cfg)  # its grid positions are the decoder's in every bev_input mode
         self.prior_embed = PriorEmbedding(cfg) if cfg.bev_input != "cameras" else None
+        self.bev_neck = BEVNeck(cfg.embed_dim, (cfg.bev_h, cfg.bev_w), cfg.bev_neck) if cfg.bev_neck else None
         self.decoder = LaneDecoder(cfg)
         self.te_head = TEHead(cfg)
         self.projection = ProjectionHead(cfg.embed_dim, cfg.gcl.proj_dim) if cfg.gcl.contrastive else None
@@ -68,6 +70,8 @@ class TopoModel(nn.Module):
         if self.prior_embed is not None:
             emb = self.prior_embed(batch_field(batch, "prior_bev"))
             bev = emb if bev is None else bev + emb
+        if self.bev_neck is not None:
+            bev = self.bev_neck(bev)
         prior = batch_field(batch, "prior_bev") if self.cfg.gal.enabled else None
         te_logits, te_boxes, te_q = self.te_head(feats[:, 0])
         bev_seg = self.bev_seg_head(bev).view(B, self.cfg.bev_h, self.cfg.bev_w) if self.bev_seg_head is not None else None
