@@ -353,6 +353,10 @@ class ModelConfig:
             the dense BEV centerline heatmap (needs ``bev_seg = true``, which trains it), after a 3x3
             max-pool suppression; the content queries stay learned, plus a projection of the BEV
             feature at the seed cell.
+        query_init_after: with ``bev_topk``, the training steps during which the queries keep their
+            learned references while the heatmap trains from the dense loss; seeding starts at this
+            step (``TopoModel.seeding``, a buffer saved with every checkpoint, so a model trained past
+            the warm-up seeds when it is evaluated). 0 (the default): seeded from the first step.
         one_to_many: the training-only one-to-many branch (``OneToManyConfig``).
         denoise: the training-only polyline denoising queries (``DenoiseConfig``).
         task: ``centerline`` (``TopoModel``: centerlines, traffic elements, TOP_ll / TOP_lt) or
@@ -386,6 +390,7 @@ class ModelConfig:
     lanesegment: LaneSegmentConfig = field(default_factory=LaneSegmentConfig)
     vectormap: VectorMapConfig = field(default_factory=VectorMapConfig)
     query_init: str = "learned"
+    query_init_after: int = 0
     one_to_many: OneToManyConfig = field(default_factory=OneToManyConfig)
     denoise: DenoiseConfig = field(default_factory=DenoiseConfig)
     cross_attention: str = "deformable"
@@ -434,6 +439,9 @@ class ModelConfig:
             self._check_vectormap()
         if self.query_init not in QUERY_INITS:
             raise ValueError(f"query_init must be one of {', '.join(repr(v) for v in QUERY_INITS)}, got {self.query_init!r}")
+        if self.query_init_after < 0 or (self.query_init_after and self.query_init != "bev_topk"):
+            raise ValueError(f"query_init_after is the warm-up of query_init = 'bev_topk' (steps >= 0), got "
+                             f"{self.query_init_after} with query_init = {self.query_init!r}")
         if self.query_init == "bev_topk" and not self.bev_seg:
             raise ValueError("query_init = 'bev_topk' seeds the queries from the BEV centerline heatmap: set bev_seg = true")
         if self.query_init == "bev_topk" and self.num_queries > self.bev_h * self.bev_w:

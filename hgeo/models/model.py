@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from typing import Any
 
+import torch
 from torch import nn
 
 from .backbone import Backbone
@@ -34,7 +35,9 @@ class TopoModel(nn.Module):
       the earlier layers (metres),
     - ``center_points (B, Q, 3)`` metres (P_c of the last layer) when ``gcl.gad``,
     - ``gcl_embed (B, Q, proj_dim)`` L2-normalised when ``gcl.contrastive``,
-    - ``bev_seg (B, bev_h, bev_w)`` logits of the BEV centerline map when ``bev_seg``,
+    - ``bev_seg (B, bev_h, bev_w)`` logits of the BEV centerline map when ``bev_seg`` (with
+      ``query_init = "bev_topk"`` its top-k cells seed the queries once ``seeding`` is on:
+      ``start_seeding``),
     - ``o2m_logits (B, Qo)``, ``o2m_points (B, Qo, 11, 3)`` metres (also in each ``aux`` entry): the
       one-to-many branch, in training mode only,
     - ``dn_logits (B, Nd)``, ``dn_points (B, Nd, 11, 3)`` metres (also in ``aux``) and ``denoise`` (the
@@ -54,6 +57,14 @@ class TopoModel(nn.Module):
         self.te_head = TEHead(cfg)
         self.projection = ProjectionHead(cfg.embed_dim, cfg.gcl.proj_dim) if cfg.gcl.contrastive else None
         self.bev_seg_head = nn.Linear(cfg.embed_dim, 1) if cfg.bev_seg else None
+        if cfg.query_init_after:  # off until the training loop reaches the warm-up's end (`start_seeding`)
+            self.register_buffer("seeding", torch.tensor(False))
+
+    def start_seeding(self, step: int) -> None:
+        """Seed the queries from the BEV heatmap from now on when ``step`` (the steps trained so far) has
+        reached ``query_init_after``; the training loop calls it before each step."""
+        if self.cfg.query_init_after and step >= self.cfg.query_init_after:
+            self.seeding.fill_(True)
 
     def forward(self, batch: Any, denoise: DenoisingQueries | None = None) -> Outputs:
         """``denoise``: the training step's noised GT lanes (``hgeo.models.denoising.noised_lanes``) or None;
@@ -75,7 +86,8 @@ class TopoModel(nn.Module):
         prior = batch_field(batch, "prior_bev") if self.cfg.gal.enabled else None
         te_logits, te_boxes, te_q = self.te_head(feats[:, 0])
         bev_seg = self.bev_seg_head(bev).view(B, self.cfg.bev_h, self.cfg.bev_w) if self.bev_seg_head is not None else None
-        seeds = topk_seeds(bev_seg, self.cfg.num_queries) if self.cfg.query_init == "bev_topk" else None
+        seeding = self.cfg.query_init == "bev_topk" and bool(getattr(self, "seeding", True))
+        seeds = topk_seeds(bev_seg, self.cfg.num_queries) if seeding else None
         layers, q = self.decoder(bev, self.bev_encoder.pos[None], prior, te_q, seeds, denoise)
         last = layers[-1]
         out: Outputs = {

@@ -224,6 +224,8 @@ def step(state: TrainState, batch, tc, stopped: str = 'no checkpoint written') -
         batch = _drop_random_views(batch, tc, state.step)
     batch = batch.to(state.device, non_blocking=cuda)
     dn = _denoising_queries(state, batch, tc)
+    if hasattr(state.model, 'start_seeding'):  # `model.query_init_after`: the end of the seeding warm-up
+        state.model.start_seeding(state.step)
     with torch.autocast(state.device.type, dtype=state.amp_dtype, enabled=state.use_amp):
         outputs = state.train_model(batch) if dn is None else state.train_model(batch, denoise=dn)
     losses = state.criterion(outputs, batch)

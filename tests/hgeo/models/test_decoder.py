@@ -1,5 +1,7 @@
 """The lane decoder's reference schemes, query seeding and the one-to-many branch."""
 
+import dataclasses
+
 import pytest
 import torch
 
@@ -90,6 +92,27 @@ def test_bev_topk_query_init_needs_the_heatmap_and_seeds_the_references():
     assert float(losses["bev_seg"]) > 0
     total_loss(losses, cfg.loss_weights).backward()
     assert model.decoder.seed_content.weight.grad.abs().sum() > 0
+
+
+def test_bev_topk_warm_up_keeps_the_learned_references_until_its_step():
+    with pytest.raises(ValueError, match="query_init_after"):
+        tiny_config(query_init_after=100)
+    torch.manual_seed(0)
+    cfg = tiny_config(decoder="refine", query_init="bev_topk", bev_seg=True, query_init_after=5,
+                      gal=GALConfig(enabled=False), gcl=GCLConfig(gad=False, contrastive=False))
+    model = TopoModel(cfg).eval()
+    plain = TopoModel(dataclasses.replace(cfg, query_init="learned", query_init_after=0)).eval()
+    plain.load_state_dict({k: v for k, v in model.state_dict().items() if k != "seeding"}, strict=False)
+    batch = fake_batch()
+    with torch.no_grad():
+        warm = model(batch)["lane_points"]
+        assert torch.equal(warm, plain(batch)["lane_points"])  # during the warm-up: the learned references
+        model.start_seeding(4)
+        assert torch.equal(model(batch)["lane_points"], warm)
+        model.start_seeding(5)
+        seeded = model(batch)["lane_points"]
+    assert not torch.equal(seeded, warm)
+    assert bool(model.state_dict()["seeding"])  # saved with the checkpoint: an evaluated model seeds too
 
 
 def test_group_mask_is_block_diagonal():
