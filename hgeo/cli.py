@@ -337,6 +337,7 @@ def diagnose(args) -> int:
     lines = {f'recall@{k}': v for k, v in loc['recall'].items()}
     lines |= {'median min Frechet (m)': loc['median_min_frechet_m'], 'DET_l': sc['DET_l'],
               'DET_l oracle scores': sc['DET_l_oracle_scores'], 'loss from scoring': sc['loss_from_scoring'],
+              'DET_l from recall 0': sc['DET_l_recall0'], 'DET_l beyond recall 0': sc['DET_l_beyond_recall0'],
               'duplicates / frame': dup['per_frame_mean']}
     lines |= {f'layer {r["layer"]} point error (m)': r['mean_point_error_m'] for r in report['layers']}
     if report['match_stability']:

@@ -174,20 +174,48 @@ def det_l(matrices: list, confidences: list) -> float:
     return float(aps.mean())
 
 
+def _recall_zero_point(curve) -> np.float32:
+    """The recall-0 term of `hgeo.metrics.ap.ap_11point`: the best precision anywhere on the curve, / 11."""
+    if curve is None:
+        return np.float32(1 / 11)
+    _recall, precision = curve
+    return np.float32(precision.max() / np.float32(11)) if len(precision) else np.float32(0)
+
+
+def recall_zero_part(matrices: list, confidences: list) -> float:
+    """The part of DET_l that its 11-point AP's first point (recall >= 0) gives: per threshold the best
+    precision anywhere on the ranked list, / 11, averaged over the thresholds.
+
+    A list whose top-ranked prediction is a true positive at every threshold has 1 / 11 = 0.091 from
+    this point alone, whatever follows it; DET_l minus this part is what the recall points 0.1 .. 1.0
+    give. Not an official metric.
+
+    Args:
+        matrices / confidences: as `det_l`.
+    """
+    aps, _ = detection_ap(list(zip(matrices, confidences)), LANE_THRESHOLDS, ap_fn=_recall_zero_point)
+    return float(aps.mean())
+
+
 def scoring(frames: list[dict], radius: float = MATCH_RADIUS_M) -> dict:
-    """DET_l with the model's confidences and with `oracle_confidences` (every prediction kept).
+    """DET_l with the model's confidences and with `oracle_confidences` (every prediction kept), and
+    the part of DET_l that the recall-0 point gives (`recall_zero_part`).
 
     Args:
         frames: from `lane_frames`.
         radius: the oracle's match radius, metres.
 
     Returns:
-        {'DET_l', 'DET_l_oracle_scores', 'loss_from_scoring' (oracle - real)}.
+        {'DET_l', 'DET_l_oracle_scores', 'loss_from_scoring' (oracle - real), 'DET_l_recall0' (the
+        recall-0 part), 'DET_l_beyond_recall0' (DET_l minus it)}.
     """
     matrices = [centerline_matrix(f['gts'], f['preds'], LANE_THRESHOLDS[-1]) for f in frames]
-    real = det_l(matrices, [f['conf'] for f in frames])
+    conf = [f['conf'] for f in frames]
+    real = det_l(matrices, conf)
     oracle = det_l(matrices, [oracle_confidences(f['frechet'], radius) for f in frames])
-    return {'DET_l': real, 'DET_l_oracle_scores': oracle, 'loss_from_scoring': oracle - real}
+    r0 = recall_zero_part(matrices, conf)
+    return {'DET_l': real, 'DET_l_oracle_scores': oracle, 'loss_from_scoring': oracle - real,
+            'DET_l_recall0': r0, 'DET_l_beyond_recall0': real - r0}
 
 
 def duplicates(frames: list[dict], score_threshold: float = SCORE_THRESHOLD, radius: float = MATCH_RADIUS_M) -> dict:

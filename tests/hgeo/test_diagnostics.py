@@ -95,6 +95,22 @@ def test_oracle_scores_recover_true_predictions_scored_low():
     assert dup['count'] == 0  # false positives far from every lane are no duplicates
 
 
+def test_one_true_lane_on_top_of_false_ones_splits_det_l_at_the_recall_zero_point():
+    """One of the three lanes found, ranked first, and ten far false ones: precision 1 up to recall 1/3,
+    so the recall points 0, 0.1, 0.2 and 0.3 score 1 and the rest almost nothing; the recall-0 point
+    is 1 / 11 of it."""
+    far = [lane(y) for y in np.linspace(20.0, 60.0, 10)]
+    _, sc, _, official = diagnosed([lane(0.0)] + far, [0.9] + [0.5] * 10)
+    assert sc['DET_l'] == pytest.approx(official) and official == pytest.approx(4 / 11, abs=0.01)
+    assert sc['DET_l_recall0'] == pytest.approx(1 / 11)
+    assert sc['DET_l_beyond_recall0'] == pytest.approx(official - 1 / 11)
+
+
+def test_perfect_predictions_are_mostly_beyond_the_recall_zero_point():
+    _, sc, _, _ = diagnosed([lane(y) for y in OFFSETS], [0.9, 0.8, 0.7])
+    assert sc['DET_l_recall0'] == pytest.approx(1 / 11) and sc['DET_l_beyond_recall0'] == pytest.approx(10 / 11)
+
+
 def test_oracle_confidences_are_one_to_one_within_3_m():
     d = np.array([[0.5, 0.6, 9.0],
                   [4.0, 0.7, 3.5]])
