@@ -28,7 +28,7 @@ MATCH_RADIUS_M = LANE_THRESHOLDS[-1]  # 3 m: the largest DET_l threshold
 SCORE_THRESHOLD = 0.3
 CURVE_THRESHOLDS_M = np.round(np.arange(0.0, 6.0 + 1e-9, 0.1), 1)
 HISTOGRAM_EDGES_M = np.arange(0.0, 5.0 + 1e-9, 0.25)
-SUMMARY_COLUMNS = ('median_matched_frechet_m', 'recall_3m')
+SUMMARY_COLUMNS = ('median_matched_frechet_m', 'recall_3m', 'det_l_beyond_recall0')
 
 
 # --------------------------------------------------------------------------- submissions against GT
@@ -126,18 +126,22 @@ def localisation(minima: np.ndarray, thresholds=RECALL_THRESHOLDS_M) -> dict:
 
 
 def summary(frames: list[dict]) -> dict:
-    """The two continuous columns of the experiment reports.
+    """The continuous columns of the experiment reports (`SUMMARY_COLUMNS`).
 
     Args:
         frames: from `lane_frames`.
 
     Returns:
         {'median_matched_frechet_m': median over GT lanes of the min Fréchet distance to any prediction,
-        'recall_3m': fraction of GT lanes with a prediction within 3 m}.
+        'recall_3m': fraction of GT lanes with a prediction within 3 m, 'det_l_beyond_recall0': DET_l
+        minus the part its recall-0 point gives (`recall_zero_part`)}.
     """
     minima = min_frechet(frames)
+    matrices = [centerline_matrix(f['gts'], f['preds'], LANE_THRESHOLDS[-1]) for f in frames]
+    conf = [f['conf'] for f in frames]
     return {'median_matched_frechet_m': float(np.median(minima)) if len(minima) else float('nan'),
-            'recall_3m': recall(minima, MATCH_RADIUS_M)}
+            'recall_3m': recall(minima, MATCH_RADIUS_M),
+            'det_l_beyond_recall0': det_l(matrices, conf) - recall_zero_part(matrices, conf)}
 
 
 def oracle_confidences(frechet: np.ndarray, radius: float = MATCH_RADIUS_M) -> np.ndarray:
@@ -392,7 +396,7 @@ def summary_columns(ckpt, data_root, split: str = 'val', *, submission=None, sub
         point_interval: as `hgeo.train.evaluate.gt_collection`.
 
     Returns:
-        {'median_matched_frechet_m', 'recall_3m'}.
+        {'median_matched_frechet_m', 'recall_3m', 'det_l_beyond_recall0'}.
     """
     from hgeo.train.checkpoint import load_checkpoint
     from hgeo.train.config import Config

@@ -36,8 +36,9 @@ COSTS = ('params', 'train_s_per_step', 'eval_ms_per_frame')
 COST_TITLES = {'params': '#params', 'train_s_per_step': 'train s/step', 'eval_ms_per_frame': 'eval ms/frame'}
 VERDICT_METRICS = TASK_VERDICT_METRICS['centerline']
 #: the continuous diagnostics of held-out val, each with whether higher is better
-DIAGNOSTICS = dict(zip(SUMMARY_COLUMNS, (False, True), strict=True))
-DIAGNOSTIC_TITLES = {'median_matched_frechet_m': 'median Fréchet m', 'recall_3m': 'recall@3m'}
+DIAGNOSTICS = dict(zip(SUMMARY_COLUMNS, (False, True, True), strict=True))
+DIAGNOSTIC_TITLES = {'median_matched_frechet_m': 'median Fréchet m', 'recall_3m': 'recall@3m',
+                     'det_l_beyond_recall0': 'DET_l beyond recall 0'}
 MISSING_VIEW_METRICS = ('DET_l', 'OLS')  # shown in the Markdown tables and the figure (the JSON has TOP_ll too)
 
 

@@ -137,6 +137,10 @@ def test_summary_is_the_median_and_recall_at_3_m():
     # per frame: lane 0 at 0 m, lane 3.5 at ~2.4 m (2.5 m relaxed), lane -3.5 at 3.5 m from lane 0
     assert s['recall_3m'] == pytest.approx(2 / 3)
     assert s['median_matched_frechet_m'] == pytest.approx(2.5 * (1 - 5e-3 * np.hypot(5.0, 3.5)), rel=1e-6)
+    # pooled ranking (ties in file order): frame 1's two lanes, then frame 2's. At 1 and 2 m only the lane
+    # at 0 m matches: precision 1, 1/2, 2/3, 1/2 at recall 1/6, 1/6, 2/6, 2/6, so the points 0.1 .. 0.3 give
+    # 1 + 2/3 + 2/3; at 3 m all four match: the points 0.1 .. 0.6 give 6
+    assert s['det_l_beyond_recall0'] == pytest.approx((2 * (1 + 4 / 3) + 6) / 33, abs=1e-6)
 
 
 def test_layer_point_errors_and_query_assignments_follow_the_hungarian_matching():
@@ -222,7 +226,8 @@ def test_diagnose_cli_writes_json_and_png(tiny_run, tmp_path, capsys):
     # the experiment columns, from the eval submission and from running the model, agree with the report
     cols = dg.summary_columns(tiny_run.a, tiny_run.data, 'val', submission=tmp_path / 'eval.pkl')
     assert cols == dg.summary_columns(tiny_run.a, tiny_run.data, 'val')
-    assert cols == {'median_matched_frechet_m': loc['median_min_frechet_m'], 'recall_3m': loc['recall']['3m']}
+    assert cols == {'median_matched_frechet_m': loc['median_min_frechet_m'], 'recall_3m': loc['recall']['3m'],
+                    'det_l_beyond_recall0': pytest.approx(report['scoring']['DET_l_beyond_recall0'], abs=1e-7)}
     # a user error is one line
     assert main(['diagnose', '--ckpt', str(tmp_path / 'none.pt'), '--data', str(tiny_run.data), '--out', str(out)]) == 2
     err = capsys.readouterr().err
