@@ -19,14 +19,16 @@ lanes at all.
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
-
-import numpy as np
 
 from hgeo import diagnostics as dg
 from hgeo.experiment.protocol import load_protocol
-from hgeo.experiment.references import CONST_FRAMES, copied_prediction, nearest_prior_predictor
+from hgeo.experiment.references import (
+    CONST_FRAMES,
+    constant_sources,
+    copied_prediction,
+    nearest_prior_predictor,
+)
 from hgeo.train.evaluate import gt_collection
 from hgeo.train.submission import submission
 from simdata.files import atomic_write_json
@@ -49,10 +51,8 @@ def main() -> None:
     args = ap.parse_args()
 
     src_gt, gt = gt_collection(args.data, 'train'), gt_collection(args.data, 'val')
-    tokens = sorted(src_gt)
-    picks = [tokens[i] for i in np.linspace(0, len(tokens) - 1, min(args.frames, len(tokens))).round().astype(int)]
     rows = []
-    for src in dict.fromkeys(picks):
+    for src in constant_sources(src_gt, args.frames):
         sub = submission({t: copied_prediction(src_gt[src]['annotation']) for t in gt}, 'constant')
         rows.append({'what': f'constant {src[1]}/{src[2]}', **decomposed(dg.lane_frames(gt, sub, 'val'))})
     near = nearest_prior_predictor(args.data, load_protocol(args.protocol).config().data)
@@ -60,11 +60,8 @@ def main() -> None:
                for m in near['matches']}
     rows.append({'what': 'nearest prior', **decomposed(dg.lane_frames(gt, submission(results, 'near'), 'val'))})
     for ckpt in args.runs:
-        report = dg.diagnose(ckpt, args.data, 'val')
-        sc, loc = report['scoring'], report['localisation']
-        rows.append({'what': str(ckpt), 'DET_l': sc['DET_l'], 'DET_l_recall0': sc['DET_l_recall0'],
-                     'DET_l_beyond_recall0': sc['DET_l_beyond_recall0'], 'recall_3m': loc['recall']['3m'],
-                     'median_min_frechet_m': loc['median_min_frechet_m']})
+        run = dg.run_model(ckpt, args.data, 'val')
+        rows.append({'what': str(ckpt), **decomposed(dg.lane_frames(run['gt'], run['submission'], 'val'))})
 
     print(f'{"predictor":<48} {"DET_l":>7} {"recall0":>8} {"beyond":>7} {"rec@3m":>7} {"median m":>9}')
     for r in rows:

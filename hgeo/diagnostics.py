@@ -137,7 +137,7 @@ def summary(frames: list[dict]) -> dict:
         minus the part its recall-0 point gives (`recall_zero_part`)}.
     """
     minima = min_frechet(frames)
-    matrices = [centerline_matrix(f['gts'], f['preds'], LANE_THRESHOLDS[-1]) for f in frames]
+    matrices = lane_matrices(frames)
     conf = [f['conf'] for f in frames]
     return {'median_matched_frechet_m': float(np.median(minima)) if len(minima) else float('nan'),
             'recall_3m': recall(minima, MATCH_RADIUS_M),
@@ -162,6 +162,11 @@ def oracle_confidences(frechet: np.ndarray, radius: float = MATCH_RADIUS_M) -> n
         rows, cols = linear_sum_assignment(frechet)
         conf[cols[frechet[rows, cols] < radius]] = 1.0
     return conf
+
+
+def lane_matrices(frames: list[dict]) -> list:
+    """Per frame of `lane_frames` the devkit's (G, P) distance matrix DET_l matches on."""
+    return [centerline_matrix(f['gts'], f['preds'], LANE_THRESHOLDS[-1]) for f in frames]
 
 
 def det_l(matrices: list, confidences: list) -> float:
@@ -213,7 +218,7 @@ def scoring(frames: list[dict], radius: float = MATCH_RADIUS_M) -> dict:
         {'DET_l', 'DET_l_oracle_scores', 'loss_from_scoring' (oracle - real), 'DET_l_recall0' (the
         recall-0 part), 'DET_l_beyond_recall0' (DET_l minus it)}.
     """
-    matrices = [centerline_matrix(f['gts'], f['preds'], LANE_THRESHOLDS[-1]) for f in frames]
+    matrices = lane_matrices(frames)
     conf = [f['conf'] for f in frames]
     real = det_l(matrices, conf)
     oracle = det_l(matrices, [oracle_confidences(f['frechet'], radius) for f in frames])

@@ -92,6 +92,14 @@ def untrained_checkpoint(cfg, path) -> Path:
     return Path(path)
 
 
+def constant_sources(source_gt: dict, frames: int = CONST_FRAMES) -> list:
+    """The `frames` source tokens the constant guess tries: evenly spread over the sorted tokens of
+    `source_gt`, without repeats."""
+    tokens = sorted(source_gt)
+    picks = [tokens[i] for i in np.linspace(0, len(tokens) - 1, min(frames, len(tokens))).round().astype(int)]
+    return list(dict.fromkeys(picks))
+
+
 def constant_predictor(data_root, frames: int = CONST_FRAMES, split: str = 'val',
                        source_split: str = 'train') -> dict:
     """The constant guess: one `source_split` frame's lanes copied into every `split` frame.
@@ -109,10 +117,8 @@ def constant_predictor(data_root, frames: int = CONST_FRAMES, split: str = 'val'
 
     source_gt = gt_collection(data_root, source_split)
     gt = gt_collection(data_root, split)
-    tokens = sorted(source_gt)
-    picks = [tokens[i] for i in np.linspace(0, len(tokens) - 1, min(frames, len(tokens))).round().astype(int)]
     rows = []
-    for src in dict.fromkeys(picks):
+    for src in constant_sources(source_gt, frames):
         pred = copied_prediction(source_gt[src]['annotation'])
         rows.append({'source': list(map(str, src)), **score(gt, {t: pred for t in gt}, split, 'constant')})
     best = max(rows, key=lambda r: r['DET_l'])

@@ -56,9 +56,14 @@ class BEVNeck(nn.Module):
         h, w = self.grid
         if bev.dim() != 3 or bev.shape[1] != h * w:
             raise ValueError(f"bev must be (B, {h * w}, D) for the {h}x{w} grid, got {tuple(bev.shape)}")
-        B, N, D = bev.shape
+        B, _, D = bev.shape
         x = bev.transpose(1, 2).reshape(B, D, h, w)
         return self.blocks(x).flatten(2).transpose(1, 2)
 
 
-__all__ = ["BEVNeck", "DILATIONS"]
+def build_neck(cfg) -> BEVNeck | None:
+    """The neck a ``ModelConfig`` asks for (``bev_neck`` blocks on its ``bev_h`` x ``bev_w`` grid), or None."""
+    return BEVNeck(cfg.embed_dim, (cfg.bev_h, cfg.bev_w), cfg.bev_neck) if cfg.bev_neck else None
+
+
+__all__ = ["DILATIONS", "BEVNeck", "build_neck"]

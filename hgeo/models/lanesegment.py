@@ -26,7 +26,7 @@ from torch import nn
 
 from .backbone import Backbone
 from .bev_encoder import BEVEncoder, PriorEmbedding, camera_bev
-from .bev_neck import BEVNeck
+from .bev_neck import build_neck
 from .config import LINE_TYPES, SEGMENT_CATEGORIES, ModelConfig
 from .coords import to_meters, to_normalized
 from .decoder_core import REF_EPS, bev_deformable, decoder_layers, identical_init, refine_points, run_layers
@@ -177,7 +177,7 @@ class SegmentModel(nn.Module):
         self.backbone = backbone if backbone is not None else Backbone(cfg.backbone_channels, cfg.embed_dim)
         self.bev_encoder = BEVEncoder(cfg)
         self.prior_embed = PriorEmbedding(cfg) if cfg.bev_input != "cameras" else None
-        self.bev_neck = BEVNeck(cfg.embed_dim, (cfg.bev_h, cfg.bev_w), cfg.bev_neck) if cfg.bev_neck else None
+        self.bev_neck = build_neck(cfg)
         self.decoder = SegmentDecoder(cfg)
         self.projection = ProjectionHead(cfg.embed_dim, cfg.gcl.proj_dim) if cfg.gcl.contrastive else None
 

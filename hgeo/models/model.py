@@ -9,7 +9,7 @@ from torch import nn
 
 from .backbone import Backbone
 from .bev_encoder import BEVEncoder, PriorEmbedding
-from .bev_neck import BEVNeck
+from .bev_neck import build_neck
 from .config import ModelConfig
 from .coords import to_meters
 from .decoder import LaneDecoder, topk_seeds
@@ -52,7 +52,7 @@ class TopoModel(nn.Module):
         self.backbone = backbone if backbone is not None else Backbone(cfg.backbone_channels, cfg.embed_dim)
         self.bev_encoder = BEVEncoder(cfg)  # its grid positions are the decoder's in every bev_input mode
         self.prior_embed = PriorEmbedding(cfg) if cfg.bev_input != "cameras" else None
-        self.bev_neck = BEVNeck(cfg.embed_dim, (cfg.bev_h, cfg.bev_w), cfg.bev_neck) if cfg.bev_neck else None
+        self.bev_neck = build_neck(cfg)
         self.decoder = LaneDecoder(cfg)
         self.te_head = TEHead(cfg)
         self.projection = ProjectionHead(cfg.embed_dim, cfg.gcl.proj_dim) if cfg.gcl.contrastive else None

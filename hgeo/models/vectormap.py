@@ -28,7 +28,7 @@ from torch import nn
 
 from .backbone import Backbone
 from .bev_encoder import BEVEncoder, PriorEmbedding, camera_bev
-from .bev_neck import BEVNeck
+from .bev_neck import build_neck
 from .config import ModelConfig
 from .coords import to_meters
 from .decoder_core import bev_deformable, decoder_layers, identical_init, refine_points, run_layers
@@ -135,7 +135,7 @@ class VectorMapModel(nn.Module):
         self.backbone = backbone if backbone is not None else Backbone(cfg.backbone_channels, cfg.embed_dim)
         self.bev_encoder = BEVEncoder(cfg)
         self.prior_embed = PriorEmbedding(cfg) if cfg.bev_input != "cameras" else None
-        self.bev_neck = BEVNeck(cfg.embed_dim, (cfg.bev_h, cfg.bev_w), cfg.bev_neck) if cfg.bev_neck else None
+        self.bev_neck = build_neck(cfg)
         self.decoder = VectorDecoder(cfg)
         stream = cfg.vectormap.streaming
         self.fusion = BEVFusion(cfg.embed_dim) if stream else None
