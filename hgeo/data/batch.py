@@ -187,6 +187,60 @@ def random_view_drop(batch_size: int, probability: float, generator: torch.Gener
     return mask
 
 
+def rotate_half_turn(batch: Batch, turn: torch.Tensor) -> Batch:
+    """BEV data augmentation: the chosen samples seen from an ego frame turned by 180 degrees about z.
+
+    In the turned frame a point ``(x, y, z)`` of the ego frame is at ``(-x, -y, z)``: the GT lanes are
+    mapped so (point order, hence direction and topology, kept), the cameras' poses become
+    ``turned_SE3_ego @ ego_SE3_cam``, so the BEV encoder's pillars project to the same image
+    pixels as before the turn, and the prior rasters are turned with the grid. The images, the
+    traffic elements (front-camera boxes) and every topology matrix are unchanged. On the
+    symmetric BEV range (``data.bev_range``: ``x in [-x_half, x_half]``, ``y in [-y_half, y_half]``)
+    the turn is exact: every GT point stays in range and a raster cell maps onto a cell.
+    Right-hand traffic stays right-hand, which a mirror would not keep.
+
+    Args:
+        batch: the batch.
+        turn: which samples are turned.
+
+    Returns:
+        A copy of ``batch`` with those samples turned (``batch`` itself when none is).
+
+    Shape:
+        - turn: :math:`(B,)` bool.
+
+    Raises:
+        ValueError: a ``turn`` of another shape or dtype.
+    """
+    B = len(batch)
+    if tuple(turn.shape) != (B,) or turn.dtype != torch.bool:
+        raise ValueError(f"turn must be a ({B},) bool tensor, got {tuple(turn.shape)} {turn.dtype}")
+    if not bool(turn.any()):
+        return batch
+    turned_SE3_ego = torch.diag(torch.tensor([-1.0, -1.0, 1.0, 1.0], dtype=batch.ego_SE3_cam.dtype,
+                                             device=batch.ego_SE3_cam.device))
+    sel = turn.to(batch.lanes.device)
+    flip_xy = torch.tensor([-1.0, -1.0, 1.0], dtype=batch.lanes.dtype, device=batch.lanes.device)
+    lanes = torch.where(sel[:, None, None, None], batch.lanes * flip_xy, batch.lanes)
+    poses = torch.where(sel.to(batch.ego_SE3_cam.device)[:, None, None, None],
+                        turned_SE3_ego @ batch.ego_SE3_cam, batch.ego_SE3_cam)
+    prior = torch.where(sel.to(batch.prior_bev.device)[:, None, None, None],
+                        batch.prior_bev.flip(-2, -1), batch.prior_bev)
+    cams = batch.prior_cams
+    if cams is not None:
+        cams = torch.where(sel.to(cams.device)[:, None, None, None, None], cams.flip(-2, -1), cams)
+    return replace(batch, lanes=lanes, ego_SE3_cam=poses, prior_bev=prior, prior_cams=cams)
+
+
+def random_half_turn(batch_size: int, probability: float, generator: torch.Generator) -> torch.Tensor:
+    """``train.bev_half_turn``: each sample is turned (``rotate_half_turn``) with ``probability``.
+
+    Returns:
+        (batch_size,) bool.
+    """
+    return torch.rand(batch_size, generator=generator) < probability
+
+
 def _pad_lt(samples, N: int, T: int) -> torch.Tensor:
     out = torch.zeros(len(samples), N, T)
     for b, s in enumerate(samples):
@@ -195,4 +249,4 @@ def _pad_lt(samples, N: int, T: int) -> torch.Tensor:
     return out
 
 
-__all__ = ["CAMERAS", "Batch", "collate", "drop_views", "random_view_drop"]
+__all__ = ["CAMERAS", "Batch", "collate", "drop_views", "random_half_turn", "random_view_drop", "rotate_half_turn"]

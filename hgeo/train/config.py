@@ -36,6 +36,11 @@ class TrainConfig:
         drop_views: probability that a training sample loses one random camera view, in its image and
             in its share of the prior alike (`hgeo.data.batch.drop_views`; the missing-view robustness
             experiment). Drawn per step from a generator seeded by (`seed`, step): resume-exact.
+        bev_half_turn: probability that a training sample is seen from an ego frame turned by 180
+            degrees (`hgeo.data.batch.rotate_half_turn`: GT lanes, camera poses and prior rasters turned,
+            images unchanged), the one BEV augmentation that is exact on the symmetric range and keeps
+            right-hand traffic. Centerline models only. Drawn per step from a generator seeded by
+            (`seed`, step): resume-exact.
         backbone_lr_mult: the image backbone's learning rate is `lr` times this (TopoLogic: 0.1).
         cpu_mkldnn: use oneDNN (mkldnn) kernels when training on CPU. Off by default: with torch 2.13
             the oneDNN 1x1-convolution weight-gradient kernel corrupts the heap (segfault/abort in
@@ -60,6 +65,7 @@ class TrainConfig:
     eval_split: str = 'val'
     cache_in_memory: bool = False
     drop_views: float = 0.0
+    bev_half_turn: float = 0.0
     backbone_lr_mult: float = 1.0
     cpu_mkldnn: bool = False
 
@@ -71,7 +77,8 @@ class TrainConfig:
             ('warmup_steps', self.warmup_steps >= 0), ('grad_clip', self.grad_clip >= 0),
             ('log_interval', self.log_interval >= 1), ('eval_interval', self.eval_interval >= 0),
             ('ckpt_interval', self.ckpt_interval >= 1), ('num_workers', self.num_workers >= 0),
-            ('drop_views', 0.0 <= self.drop_views <= 1.0), ('backbone_lr_mult', self.backbone_lr_mult >= 0),
+            ('drop_views', 0.0 <= self.drop_views <= 1.0),
+            ('bev_half_turn', 0.0 <= self.bev_half_turn <= 1.0), ('backbone_lr_mult', self.backbone_lr_mult >= 0),
         )
         for name, ok in checks:
             if not ok:
@@ -98,6 +105,9 @@ class Config(Tables):
 
     def __post_init__(self):
         object.__setattr__(self, 'model', self.model.resolved(self.data))
+        if self.train.bev_half_turn and self.model.task != 'centerline':
+            raise ValueError(f"train.bev_half_turn: the half-turn augmentation is for centerline models; with "
+                             f"model.task = {self.model.task!r} set it to 0.0")
         if self.model.task == 'lanesegment' and self.train.eval_interval:
             raise ValueError("train.eval_interval: the in-training evaluation scores centerline models only; with "
                              "model.task = 'lanesegment' set it to 0 and score checkpoints with "

@@ -210,7 +210,8 @@ def _wrap(state: TrainState, tc) -> None:
 
 
 def step(state: TrainState, batch, tc, stopped: str = 'no checkpoint written') -> StepResult:
-    """One optimiser step on `batch`: views dropped (`train.drop_views`), forward, loss, backward,
+    """One optimiser step on `batch`: views dropped (`train.drop_views`), samples turned
+    (`train.bev_half_turn`), forward, loss, backward,
     gradient clipping, AdamW and schedule; `state.step` advances by one.
 
     Args:
@@ -222,6 +223,8 @@ def step(state: TrainState, batch, tc, stopped: str = 'no checkpoint written') -
     dist, cuda = state.dist, state.device.type == 'cuda'
     if tc.drop_views > 0:
         batch = _drop_random_views(batch, tc, state.step)
+    if tc.bev_half_turn > 0:
+        batch = _turn_random_samples(batch, tc, state.step)
     batch = batch.to(state.device, non_blocking=cuda)
     dn = _denoising_queries(state, batch, tc)
     if hasattr(state.model, 'start_seeding'):  # `model.query_init_after`: the end of the seeding warm-up
@@ -258,6 +261,13 @@ def _drop_random_views(batch, tc, step: int):
     from hgeo.data.batch import drop_views, random_view_drop
     gen = torch.Generator().manual_seed(tc.seed * 1000003 + 7 * step + 1)
     return drop_views(batch, random_view_drop(len(batch), tc.drop_views, gen, batch.images.shape[1]))
+
+
+def _turn_random_samples(batch, tc, step: int):
+    """`train.bev_half_turn`: each sample seen from an ego frame turned by 180 degrees with that probability."""
+    from hgeo.data.batch import random_half_turn, rotate_half_turn
+    gen = torch.Generator().manual_seed(tc.seed * 1000003 + 7 * step + 3)
+    return rotate_half_turn(batch, random_half_turn(len(batch), tc.bev_half_turn, gen))
 
 
 def _denoising_queries(state: TrainState, batch, tc):

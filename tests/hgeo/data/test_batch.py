@@ -90,3 +90,41 @@ def test_collate_pads_lane_groups_with_minus_one():
     assert collate([_sample(2, 1), b]).lane_groups is None  # only when every sample has them
     with pytest.raises(ValueError, match="lane_groups"):
         collate([{**a, "lane_groups": torch.tensor([0])}])
+
+
+def test_half_turn_keeps_every_pixel_a_bev_point_projects_to():
+    """A BEV pillar at (-x, -y, z) of the turned frame hits the pixel its (x, y, z) hit before the turn,
+    the GT is turned with it, and the raster cells (a symmetric grid) map onto the turned cells."""
+    from hgeo.data.batch import rotate_half_turn
+    from hgeo.models.bev_encoder import project_pillars
+    from hgeo.models.bev_targets import centerline_cells
+    from hgeo.models.config import ModelConfig
+
+    samples = [_sample(3, 1, seed=k) for k in range(2)]
+    for k, smp in enumerate(samples):
+        smp["lanes"] = (torch.rand(3, 11, 3, generator=torch.Generator().manual_seed(k)) - 0.5) * torch.tensor([80.0, 40.0, 2.0])
+        yaw = torch.tensor(0.7 * k + 0.3)
+        pose = torch.eye(4)  # a camera 1.5 m up, yawed, OpenCV axes (z forward, y down)
+        pose[:3, :3] = torch.tensor([[torch.cos(yaw), -torch.sin(yaw), 0], [torch.sin(yaw), torch.cos(yaw), 0],
+                                     [0, 0, 1.0]]) @ torch.tensor([[0, 0, 1.0], [-1.0, 0, 0], [0, -1.0, 0]])
+        pose[:3, 3] = torch.tensor([1.0, 0.2, 1.5])
+        smp["ego_SE3_cam"] = pose.expand(6, 4, 4).clone()
+        smp["intrinsics"] = torch.tensor([[20.0, 0, 8], [0, 20.0, 4], [0, 0, 1]]).expand(6, 3, 3).clone()
+        smp["prior_bev"] = torch.rand(4, 20, 10, generator=torch.Generator().manual_seed(10 + k))
+    b = collate(samples)
+    turn = torch.tensor([True, False])
+    t = rotate_half_turn(b, turn)
+    assert torch.equal(t.lanes[0, ..., :2], -b.lanes[0, ..., :2]) and torch.equal(t.lanes[0, ..., 2], b.lanes[0, ..., 2])
+    assert torch.equal(t.lanes[1], b.lanes[1]) and torch.equal(t.prior_bev[1], b.prior_bev[1])
+    assert torch.equal(t.prior_bev[0], b.prior_bev[0].flip(-2, -1))
+    assert torch.equal(t.images, b.images) and torch.equal(t.topology_ll, b.topology_ll)
+    pillars = (torch.rand(50, 4, 3, generator=torch.Generator().manual_seed(5)) - 0.5) * torch.tensor([60.0, 30.0, 4.0])
+    uv0, ok0 = project_pillars(pillars, b.intrinsics, b.ego_SE3_cam, (8, 16))
+    uv1, ok1 = project_pillars(pillars * torch.tensor([-1.0, -1.0, 1.0]), t.intrinsics, t.ego_SE3_cam, (8, 16))
+    assert torch.allclose(uv1[0], uv0[0], atol=1e-4) and torch.equal(ok1[0], ok0[0]) and ok0[0].any()
+    cfg = ModelConfig(bev_h=20, bev_w=10)
+    cells0, cells1 = centerline_cells(b.lanes, b.lane_valid, cfg), centerline_cells(t.lanes, t.lane_valid, cfg)
+    assert torch.equal(cells1[0], cells0[0].flip(-2, -1)) and cells0[0].sum() > 0
+    assert rotate_half_turn(b, torch.zeros(2, dtype=torch.bool)) is b
+    with pytest.raises(ValueError, match=r"\(2,\) bool"):
+        rotate_half_turn(b, torch.ones(3, dtype=torch.bool))

@@ -170,6 +170,25 @@ def test_drop_views_changes_what_the_model_sees_and_resumes_exactly(tmp_path):
         TrainConfig(drop_views=1.5)
 
 
+def test_bev_half_turn_changes_the_targets_and_resumes_exactly(tmp_path):
+    ds = SyntheticDataset(5)
+    runs = {}
+    for name, p in (('none', 0.0), ('all', 1.0), ('half', 0.5)):
+        _train(_cfg(steps=6, bev_half_turn=p), tmp_path / name, dataset=ds, progress=False)
+        runs[name] = _losses(tmp_path / name)
+    assert runs['none'][1] != runs['all'][1]  # every GT lane turned from the first step
+    assert runs['half'] != runs['none'] and runs['half'] != runs['all']
+    part = tmp_path / 'part'
+    _train(_cfg(steps=6, bev_half_turn=0.5), part, stop_after=3, dataset=ds, progress=False)
+    _train(_cfg(steps=6, bev_half_turn=0.5), part, resume=True, dataset=ds, progress=False)
+    assert _losses(part) == runs['half']
+    with pytest.raises(ValueError, match='train.bev_half_turn'):
+        TrainConfig(bev_half_turn=-0.1)
+    with pytest.raises(ValueError, match="train.bev_half_turn.*lanesegment"):
+        Config.from_dict({'model': {'task': 'lanesegment', 'decoder': 'refine', 'num_points': 10},
+                          'train': {'bev_half_turn': 0.5}})
+
+
 def test_backbone_lr_multiplier():
     from hgeo.train.param_groups import param_groups
 
