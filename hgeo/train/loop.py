@@ -335,6 +335,9 @@ def _loop(run: RunFolder, state: TrainState, tc, ds, sampler: EpochSampler, per_
                 if evaluating and dist.main:  # the other ranks wait at the next collective
                     run.log.eval(state.step, evaluator(state.model, state.step, state.device, run.revision))
     except NonFiniteLoss:
+        # every rank raises it at the same step (`finite_everywhere` is a collective): meet once more, as
+        # at a normal end, so that no rank tears the process group down while a peer still uses it
+        distributed.barrier(dist)
         raise
     except BaseException as e:
         if state.step == first:  # failed in the first step of a new run: leave nothing behind
