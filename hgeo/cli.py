@@ -344,6 +344,12 @@ def diagnose(args) -> int:
         lines['queries changing GT'] = report['match_stability']['fraction_changed']
     print(_table(lines, f'diagnostic, {split} ({report["frames"]} frames, step {report["step"]}); '
                         'not an OpenLane-V2 metric'))
+    fam = report['by_family']
+    if len(fam) > 1:
+        print(f"{'family':<14}{'frames':>7}{'GT lanes':>10}{'recall@3m':>11}{'median (m)':>12}{'DET_l':>8}")
+        for name, r in fam.items():
+            print(f"{name:<14}{r['frames']:>7}{r['gt_lanes']:>10}{r['recall_3m']:>11.4f}"
+                  f"{r['median_min_frechet_m']:>12.2f}{r['DET_l']:>8.4f}")
     print(f'hgeo diagnose: -> {json_path}, {png_path}')
     return 0
 

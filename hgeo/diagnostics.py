@@ -417,6 +417,58 @@ def summary_columns(ckpt, data_root, split: str = 'val', *, submission=None, sub
     return summary(lane_frames(gt, submission, split))
 
 
+# --------------------------------------------------------------------------- which frames
+
+def segment_families(data_root, tokens) -> dict:
+    """The road family of each frame's segment (``SPLIT/SEGMENT/segment.json`` ``params.family``).
+
+    Args:
+        data_root: dataset root.
+        tokens: (split, segment_id, timestamp) frame tokens.
+
+    Returns:
+        {token: family}; ``'unknown'`` for a segment without a readable ``segment.json`` or family.
+    """
+    import json
+
+    cache: dict = {}
+    out = {}
+    for token in tokens:
+        key = (token[0], token[1])
+        if key not in cache:
+            try:
+                meta = json.loads((Path(data_root) / key[0] / key[1] / 'segment.json').read_text())
+                cache[key] = str(meta.get('params', {}).get('family') or 'unknown')
+            except (OSError, ValueError, AttributeError):
+                cache[key] = 'unknown'
+        out[token] = cache[key]
+    return out
+
+
+def by_group(frames: list[dict], group_of: dict) -> dict:
+    """Localisation and DET_l of the frames of each group (a road family, for ``hgeo diagnose``).
+
+    Args:
+        frames: from `lane_frames`.
+        group_of: {token: group name}; a frame missing from it is in ``'unknown'``.
+
+    Returns:
+        {group: {'frames', 'gt_lanes', 'recall_3m', 'median_min_frechet_m', 'DET_l'}}, groups sorted by
+        name. DET_l is the official AP over that group's frames alone.
+    """
+    groups: dict = {}
+    for f in frames:
+        groups.setdefault(group_of.get(f['token'], 'unknown'), []).append(f)
+    out = {}
+    for name in sorted(groups):
+        part = groups[name]
+        minima = min_frechet(part)
+        out[name] = {'frames': len(part), 'gt_lanes': int(len(minima)), 'recall_3m': recall(minima, MATCH_RADIUS_M),
+                     'median_min_frechet_m': float(np.median(minima)) if len(minima) else float('nan'),
+                     'DET_l': det_l(lane_matrices(part), [f['conf'] for f in part])}
+    return out
+
+
 def diagnose(ckpt, data_root, split: str = 'val', *, compare_ckpt=None, score_threshold: float = SCORE_THRESHOLD,
              batch_size: int = 1, subset: str = '', progress: bool = False) -> dict:
     """Every number of `diagnostic.json` for checkpoint `ckpt` on `data_root`'s `split`.
@@ -431,7 +483,7 @@ def diagnose(ckpt, data_root, split: str = 'val', *, compare_ckpt=None, score_th
 
     Returns:
         {'checkpoint', 'step', 'split', 'frames', 'localisation', 'scoring', 'duplicates', 'layers',
-        'match_stability' (None without `compare_ckpt`)}.
+        'match_stability' (None without `compare_ckpt`), 'by_family' (`by_group` over `segment_families`)}.
     """
     run = run_model(ckpt, data_root, split, batch_size=batch_size, subset=subset, progress=progress)
     frames = lane_frames(run['gt'], run['submission'], split)
@@ -442,7 +494,8 @@ def diagnose(ckpt, data_root, split: str = 'val', *, compare_ckpt=None, score_th
     return {'checkpoint': str(ckpt), 'step': run['step'], 'split': split, 'frames': len(frames),
             'localisation': localisation(min_frechet(frames)), 'scoring': scoring(frames),
             'duplicates': duplicates(frames, score_threshold), 'layers': layer_summary(run['layer_errors']),
-            'match_stability': stability}
+            'match_stability': stability,
+            'by_family': by_group(frames, segment_families(data_root, [f['token'] for f in frames]))}
 
 
 def figure(report: dict, path) -> None:

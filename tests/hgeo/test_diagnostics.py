@@ -111,6 +111,26 @@ def test_perfect_predictions_are_mostly_beyond_the_recall_zero_point():
     assert sc['DET_l_recall0'] == pytest.approx(1 / 11) and sc['DET_l_beyond_recall0'] == pytest.approx(10 / 11)
 
 
+def test_by_group_scores_each_family_on_its_own_frames(tmp_path):
+    """Frame 1 is found exactly, frame 2 not at all: each family holds one of them."""
+    gt = ground_truth()
+    sub = submission([lane(y) for y in OFFSETS], [0.9] * 3)
+    sub['results'][TOKENS[1]] = {'predictions': dict(sub['results'][TOKENS[1]]['predictions'])}  # its own copy
+    sub['results'][TOKENS[1]]['predictions']['lane_centerline'] = [
+        {'id': i, 'points': lane(y + 20.0), 'confidence': 0.9} for i, y in enumerate(OFFSETS)]
+    frames = dg.lane_frames(gt, sub)
+    (tmp_path / 'val' / 's').mkdir(parents=True)
+    (tmp_path / 'val' / 's' / 'segment.json').write_text(json.dumps({'params': {'family': 'crossroad'}}))
+    fam = dg.segment_families(tmp_path, [('val', 's', '1'), ('val', 'missing', '1')])
+    assert fam == {('val', 's', '1'): 'crossroad', ('val', 'missing', '1'): 'unknown'}
+    out = dg.by_group(frames, {TOKENS[0]: 'found', TOKENS[1]: 'lost'})
+    assert list(out) == ['found', 'lost'] and out['found']['frames'] == 1 and out['found']['gt_lanes'] == 3
+    assert out['found']['recall_3m'] == 1.0 and out['found']['DET_l'] == pytest.approx(1.0)
+    assert out['lost']['recall_3m'] == 0.0 and out['lost']['DET_l'] == 0.0
+    assert out['lost']['median_min_frechet_m'] > 3.0
+    assert list(dg.by_group(frames, {})) == ['unknown']
+
+
 def test_oracle_confidences_are_one_to_one_within_3_m():
     d = np.array([[0.5, 0.6, 9.0],
                   [4.0, 0.7, 3.5]])
@@ -211,6 +231,7 @@ def test_diagnose_cli_writes_json_and_png(tiny_run, tmp_path, capsys):
     assert (out / 'diagnostic.png').read_bytes()[:4] == b'\x89PNG'
     assert sorted(p.name for p in out.iterdir()) == ['diagnostic.json', 'diagnostic.png']  # no temporary file left
     assert report['frames'] == 2 and report['split'] == 'val' and report['step'] == 0
+    assert sum(r['frames'] for r in report['by_family'].values()) == 2 and 'unknown' not in report['by_family']
     loc = report['localisation']
     recalls = [loc['recall'][k] for k in ('1m', '2m', '3m', '5m')]
     assert recalls == sorted(recalls) and all(0 <= r <= 1 for r in recalls) and loc['gt_lanes'] > 0
