@@ -485,13 +485,15 @@ class TrafficConfig:
         tls_cycle: range of the traffic-light cycle time, s.
         ego_start: range of where the ego starts, metres before the first junction or feature
             (roundabout entry, merge, fork) on its route (without one: before the end of its
-            first edge); the ego always keeps ``simdata.drive.ROAD_BEHIND_M`` of road behind it.
+            first edge); negative: that far past it, so that a one-frame segment can show the
+            junction behind the ego as later frames of a drive do. The ego always keeps
+            ``simdata.drive.ROAD_BEHIND_M`` of road behind it.
     """
 
     vehicles: _range(0, 1000, integer=True) = Range(10, 40, integer=True)
     ego_speed_factor: _range(0.1, 2.0) = Range(0.8, 1.0)
     tls_cycle: _range(10.0, 300.0) = Range(60.0, 90.0)
-    ego_start: _range(0.0, 1000.0) = Range(*EGO_START_M)
+    ego_start: _range(-1000.0, 1000.0) = Range(*EGO_START_M)
 
 
 @dataclass(frozen=True)

@@ -151,6 +151,9 @@ def test_ego_starts_before_the_feature_with_road_behind(preset, feature, tmp_pat
     # asked to start further back than the route allows: the road behind wins, the feature stays ahead
     _, _, ahead_far = ego_start_on_route(net, route, 1000.0)
     assert 0.0 < ahead_far < 1000.0
+    # a negative start is past the feature: it is behind the ego
+    cut_past, _, behind_by = ego_start_on_route(net, route, -30.0)
+    assert behind_by == pytest.approx(-30.0, abs=0.5) and len(cut_past) < len(cut)
 
 
 def test_features_are_junctions_merges_and_forks_not_plain_road(tmp_path):
