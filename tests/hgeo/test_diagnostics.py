@@ -276,3 +276,31 @@ def test_experiment_worker_stores_the_summary_columns(tiny_run, tmp_path):
     (run / 'eval' / 'val-all.json').write_text(json.dumps(stored))
     again = run_one(run, str(tiny_run.data))['scores']['val']['all']
     assert again == scores
+
+
+def _benchmark(name: str):
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(name, ROOT / 'benchmarks' / f'{name}.py')
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_lane_breakdown_bins_every_gt_lane_once_per_breakdown(tiny_run, tmp_path, monkeypatch):
+    bd = _benchmark('lane_breakdown')
+    report = bd.breakdown(tiny_run.a, tiny_run.data, 'val', tuple(tiny_run.cfg.data.ipm_range))
+    assert report['frames'] == 2 and report['lanes'] > 0
+    for key in bd.KEYS:
+        bins = report['bins'][key]
+        assert sum(b['lanes'] for b in bins.values()) == report['lanes'], key
+        assert all(0.0 <= b['recall_3m'] <= 1.0 for b in bins.values())
+    assert sorted(report['bins']['frame in segment']) == ['00', '01']  # the two frames of one drive
+    assert all('DET_l' in b for key in bd.FRAME_KEYS for b in report['bins'][key].values())
+    sheet = _benchmark('frame_sheet')
+    out = tmp_path / 'sheet.png'
+    seg = next(iter(report['bins']['segment']))
+    monkeypatch.setattr('sys.argv', ['frame_sheet', '--ckpt', str(tiny_run.a), '--data', str(tiny_run.data),
+                                     '--frames', f'{seg}:0', f'{seg}:1', '--out', str(out)])
+    sheet.main()
+    assert out.read_bytes()[:4] == b'\x89PNG'
