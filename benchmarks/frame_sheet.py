@@ -34,13 +34,11 @@ def main() -> None:
     cfg = Config.from_flat(load_checkpoint(args.ckpt)['config'])
     run = dg.run_model(args.ckpt, args.data, args.split)
     frames = dg.lane_frames(run['gt'], run['submission'], args.split)
-    stamps: dict = {}
-    for f in frames:
-        stamps.setdefault(f['token'][1], []).append(f)
+    drives = dg.frames_by_segment(frames)
     wanted = []
     for spec in args.frames:
         seg, _, idx = spec.partition(':')
-        part = sorted(stamps.get(seg, []), key=lambda f: int(f['token'][2]))
+        part = drives.get(seg, [])
         if not idx.isdigit() or int(idx) >= len(part):
             ap.error(f'--frames {spec}: the {args.split} split has {len(part)} frames of segment {seg!r}')
         wanted.append((spec, part[int(idx)]))

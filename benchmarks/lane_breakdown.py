@@ -65,28 +65,24 @@ def breakdown(ckpt, data_root, split: str, ipm_range) -> dict:
     run = dg.run_model(ckpt, data_root, split)
     frames = dg.lane_frames(run['gt'], run['submission'], split)
     family = dg.segment_families(data_root, [f['token'] for f in frames])
-    stamps: dict = {}
+    place = {f['token']: f'{k:02d}' for part in dg.frames_by_segment(frames).values() for k, f in enumerate(part)}
+    of_frame = {'family': family, 'segment': {f['token']: f['token'][1] for f in frames}, 'frame in segment': place}
+    rows = []
     for f in frames:
-        stamps.setdefault(f['token'][1], []).append(int(f['token'][2]))
-    index = {(seg, str(t)): k for seg, ts in stamps.items() for k, t in enumerate(sorted(ts))}
-    rows, frame_bins = [], {key: {} for key in FRAME_KEYS}
-    for f in frames:
-        of_frame = {'family': family[f['token']], 'segment': f['token'][1],
-                    'frame in segment': f"{index[(f['token'][1], f['token'][2])]:02d}"}
-        for key in FRAME_KEYS:
-            frame_bins[key].setdefault(of_frame[key], []).append(f)
-        minima = f['frechet'].min(axis=1) if f['frechet'].shape[1] else np.full(len(f['gts']), np.inf)
-        for g, m in zip(f['gts'], minima):
-            rows.append({**of_frame, **lane_kinds(np.asarray(g), ipm_range), 'min_frechet_m': float(m)})
+        for g, m in zip(f['gts'], dg.min_frechet([f])):
+            rows.append({**{key: of_frame[key][f['token']] for key in FRAME_KEYS},
+                         **lane_kinds(np.asarray(g), ipm_range), 'min_frechet_m': float(m)})
     out = {}
     for key in KEYS:
+        if key in FRAME_KEYS:  # bins of whole frames: `hgeo.diagnostics.by_group`, with their DET_l
+            out[key] = {name: {'lanes': b['gt_lanes'], 'recall_3m': b['recall_3m'], 'median_m': b['median_min_frechet_m'],
+                               'DET_l': b['DET_l']} for name, b in dg.by_group(frames, of_frame[key]).items()}
+            continue
         bins = {}
         for r in rows:
             bins.setdefault(r[key], []).append(r['min_frechet_m'])
-        out[key] = {name: {'lanes': len(v), 'recall_3m': float((np.asarray(v) < dg.MATCH_RADIUS_M).mean()),
+        out[key] = {name: {'lanes': len(v), 'recall_3m': dg.recall(np.asarray(v), dg.MATCH_RADIUS_M),
                            'median_m': float(np.median(v))} for name, v in sorted(bins.items())}
-        for name, part in frame_bins.get(key, {}).items():  # a bin of whole frames also has its DET_l
-            out[key][name]['DET_l'] = dg.det_l(dg.lane_matrices(part), [f['conf'] for f in part])
     return {'frames': len(frames), 'lanes': len(rows), 'bins': out}
 
 

@@ -445,6 +445,21 @@ def segment_families(data_root, tokens) -> dict:
     return out
 
 
+def frames_by_segment(frames: list[dict]) -> dict:
+    """The frames of each segment in drive order.
+
+    Args:
+        frames: dicts with a (split, segment_id, timestamp) 'token' (`lane_frames`).
+
+    Returns:
+        {segment_id: its frames sorted by timestamp}; index k is the k-th frame of the drive.
+    """
+    out: dict = {}
+    for f in frames:
+        out.setdefault(f['token'][1], []).append(f)
+    return {seg: sorted(part, key=lambda f: int(f['token'][2])) for seg, part in out.items()}
+
+
 def by_group(frames: list[dict], group_of: dict) -> dict:
     """Localisation and DET_l of the frames of each group (a road family, for ``hgeo diagnose``).
 

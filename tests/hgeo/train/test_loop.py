@@ -155,35 +155,27 @@ def test_later_failure_keeps_the_last_good_checkpoint(tmp_path):
     assert 4 <= good < 8 and good % 2 == 0 and '\n' not in msg
 
 
-def test_drop_views_changes_what_the_model_sees_and_resumes_exactly(tmp_path):
+@pytest.mark.parametrize('key,bad', [('drop_views', 1.5), ('bev_half_turn', -0.1)])
+def test_batch_randomisation_changes_what_the_model_sees_and_resumes_exactly(tmp_path, key, bad):
+    """`train.drop_views` zeroes one view of a sample, `train.bev_half_turn` turns its GT lanes: both
+    drawn per step, so that a resumed run repeats the losses of an uninterrupted one."""
     ds = SyntheticDataset(5)
     runs = {}
     for name, p in (('none', 0.0), ('all', 1.0), ('half', 0.5)):
-        _train(_cfg(steps=6, drop_views=p), tmp_path / name, dataset=ds, progress=False)
+        _train(_cfg(steps=6, **{key: p}), tmp_path / name, dataset=ds, progress=False)
         runs[name] = _losses(tmp_path / name)
-    assert runs['none'][1] != runs['all'][1]  # one view of every sample zeroed from the first step
+    assert runs['none'][1] != runs['all'][1]  # every sample changed from the first step
+    if key == 'bev_half_turn':
+        assert runs['half'] != runs['none'] and runs['half'] != runs['all']
     part = tmp_path / 'part'
-    _train(_cfg(steps=6, drop_views=0.5), part, stop_after=3, dataset=ds, progress=False)
-    _train(_cfg(steps=6, drop_views=0.5), part, resume=True, dataset=ds, progress=False)
+    _train(_cfg(steps=6, **{key: 0.5}), part, stop_after=3, dataset=ds, progress=False)
+    _train(_cfg(steps=6, **{key: 0.5}), part, resume=True, dataset=ds, progress=False)
     assert _losses(part) == runs['half']
-    with pytest.raises(ValueError, match='train.drop_views'):
-        TrainConfig(drop_views=1.5)
+    with pytest.raises(ValueError, match=f'train.{key}'):
+        TrainConfig(**{key: bad})
 
 
-def test_bev_half_turn_changes_the_targets_and_resumes_exactly(tmp_path):
-    ds = SyntheticDataset(5)
-    runs = {}
-    for name, p in (('none', 0.0), ('all', 1.0), ('half', 0.5)):
-        _train(_cfg(steps=6, bev_half_turn=p), tmp_path / name, dataset=ds, progress=False)
-        runs[name] = _losses(tmp_path / name)
-    assert runs['none'][1] != runs['all'][1]  # every GT lane turned from the first step
-    assert runs['half'] != runs['none'] and runs['half'] != runs['all']
-    part = tmp_path / 'part'
-    _train(_cfg(steps=6, bev_half_turn=0.5), part, stop_after=3, dataset=ds, progress=False)
-    _train(_cfg(steps=6, bev_half_turn=0.5), part, resume=True, dataset=ds, progress=False)
-    assert _losses(part) == runs['half']
-    with pytest.raises(ValueError, match='train.bev_half_turn'):
-        TrainConfig(bev_half_turn=-0.1)
+def test_bev_half_turn_is_refused_for_other_tasks():
     with pytest.raises(ValueError, match="train.bev_half_turn.*lanesegment"):
         Config.from_dict({'model': {'task': 'lanesegment', 'decoder': 'refine', 'num_points': 10},
                           'train': {'bev_half_turn': 0.5}})
