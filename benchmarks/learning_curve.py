@@ -2,6 +2,7 @@
 
     .venv/bin/python benchmarks/learning_curve.py --config CFG --data DIR --out OUT
         [--steps S] [--stop S] [--every N] [--set KEY=VALUE ...] [--const-frames K] [--threads T]
+        [--init-from CKPT]
     .venv/bin/python benchmarks/learning_curve.py --protocol configs/experiments/cpu.toml --preset crossroad
         --out OUT [--data DIR] [...]
     .venv/bin/python benchmarks/learning_curve.py --protocol configs/experiments/cpu.toml
@@ -19,6 +20,9 @@ Training is `hgeo.train.loop.train_with` run in chunks (`Harness.stop_after`, th
 schedule follows `train.steps`, the data order and RNG continue exactly), and each point of the curve is
 `hgeo.train.evaluate.evaluate` of `OUT/run/last.pt` on the `train` and `val` splits (the OpenLane-V2
 centerline metrics: DET_l, TOP_ll, DET_t, OLS). The training losses come from `OUT/run/metrics.jsonl`.
+`--init-from CKPT` starts the run from another run's weights (`hgeo train --init-from`: matching names
+and shapes; a fresh optimiser and schedule, so a finished run continued this way is a warm restart).
+The curve's step 0 is then the loaded weights.
 
 Beside the curve, the constant predictor (`hgeo.experiment.references.constant_predictor`): one
 training frame's centerlines and lane-lane topology, copied with confidence 1 into every held-out
@@ -144,6 +148,7 @@ def main(argv=None) -> int:
     ap.add_argument('--const-frames', type=int)
     ap.add_argument('--threads', type=int, default=0, help='torch threads (0: torch default)')
     ap.add_argument('--title', default='')
+    ap.add_argument('--init-from', type=Path, help="start from this checkpoint's weights (a fresh schedule)")
     ap.add_argument('--train-eval-frames', type=int, default=40,
                     help='training frames scored at each point, evenly spread (0: all)')
     args = ap.parse_args(argv)
@@ -198,6 +203,7 @@ def main(argv=None) -> int:
     end = min(cfg.train.steps, args.stop or cfg.train.steps)
     report = {'title': args.title or f'{args.config.name} {" ".join(args.overrides)}', 'config': str(args.config),
               'overrides': args.overrides, 'data': str(args.data), 'steps': cfg.train.steps, 'every': args.every,
+              'init_from': str(args.init_from) if args.init_from else None,
               'threads': torch.get_num_threads(), 'points': [], 'losses': []}
     try:
         report['constant'] = constant_predictor(args.data, args.const_frames)
@@ -219,8 +225,9 @@ def main(argv=None) -> int:
         resume = (run / 'last.pt').exists()
         while True:
             if step > 0 or not resume:
+                init = None if resume or args.init_from is None else str(args.init_from)
                 res = train_with(Harness(stop_after=step, dataset=splits['train'].all), cfg, args.data, run,
-                                 resume=resume, progress=False)
+                                 resume=resume, progress=False, init_from=init)
                 train_seconds += res['seconds']
                 resume = True
             point = {'step': step, 'train_seconds': round(train_seconds, 1)}
