@@ -11,13 +11,12 @@ frames have the junction closer, then behind the ego.
 from __future__ import annotations
 
 import argparse
-import io
 import json
 from pathlib import Path
 
 import numpy as np
 
-from simdata.files import atomic_write
+from simdata.files import atomic_write_figure
 
 
 def main() -> None:
@@ -48,10 +47,7 @@ def main() -> None:
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=7)
     fig.tight_layout()
-    buf = io.BytesIO()
-    fig.savefig(buf, format='png', dpi=100, metadata={'Software': None})
-    plt.close(fig)
-    atomic_write(args.out, buf.getvalue())
+    atomic_write_figure(args.out, fig, dpi=100, metadata={'Software': None})
     print(f'-> {args.out}')
 
 

@@ -11,7 +11,6 @@ val), val TOP_ll and val OLS at every step the runs share, and each run's median
 from __future__ import annotations
 
 import argparse
-import io
 import json
 from pathlib import Path
 
@@ -40,7 +39,7 @@ def figure(runs: list[tuple[str, dict]], out: Path) -> None:
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
 
-    from simdata.files import atomic_write
+    from simdata.files import atomic_write_figure
 
     fig, ax = plt.subplots(figsize=(7, 4), dpi=120)
     for i, (label, d) in enumerate(runs):
@@ -59,10 +58,7 @@ def figure(runs: list[tuple[str, dict]], out: Path) -> None:
     ax.grid(alpha=0.3)
     ax.legend(fontsize=6, ncol=2)
     fig.tight_layout()
-    buf = io.BytesIO()
-    fig.savefig(buf, format='png')
-    plt.close(fig)
-    atomic_write(out, buf.getvalue())
+    atomic_write_figure(out, fig)
 
 
 def main() -> None:

@@ -10,7 +10,6 @@ A frame is SEGMENT:INDEX, INDEX its place in the segment's drive (0 = the first 
 from __future__ import annotations
 
 import argparse
-import io
 from pathlib import Path
 
 import numpy as np
@@ -18,7 +17,7 @@ import numpy as np
 from hgeo import diagnostics as dg
 from hgeo.train.checkpoint import load_checkpoint
 from hgeo.train.config import Config
-from simdata.files import atomic_write
+from simdata.files import atomic_write_figure
 
 
 def main() -> None:
@@ -69,10 +68,7 @@ def main() -> None:
     fig.suptitle(f'{args.ckpt} on {args.split}: GT green, predictions (score > {args.score_threshold:g}) red, '
                  'the prior\'s IPM range blue', fontsize=8)
     fig.tight_layout()
-    buf = io.BytesIO()
-    fig.savefig(buf, format='png', dpi=80, metadata={'Software': None})
-    plt.close(fig)
-    atomic_write(args.out, buf.getvalue())
+    atomic_write_figure(args.out, fig, dpi=80, metadata={'Software': None})
     print(f'-> {args.out}')
 
 

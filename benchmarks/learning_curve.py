@@ -43,7 +43,6 @@ Writes, atomically and after every point (a killed run loses nothing):
 from __future__ import annotations
 
 import argparse
-import io
 import statistics
 import sys
 from pathlib import Path
@@ -97,7 +96,7 @@ def plot(path: Path, report: dict) -> None:
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
 
-    from simdata.files import atomic_write
+    from simdata.files import atomic_write_figure
 
     pts = report['points']
     steps = [p['step'] for p in pts]
@@ -128,10 +127,7 @@ def plot(path: Path, report: dict) -> None:
     ax.legend(fontsize=7)
     fig.suptitle(report.get('title', ''), fontsize=9)
     fig.tight_layout()
-    buf = io.BytesIO()
-    fig.savefig(buf, format='png')
-    plt.close(fig)
-    atomic_write(path, buf.getvalue())
+    atomic_write_figure(path, fig)
 
 
 def main(argv=None) -> int:

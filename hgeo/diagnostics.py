@@ -9,7 +9,6 @@ without the devkit's Chamfer mask, which only hides pairs at >= 3 m (Chamfer <= 
 
 from __future__ import annotations
 
-import io
 from pathlib import Path
 
 import numpy as np
@@ -21,7 +20,7 @@ from hgeo.metrics.io import centerline_gt, load_pair, value_budget
 from hgeo.metrics.matching import confidence_order, greedy_match
 from hgeo.metrics.prefilter import centerline_matrix, relaxation_factors
 from hgeo.metrics.validation import check_submission
-from simdata.files import atomic_write, atomic_write_json
+from simdata.files import atomic_write_figure, atomic_write_json
 
 RECALL_THRESHOLDS_M = (1.0, 2.0, 3.0, 5.0)
 MATCH_RADIUS_M = LANE_THRESHOLDS[-1]  # 3 m: the largest DET_l threshold
@@ -478,7 +477,7 @@ def by_group(frames: list[dict], group_of: dict) -> dict:
     for name in sorted(groups):
         part = groups[name]
         minima = min_frechet(part)
-        out[name] = {'frames': len(part), 'gt_lanes': int(len(minima)), 'recall_3m': recall(minima, MATCH_RADIUS_M),
+        out[name] = {'frames': len(part), 'gt_lanes': len(minima), 'recall_3m': recall(minima, MATCH_RADIUS_M),
                      'median_min_frechet_m': float(np.median(minima)) if len(minima) else float('nan'),
                      'DET_l': det_l(lane_matrices(part), [f['conf'] for f in part])}
     return out
@@ -550,10 +549,7 @@ def figure(report: dict, path) -> None:
     fig.suptitle(f'{report["checkpoint"]} (step {report["step"]}), {report["split"]}: {report["frames"]} frames '
                  '(diagnostic, not an OpenLane-V2 metric)', fontsize=9)
     fig.tight_layout()
-    buf = io.BytesIO()
-    fig.savefig(buf, format='png', dpi=100, metadata={'Software': None})
-    plt.close(fig)
-    atomic_write(path, buf.getvalue())
+    atomic_write_figure(path, fig, dpi=100, metadata={'Software': None})
 
 
 def write(report: dict, out_dir) -> tuple[Path, Path]:

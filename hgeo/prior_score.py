@@ -213,7 +213,7 @@ def compare_png(path: Path, prior: np.ndarray, ref: np.ndarray, mask: np.ndarray
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from hgeo.dataformat import atomic_write
+    from simdata.files import atomic_write_figure
 
     C = len(classes)
     fig, axes = plt.subplots(2, C, figsize=(2.2 * C, 8.5), squeeze=False)
@@ -227,10 +227,7 @@ def compare_png(path: Path, prior: np.ndarray, ref: np.ndarray, mask: np.ndarray
             ax.tick_params(labelsize=6)
     fig.suptitle(title, fontsize=8)
     fig.tight_layout()
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=110)
-    plt.close(fig)
-    atomic_write(path, buf.getvalue())
+    atomic_write_figure(path, fig, dpi=110)
 
 
 def compute(root: Path, cfg: DataConfig, splits: list[str] | None = None, out: Path | None = None,

@@ -72,6 +72,26 @@ def atomic_write(path: Path | str, data: bytes) -> None:
         raise
 
 
+def atomic_write_figure(path: Path | str, fig: Any, **savefig: Any) -> Path:
+    """Render the matplotlib figure ``fig`` and write it to ``path`` atomically (``atomic_write``).
+
+    The format follows the file's suffix (PNG when it has none); ``savefig`` goes to
+    ``Figure.savefig`` (``dpi``, ``metadata``). The figure is closed, also when rendering fails.
+    """
+    import io
+
+    import matplotlib.pyplot as plt
+
+    path = Path(path)
+    buf = io.BytesIO()
+    try:
+        fig.savefig(buf, format=path.suffix.lstrip(".").lower() or "png", **savefig)
+    finally:
+        plt.close(fig)
+    atomic_write(path, buf.getvalue())
+    return path
+
+
 def to_jsonable(obj: Any, decimals: int | None = None) -> Any:
     """numpy arrays and scalars -> lists and Python numbers (floats rounded to ``decimals``)."""
     if isinstance(obj, dict):

@@ -12,7 +12,6 @@ centerlines projected through the written calibration (a visual check of the cal
 
 from __future__ import annotations
 
-import io
 from pathlib import Path
 
 import matplotlib
@@ -21,7 +20,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from simdata.files import atomic_write, read_json
+from simdata.files import atomic_write, atomic_write_figure, read_json
 from simdata.layout import camera_path, info_paths, sdmap_path
 from simdata.records import AreaCategory, LanelineType, TEAttribute
 from simdata.safe_paths import check_name, inside
@@ -219,9 +218,7 @@ def preview(root: Path, out: Path, token: str | None = None, title: str | None =
     try:
         draw_frame(root, ax_bev, ax_cam, token, title)
         fig.tight_layout()
-        buf = io.BytesIO()
-        fig.savefig(buf, format="png", dpi=110)
-        atomic_write(out, buf.getvalue())
+        atomic_write_figure(out, fig, dpi=110)
     finally:
         plt.close(fig)
     return out

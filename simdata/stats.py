@@ -16,14 +16,13 @@ share is 0; it publishes no per-frame lane count or length distribution to set b
 
 from __future__ import annotations
 
-import io
 from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from simdata.files import atomic_write, read_json
+from simdata.files import atomic_write_figure, read_json
 from simdata.layout import info_paths
 from simdata.manifest import load_manifest, split_segments
 from simdata.records import TEAttribute
@@ -203,8 +202,5 @@ def plot_stats(st: DatasetStats, out: Path) -> Path:
     fig.suptitle(f"{sum(st.segments.values())} segments, {frames} frames")
     fig.tight_layout()
     out = Path(out)
-    buf = io.BytesIO()
-    fig.savefig(buf, format=out.suffix.lstrip(".") or "png", dpi=80)
-    plt.close(fig)
-    atomic_write(out, buf.getvalue())
+    atomic_write_figure(out, fig, dpi=80)
     return out

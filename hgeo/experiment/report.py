@@ -29,7 +29,7 @@ from hgeo.experiment.stats import paired_difference, t_interval, verdict
 from hgeo.experiment.tasks import METRICS as TASK_METRICS
 from hgeo.experiment.tasks import VERDICT_METRICS as TASK_VERDICT_METRICS
 from hgeo.experiment.tasks import task_of
-from simdata.files import atomic_write, atomic_write_json
+from simdata.files import atomic_write, atomic_write_figure, atomic_write_json
 
 METRICS = TASK_METRICS['centerline']
 COSTS = ('params', 'train_s_per_step', 'eval_ms_per_frame')
@@ -231,7 +231,6 @@ def markdown(report: dict) -> str:
 
 def figure(report: dict, path) -> None:
     """Bars with 95 % CI whiskers per row and metric (val); with missing views, the per-camera drops."""
-    import io
 
     import matplotlib
     matplotlib.use('Agg')
@@ -277,10 +276,7 @@ def figure(report: dict, path) -> None:
             ax.axis('off')
     fig.suptitle(f'{report["table"]} ({report["protocol"]}, 95 % CI over seeds)', fontsize=10)
     fig.tight_layout()
-    buf = io.BytesIO()
-    fig.savefig(buf, format='png', dpi=110, metadata={'Software': None})
-    plt.close(fig)
-    atomic_write(path, buf.getvalue())
+    atomic_write_figure(path, fig, dpi=110, metadata={'Software': None})
 
 
 def write(report: dict, results) -> list[Path]:

@@ -9,14 +9,13 @@ from __future__ import annotations
 
 import math
 
-from simdata.files import atomic_write
+from simdata.files import atomic_write_figure
 
 PLOTTED = ('DET_l', 'TOP_ll', 'DET_t', 'OLS')
 
 
 def figure(report: dict, path) -> None:
     """Write the PNG of a sweep report (`hgeo.sweep.run.report`) to `path`."""
-    import io
 
     import matplotlib
     matplotlib.use('Agg')
@@ -47,7 +46,4 @@ def figure(report: dict, path) -> None:
     axes[0][0].legend(fontsize=7)
     fig.suptitle(f'sweep {report["sweep"]}: mean over segments, 95 % t-interval', fontsize=10)
     fig.tight_layout()
-    buf = io.BytesIO()
-    fig.savefig(buf, format='png', dpi=110, metadata={'Software': None})
-    plt.close(fig)
-    atomic_write(path, buf.getvalue())
+    atomic_write_figure(path, fig, dpi=110, metadata={'Software': None})

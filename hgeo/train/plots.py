@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
-import io
 from pathlib import Path
 
 import numpy as np
 
 from hgeo.dataformat import BEV_RANGE
-from simdata.files import atomic_write
+from simdata.files import atomic_write_figure
 
 
 def _mid(points: np.ndarray) -> np.ndarray:
@@ -63,10 +62,7 @@ def plot_bev(path, pred: dict, gt: dict | None = None, *, score_threshold: float
     ax.legend(loc='upper right', fontsize=7)
     fig.tight_layout()
     path = Path(path)
-    buf = io.BytesIO()
-    fig.savefig(buf, format='png')
-    plt.close(fig)
-    atomic_write(path, buf.getvalue())
+    atomic_write_figure(path, fig)
     return path
 
 

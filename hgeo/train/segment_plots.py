@@ -8,12 +8,11 @@ its boundaries in the style of their GT types. One PNG, written atomically.
 
 from __future__ import annotations
 
-import io
 from pathlib import Path
 
 import numpy as np
 
-from simdata.files import atomic_write
+from simdata.files import atomic_write_figure
 
 LINE_STYLES = {0: ":", 1: "-", 2: "--"}  # laneline type -> matplotlib style (none, solid, dashed)
 
@@ -119,12 +118,7 @@ def plot_segments(path, pred: dict, gt: dict, image: np.ndarray | None = None, K
     if title:
         fig.suptitle(title, fontsize=10)
     fig.tight_layout(rect=(0, 0.07, 1, 0.97))
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png")
-    plt.close(fig)
-    path = Path(path)
-    atomic_write(path, buf.getvalue())
-    return path
+    return atomic_write_figure(path, fig)
 
 
 def plot_checkpoint_frame(ckpt, data_root, path, *, split: str = "train", index: int = 0,

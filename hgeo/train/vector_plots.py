@@ -6,12 +6,10 @@ left. One PNG, written atomically.
 
 from __future__ import annotations
 
-import io
-
 import numpy as np
 
 from hgeo.data.vectors import VECTOR_CLASSES
-from simdata.files import atomic_write
+from simdata.files import atomic_write_figure
 
 TITLES = {"ped_crossing": "pedestrian crossing", "divider": "divider", "boundary": "road boundary"}
 COLOURS = {"ped_crossing": "tab:orange", "divider": "tab:blue", "boundary": "tab:green"}
@@ -55,10 +53,7 @@ def plot_vectors(path, pred: dict, gt: dict, *, score_threshold: float = 0.3, ti
     if title:
         fig.suptitle(title, fontsize=10)
     fig.tight_layout()
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=110)
-    plt.close(fig)
-    atomic_write(path, buf.getvalue())
+    atomic_write_figure(path, fig, dpi=110)
 
 
 __all__ = ["plot_vectors"]

@@ -9,6 +9,7 @@ import pytest
 
 from simdata.files import (
     atomic_write,
+    atomic_write_figure,
     atomic_write_json,
     atomic_write_pickle,
     make_temp_file,
@@ -35,6 +36,25 @@ def test_a_failed_write_keeps_the_old_file_and_leaves_no_temporary(tmp_path):
         atomic_write_json(path, {"x": float("nan")})  # the dataset refuses NaN: before anything is written
     assert path.read_bytes() == b"old"
     assert [p.name for p in tmp_path.iterdir()] == ["f.json"]
+
+
+def test_a_figure_is_written_in_its_suffix_format_and_closed_even_when_rendering_fails(tmp_path):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(2, 1))
+    ax.plot([0, 1], [0, 1])
+    png = atomic_write_figure(tmp_path / "sub" / "f.png", fig, dpi=50, metadata={"Software": None})
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert not plt.fignum_exists(fig.number)
+    fig, ax = plt.subplots(figsize=(2, 1))
+    assert atomic_write_figure(tmp_path / "f.svg", fig).read_text().lstrip().startswith("<?xml")
+    fig, _ = plt.subplots()
+    with pytest.raises(ValueError, match="not supported"):
+        atomic_write_figure(tmp_path / "f.nosuchformat", fig)
+    assert not plt.fignum_exists(fig.number)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["f.svg", "sub"]
 
 
 def test_json_helpers_convert_numpy_and_round_only_when_asked(tmp_path):
