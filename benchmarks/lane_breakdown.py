@@ -4,7 +4,7 @@ to the nearest prediction, per kind of lane.
     .venv/bin/python benchmarks/lane_breakdown.py --ckpt RUN/last.pt --data DATA [--splits train val]
         [--out OUT.json]
 
-Each GT lane of each split is put in four breakdowns, and each bin prints its lane count, recall@3m
+Each GT lane of each split is put in every breakdown, and each bin prints its lane count, recall@3m
 and median minimum Fréchet distance (`hgeo.diagnostics.min_frechet`; scores ignored, not an
 official metric):
 
@@ -17,6 +17,9 @@ official metric):
 * **frame in segment**: the frame's place in its segment's drive (0 = the first frame). The drive
   starts before the route's first junction (`traffic.ego_start`), so later frames have the junction
   closer or behind: a train split of first frames only never shows those;
+* **ego start**: where the segment's drive starts (`traffic.ego_start`: metres before the route's
+  first junction, negative past it). With one frame per segment (a split made with `--frames 1`)
+  this is where the junction is in the frame: ahead, at the ego or behind;
 * **segment**: per road network of the split (its frames are one network's), to show how much of
   a split's score one network carries (printed for splits of at most 30 segments).
 
@@ -39,8 +42,18 @@ from simdata.files import atomic_write_json
 SHORT_M = 30.0
 TURN_DEG = 30.0
 EDGE_X_M = 50.0
-FRAME_KEYS = ('family', 'frame in segment', 'segment')
-KEYS = ('family', 'in view of the prior', 'shape', 'range ends', 'frame in segment', 'segment')
+#: the `ego start` bins: (label, lower bound in metres before the first junction), in print order
+EGO_START_BINS = (('past it, > 50 m', -np.inf), ('past it, 0-50 m', -50.0), ('ahead, 0-20 m', 0.0),
+                  ('ahead, >= 20 m', 20.0))
+FRAME_KEYS = ('family', 'frame in segment', 'ego start', 'segment')
+KEYS = ('family', 'in view of the prior', 'shape', 'range ends', 'frame in segment', 'ego start', 'segment')
+
+
+def ego_start_bin(ego_start) -> str:
+    """The `ego start` bin of a segment's `traffic.ego_start` (m; None: 'unknown')."""
+    if ego_start is None:
+        return 'unknown'
+    return [label for label, low in EGO_START_BINS if float(ego_start) >= low][-1]
 
 
 def lane_kinds(gt: np.ndarray, ipm_range: tuple[float, float]) -> dict:
@@ -66,7 +79,9 @@ def breakdown(ckpt, data_root, split: str, ipm_range) -> dict:
     frames = dg.lane_frames(run['gt'], run['submission'], split)
     family = dg.segment_families(data_root, [f['token'] for f in frames])
     place = {f['token']: f'{k:02d}' for part in dg.frames_by_segment(frames).values() for k, f in enumerate(part)}
-    of_frame = {'family': family, 'segment': {f['token']: f['token'][1] for f in frames}, 'frame in segment': place}
+    start = dg.segment_param(data_root, [f['token'] for f in frames], ('traffic', 'ego_start'))
+    of_frame = {'family': family, 'segment': {f['token']: f['token'][1] for f in frames}, 'frame in segment': place,
+                'ego start': {t: ego_start_bin(v) for t, v in start.items()}}
     rows = []
     for f in frames:
         for g, m in zip(f['gts'], dg.min_frechet([f])):
@@ -99,6 +114,9 @@ def main() -> None:
               'splits': {s: breakdown(args.ckpt, args.data, s, ipm_range) for s in args.splits}}
     for key in KEYS:
         names = sorted({n for s in report['splits'].values() for n in s['bins'][key]})
+        if key == 'ego start':
+            order = [label for label, _ in EGO_START_BINS] + ['unknown']
+            names = sorted(names, key=order.index)
         if key == 'segment':  # one row per network of the splits that have few (the JSON has them all)
             few = [s for s in args.splits if len(report['splits'][s]['bins'][key]) <= 30]
             names = sorted({n for s in few for n in report['splits'][s]['bins'][key]})

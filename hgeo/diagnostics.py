@@ -418,30 +418,42 @@ def summary_columns(ckpt, data_root, split: str = 'val', *, submission=None, sub
 
 # --------------------------------------------------------------------------- which frames
 
-def segment_families(data_root, tokens) -> dict:
-    """The road family of each frame's segment (``SPLIT/SEGMENT/segment.json`` ``params.family``).
+def segment_param(data_root, tokens, keys: tuple[str, ...]):
+    """One scene parameter of each frame's segment (``SPLIT/SEGMENT/segment.json`` ``params``).
 
     Args:
         data_root: dataset root.
         tokens: (split, segment_id, timestamp) frame tokens.
+        keys: the path into ``params``, e.g. ``('family',)`` or ``('traffic', 'ego_start')``.
 
     Returns:
-        {token: family}; ``'unknown'`` for a segment without a readable ``segment.json`` or family.
+        {token: value}; None for a segment without a readable ``segment.json`` or that parameter.
     """
     import json
 
     cache: dict = {}
     out = {}
     for token in tokens:
-        key = (token[0], token[1])
-        if key not in cache:
+        seg = (token[0], token[1])
+        if seg not in cache:
             try:
-                meta = json.loads((Path(data_root) / key[0] / key[1] / 'segment.json').read_text())
-                cache[key] = str(meta.get('params', {}).get('family') or 'unknown')
-            except (OSError, ValueError, AttributeError):
-                cache[key] = 'unknown'
-        out[token] = cache[key]
+                value = json.loads((Path(data_root) / seg[0] / seg[1] / 'segment.json').read_text())['params']
+                for k in keys:
+                    value = value[k]
+            except (OSError, ValueError, KeyError, TypeError):
+                value = None
+            cache[seg] = value
+        out[token] = cache[seg]
     return out
+
+
+def segment_families(data_root, tokens) -> dict:
+    """The road family of each frame's segment (``segment_param`` ``('family',)``).
+
+    Returns:
+        {token: family}; ``'unknown'`` for a segment without a readable ``segment.json`` or family.
+    """
+    return {t: str(v or 'unknown') for t, v in segment_param(data_root, tokens, ('family',)).items()}
 
 
 def frames_by_segment(frames: list[dict]) -> dict:

@@ -123,6 +123,7 @@ def test_by_group_scores_each_family_on_its_own_frames(tmp_path):
     (tmp_path / 'val' / 's' / 'segment.json').write_text(json.dumps({'params': {'family': 'crossroad'}}))
     fam = dg.segment_families(tmp_path, [('val', 's', '1'), ('val', 'missing', '1')])
     assert fam == {('val', 's', '1'): 'crossroad', ('val', 'missing', '1'): 'unknown'}
+    assert dg.segment_param(tmp_path, [('val', 's', '1')], ('traffic', 'ego_start')) == {('val', 's', '1'): None}
     out = dg.by_group(frames, {TOKENS[0]: 'found', TOKENS[1]: 'lost'})
     assert list(out) == ['found', 'lost'] and out['found']['frames'] == 1 and out['found']['gt_lanes'] == 3
     assert out['found']['recall_3m'] == 1.0 and out['found']['DET_l'] == pytest.approx(1.0)
@@ -296,6 +297,12 @@ def test_lane_breakdown_bins_every_gt_lane_once_per_breakdown(tiny_run, tmp_path
         assert sum(b['lanes'] for b in bins.values()) == report['lanes'], key
         assert all(0.0 <= b['recall_3m'] <= 1.0 for b in bins.values())
     assert sorted(report['bins']['frame in segment']) == ['00', '01']  # the two frames of one drive
+    (seg,) = [p.name for p in (tiny_run.data / 'val').iterdir() if p.is_dir()]
+    (start,) = dg.segment_param(tiny_run.data, [('val', seg, '')], ('traffic', 'ego_start')).values()
+    assert isinstance(start, float) and list(report['bins']['ego start']) == [bd.ego_start_bin(start)]
+    assert [bd.ego_start_bin(v) for v in (-60.0, -50.0, -0.1, 0.0, 19.9, 20.0, None)] == [
+        'past it, > 50 m', 'past it, 0-50 m', 'past it, 0-50 m', 'ahead, 0-20 m', 'ahead, 0-20 m', 'ahead, >= 20 m',
+        'unknown']
     assert all('DET_l' in b for key in bd.FRAME_KEYS for b in report['bins'][key].values())
     sheet = _benchmark('frame_sheet')
     out = tmp_path / 'sheet.png'
