@@ -58,9 +58,9 @@ def test_bev_seg_loss_trains_the_bev_encoder():
     out = model(batch)
     assert out["bev_seg"].shape == (2, cfg.bev_h, cfg.bev_w)
     losses = Criterion(HungarianMatcher(cfg), cfg)(out, batch)
-    assert float(losses["bev_seg"]) > 0
+    assert float(losses["bev_seg"].detach()) > 0
     total_loss({"bev_seg": losses["bev_seg"]}, cfg.loss_weights).backward()
     assert model.bev_seg_head.weight.grad.abs().sum() > 0
     assert model.bev_encoder.bev_query.grad.abs().sum() > 0
     off = Criterion(HungarianMatcher(tiny_config()), tiny_config())(TopoModel(tiny_config())(batch), batch)
-    assert float(off["bev_seg"]) == 0.0
+    assert float(off["bev_seg"].detach()) == 0.0
