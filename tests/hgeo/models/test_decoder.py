@@ -89,7 +89,7 @@ def test_bev_topk_query_init_needs_the_heatmap_and_seeds_the_references():
     batch = fake_batch()
     out = model(batch)
     losses = Criterion(HungarianMatcher(cfg), cfg)(out, batch)
-    assert float(losses["bev_seg"]) > 0
+    assert losses["bev_seg"].item() > 0
     total_loss(losses, cfg.loss_weights).backward()
     assert model.decoder.seed_content.weight.grad.abs().sum() > 0
 
