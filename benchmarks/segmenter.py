@@ -8,7 +8,7 @@
 2. The segmenter (unless ``--ckpt``): ``configs/segmenter.toml`` trained on the train split into
    ``OUT/seg``; train time from its ``train.json``.
 3. Perspective IoU per class on val (``hgeo.segmenter.evaluate``), with ms per camera image.
-4. BEV IoU on the same val frames, with ``hgeo prior``'s scoring (``hgeo.prior_score.compute``:
+4. BEV IoU on the same val frames (``hgeo.prior_score.learned_against_oracle``, ``hgeo prior``'s scoring:
    covered cells, and cells some camera actually sees), for ``source = gt`` (the oracle: maps
    from the rendered labels) and ``source = learned``; ms per frame of each prior (6 cameras, IPM
    included). The goal is a learned divider and road-boundary BEV IoU of at least 80 % of the
@@ -38,14 +38,6 @@ def generate(out: Path) -> tuple[Path, float]:
     return data, time.perf_counter() - t0
 
 
-def bev(data: Path, cfg) -> tuple[dict, float]:
-    from hgeo.prior_score import compute
-
-    t0 = time.perf_counter()
-    res = compute(data, cfg, ["val"], write_cache=False, log=lambda *_: None)
-    return res, 1000 * (time.perf_counter() - t0) / max(res["frames"], 1)
-
-
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--out", type=Path, required=True)
@@ -54,7 +46,7 @@ def main(argv=None) -> int:
     ap.add_argument("--steps", type=int, help="override train.steps")
     args = ap.parse_args(argv)
 
-    from hgeo.data.config import DataConfig, PriorConfig
+    from hgeo.prior_score import learned_against_oracle
     from hgeo.segmenter.config import SegmenterConfig
     from hgeo.segmenter.evaluate import evaluate
     from hgeo.segmenter.train import train
@@ -76,13 +68,9 @@ def main(argv=None) -> int:
         report["train"] = json.loads(summary.read_text())
     persp = evaluate(ckpt, data, "val", png=args.out / "seg_eval.png")
     report["perspective"] = persp
-    oracle, oracle_ms = bev(data, DataConfig(prior=PriorConfig(source="gt")))
-    learned, learned_ms = bev(data, DataConfig(prior=PriorConfig(source="learned", segmenter=str(ckpt))))
-    report["bev"] = {"oracle": oracle, "learned": learned, "oracle_ms_per_frame": round(oracle_ms, 1),
-                     "learned_ms_per_frame": round(learned_ms, 1)}
-    ratio = {c: (learned["iou"][c] / oracle["iou"][c] if oracle["iou"][c] and learned["iou"][c] is not None
-                 else None) for c in oracle["classes"]}
-    report["bev"]["ratio"] = ratio
+    report["bev"] = learned_against_oracle(data, ckpt, ["val"])
+    oracle, learned, ratio = report["bev"]["oracle"], report["bev"]["learned"], report["bev"]["ratio"]
+    oracle_ms, learned_ms = report["bev"]["oracle_ms_per_frame"], report["bev"]["learned_ms_per_frame"]
     report["goal_met"] = all((ratio[c] or 0) >= GOAL for c in ("divider", "road_boundary"))
 
     fmt = lambda v: "   -" if v is None else f"{v:.3f}"

@@ -1,7 +1,7 @@
 """The segmenter's thin-class levers, one at a time against the baseline, at the same step count.
 
     python benchmarks/segmenter_levers.py --data DATA --out OUT [--cover-data DATA2] [--steps N]
-        [--levers baseline dice lovasz rare cover]
+        [--levers baseline dice lovasz rare cover] [--bev]
 
 ``DATA`` is a rendered dataset with train and val splits (``benchmarks/segmenter.py``'s:
 ``configs/segmenter_scene.toml``, 8 train segments x 8 frames seed 0, 2 val x 8 seed 1);
@@ -19,8 +19,12 @@ with one change:
 Each is trained (``hgeo.segmenter.train``) into ``OUT/<lever>`` and scored on ``DATA``'s val split
 (exact pixel-centre labels; with ``--cover-data`` also on ``DATA2``'s coverage-aware val labels) with
 ``hgeo.segmenter.evaluate``. A lever already trained in ``OUT`` is scored again, not retrained.
-Prints one line per lever (perspective IoU per class, train seconds) and writes
-``OUT/levers.json``. One seed: a direction, not a verdict.
+With ``--bev`` each lever's learned prior is also scored in BEV against the oracle's on ``DATA``'s
+val frames (``hgeo.prior_score.learned_against_oracle``: covered cells, and cells some camera
+sees; the oracle is computed once, into ``OUT/oracle_bev.json``), and a second table gives the
+learned BEV IoU per class and its fraction of the oracle's. Prints one line per lever
+(perspective IoU per class, train seconds) and writes ``OUT/levers.json``. One seed: a direction,
+not a verdict.
 """
 
 from __future__ import annotations
@@ -44,6 +48,7 @@ def main(argv=None) -> int:
     ap.add_argument("--steps", type=int, help="override train.steps (the same for every lever)")
     ap.add_argument("--levers", nargs="+", default=list(LEVERS),
                     help=f"levers to run, of {', '.join(LEVERS)}, or several joined with + (default: each alone)")
+    ap.add_argument("--bev", action="store_true", help="also score each lever's prior in BEV against the oracle")
     args = ap.parse_args(argv)
     for lever in args.levers:
         if any(part not in LEVERS for part in lever.split("+")):
@@ -52,6 +57,7 @@ def main(argv=None) -> int:
         ap.error("--levers cover needs --cover-data")
 
     from hgeo.dataformat import atomic_write_json
+    from hgeo.prior_score import learned_against_oracle
     from hgeo.segmenter.config import SEG_CLASSES, SegmenterConfig
     from hgeo.segmenter.evaluate import evaluate
     from hgeo.segmenter.train import train
@@ -61,6 +67,8 @@ def main(argv=None) -> int:
         base = base.replace_train(steps=args.steps)
     path = args.out / "levers.json"
     report = json.loads(path.read_text()) if path.exists() else {}
+    oracle_path = args.out / "oracle_bev.json"
+    oracle = json.loads(oracle_path.read_text()) if args.bev and oracle_path.exists() else None
     for lever in args.levers:
         parts = lever.split("+")
         changes = {k: v for part in parts for k, v in LEVERS[part].items()}
@@ -74,6 +82,12 @@ def main(argv=None) -> int:
                "val_exact": evaluate(run / "last.pt", args.data, "val", png=run / "seg_eval.png")}
         if args.cover_data is not None:
             row["val_cover"] = evaluate(run / "last.pt", args.cover_data, "val")
+        if args.bev:
+            row["bev"] = learned_against_oracle(args.data, run / "last.pt", ["val"], oracle=oracle)
+            if oracle is None:
+                oracle = row["bev"]["oracle"]
+                atomic_write_json(oracle_path, oracle, indent=1, allow_nan=True)
+            row["bev"].pop("oracle")
         report[lever] = row
         atomic_write_json(path, report, indent=1, allow_nan=True)
 
@@ -85,6 +99,20 @@ def main(argv=None) -> int:
             if key in row:
                 print(f"{lever:{width}s} {key[4:]:6s} " + " ".join(f"{fmt(row[key]['iou'][c]):>13s}" for c in SEG_CLASSES)
                       + f"   {row['steps']:5d}  {row['train_seconds']:7.0f}")
+    if oracle is not None:
+        classes = oracle["classes"]
+        print(f"\nBEV IoU on {oracle['scored_frames']} val frames, learned (fraction of the oracle), "
+              "covered cells | observed cells")
+        print(f"{'oracle':{width}s} " + " ".join(f"{c[:13]:>17s}" for c in classes) + " | "
+              + " ".join(f"{fmt((oracle['iou_observed'] or {}).get(c)):>7s}" for c in classes))
+        print(f"{'':{width}s} " + " ".join(f"{fmt(oracle['iou'][c]):>17s}" for c in classes))
+        for lever, row in report.items():
+            if "bev" not in row:
+                continue
+            b = row["bev"]
+            cells = [f"{fmt(b['learned']['iou'][c])} ({fmt(b['ratio'][c])})" for c in classes]
+            print(f"{lever:{width}s} " + " ".join(f"{cell:>17s}" for cell in cells) + " | "
+                  + " ".join(f"{fmt((b['ratio_observed'] or {}).get(c)):>7s}" for c in classes))
     return 0
 
 

@@ -293,6 +293,45 @@ def compute(root: Path, cfg: DataConfig, splits: list[str] | None = None, out: P
     return res
 
 
+def learned_against_oracle(root: Path, segmenter: Path, splits: list[str] | None = None,
+                           cfg: DataConfig | None = None, oracle: dict | None = None) -> dict:
+    """BEV IoU of the learned prior (the segmenter checkpoint ``segmenter``) beside the oracle's.
+
+    Both priors are scored by `compute` on the same frames of ``root``'s ``splits`` (no cache is
+    written); ``cfg`` gives the grid and classes (default ``DataConfig()``), its ``prior.source`` and
+    ``prior.segmenter`` are set here. ``oracle``, a `compute` result of an earlier call on the same
+    frames, is reused instead of being computed again.
+
+    Returns:
+        ``{"oracle", "learned"}``: the two `compute` results; ``"ratio"`` and ``"ratio_observed"``:
+        per class learned / oracle IoU over covered cells and over observed cells (None where the
+        oracle's is 0 or missing); ``"oracle_ms_per_frame"`` and ``"learned_ms_per_frame"``: the
+        wall time of each prior per frame, IPM included (None for a reused oracle).
+    """
+    import dataclasses
+    import time
+
+    cfg = cfg or DataConfig()
+
+    def run(source: str, ckpt: str) -> tuple[dict, float]:
+        c = dataclasses.replace(cfg, prior=dataclasses.replace(cfg.prior, source=source, segmenter=ckpt))
+        t0 = time.perf_counter()
+        res = compute(root, c, splits, write_cache=False, log=lambda *_: None)
+        return res, round(1000 * (time.perf_counter() - t0) / max(res["frames"], 1), 1)
+
+    oracle_ms = None
+    if oracle is None:
+        oracle, oracle_ms = run("gt", cfg.prior.segmenter)
+    learned, learned_ms = run("learned", str(segmenter))
+
+    def ratio(key: str) -> dict:
+        lo, ll = oracle.get(key) or {}, learned.get(key) or {}
+        return {c: (ll[c] / lo[c] if lo.get(c) and ll.get(c) is not None else None) for c in oracle["classes"]}
+
+    return {"oracle": oracle, "learned": learned, "ratio": ratio("iou"), "ratio_observed": ratio("iou_observed"),
+            "oracle_ms_per_frame": oracle_ms, "learned_ms_per_frame": learned_ms}
+
+
 def unrendered(root: Path, splits: list[str] | None, source: str, subset: str = "") -> str | None:
     """Why ``root`` cannot give ``source`` priors (no index, a split missing, a segment without the
     images, no semantic class table), or None."""

@@ -155,3 +155,24 @@ def test_class_weights_favour_thin_classes():
     assert w.max() == cfg.train.max_class_weight  # absent stop_line capped
     fixed = cfg.replace_train(class_weights=(1.0,) * 6)
     assert class_weights(freq, fixed).tolist() == [1.0] * 6
+
+
+def test_learned_against_oracle_scores_both_priors_on_the_same_frames(data, tmp_path):
+    from hgeo.prior_score import learned_against_oracle
+
+    ckpt = _train(tmp_path, data, "bev")
+    res = learned_against_oracle(data, ckpt, ["val"])
+    oracle, learned = res["oracle"], res["learned"]
+    assert (oracle["source"], learned["source"]) == ("gt", "learned")
+    assert oracle["scored_frames"] == learned["scored_frames"] == 1
+    assert set(res["ratio"]) == set(oracle["classes"])
+    for c in oracle["classes"]:
+        if oracle["iou"][c]:
+            assert res["ratio"][c] == pytest.approx(learned["iou"][c] / oracle["iou"][c])
+        else:
+            assert res["ratio"][c] is None
+    assert oracle["iou"]["road_boundary"] > 0.3  # the oracle is the rendered labels, warped
+    assert res["oracle_ms_per_frame"] > 0 and res["learned_ms_per_frame"] > 0
+    again = learned_against_oracle(data, ckpt, ["val"], oracle=oracle)
+    assert again["oracle_ms_per_frame"] is None
+    assert again["learned"]["iou"] == learned["iou"] and again["ratio"] == res["ratio"]
