@@ -22,7 +22,8 @@ Each is trained (``hgeo.segmenter.train``) into ``OUT/<lever>`` and scored on ``
 With ``--bev`` each lever's learned prior is also scored in BEV against the oracle's on ``DATA``'s
 val frames (``hgeo.prior_score.learned_against_oracle``: covered cells, and cells some camera
 sees; the oracle is computed once, into ``OUT/oracle_bev.json``), and a second table gives the
-learned BEV IoU per class and its fraction of the oracle's. Prints one line per lever
+learned BEV IoU per class and its fraction of the oracle's (over observed cells: the fraction
+alone). Prints one line per lever
 (perspective IoU per class, train seconds) and writes ``OUT/levers.json``. One seed: a direction,
 not a verdict.
 """
@@ -101,11 +102,12 @@ def main(argv=None) -> int:
                       + f"   {row['steps']:5d}  {row['train_seconds']:7.0f}")
     if oracle is not None:
         classes = oracle["classes"]
-        print(f"\nBEV IoU on {oracle['scored_frames']} val frames, learned (fraction of the oracle), "
-              "covered cells | observed cells")
-        print(f"{'oracle':{width}s} " + " ".join(f"{c[:13]:>17s}" for c in classes) + " | "
+        print(f"\nBEV IoU on {oracle['scored_frames']} val frames. Covered cells: IoU (fraction of the oracle's) | "
+              "observed cells: the oracle's IoU, then each lever's fraction of it")
+        print(f"{'':{width}s} " + " ".join(f"{c[:13]:>17s}" for c in classes) + " | "
+              + " ".join(f"{c[:7]:>7s}" for c in classes))
+        print(f"{'oracle':{width}s} " + " ".join(f"{fmt(oracle['iou'][c]):>17s}" for c in classes) + " | "
               + " ".join(f"{fmt((oracle['iou_observed'] or {}).get(c)):>7s}" for c in classes))
-        print(f"{'':{width}s} " + " ".join(f"{fmt(oracle['iou'][c]):>17s}" for c in classes))
         for lever, row in report.items():
             if "bev" not in row:
                 continue
