@@ -124,7 +124,8 @@ def plot(path: Path, report: dict) -> None:
     ax.set_xlabel('step')
     ax.set_title('training losses')
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=7)
+    if ax.get_legend_handles_labels()[0]:  # no losses logged yet at step 0
+        ax.legend(fontsize=7)
     fig.suptitle(report.get('title', ''), fontsize=9)
     fig.tight_layout()
     atomic_write_figure(path, fig)
