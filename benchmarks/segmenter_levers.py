@@ -1,6 +1,6 @@
 """The segmenter's thin-class levers, one at a time against the baseline, at the same step count.
 
-    python benchmarks/segmenter_levers.py --data DATA --out OUT [--cover-data DATA2] [--steps N]
+    python benchmarks/segmenter_levers.py --data DATA --out OUT [--cover-data DATA2] [--steps N] [--seed S]
         [--levers baseline dice lovasz rare cover] [--bev]
 
 ``DATA`` is a rendered dataset with train and val splits (``benchmarks/segmenter.py``'s:
@@ -47,6 +47,7 @@ def main(argv=None) -> int:
     ap.add_argument("--cover-data", type=Path, help="the same segments with coverage-aware labels (lever cover)")
     ap.add_argument("--out", type=Path, required=True)
     ap.add_argument("--steps", type=int, help="override train.steps (the same for every lever)")
+    ap.add_argument("--seed", type=int, help="override train.seed (the same for every lever; one OUT per seed)")
     ap.add_argument("--levers", nargs="+", default=list(LEVERS),
                     help=f"levers to run, of {', '.join(LEVERS)}, or several joined with + (default: each alone)")
     ap.add_argument("--bev", action="store_true", help="also score each lever's prior in BEV against the oracle")
@@ -66,6 +67,8 @@ def main(argv=None) -> int:
     base = SegmenterConfig.load(ROOT / "configs" / "segmenter.toml")
     if args.steps:
         base = base.replace_train(steps=args.steps)
+    if args.seed is not None:
+        base = base.replace_train(seed=args.seed)
     path = args.out / "levers.json"
     report = json.loads(path.read_text()) if path.exists() else {}
     oracle_path = args.out / "oracle_bev.json"
