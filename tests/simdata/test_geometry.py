@@ -236,9 +236,15 @@ class TestClipPolygon:
             clip_polygon_to_rect(np.zeros((4, 2)), XR, YR)
 
 
+def _metres(lo: float, hi: float):
+    """Coordinates in metres to the micrometre: shapely's reference returns inf for a segment whose
+    squared length underflows (a 1e-278 m segment), which is not a road geometry."""
+    return st.floats(lo, hi).map(lambda v: round(v, 6))
+
+
 @settings(max_examples=50, deadline=None)
-@given(st.lists(st.tuples(st.floats(-50, 50), st.floats(-50, 50)), min_size=1, max_size=6),
-       st.lists(st.tuples(st.floats(-60, 60), st.floats(-60, 60)), min_size=1, max_size=5))
+@given(st.lists(st.tuples(_metres(-50, 50), _metres(-50, 50)), min_size=1, max_size=6),
+       st.lists(st.tuples(_metres(-60, 60), _metres(-60, 60)), min_size=1, max_size=5))
 def test_distance_to_polyline_is_shapelys(line, points):
     from shapely.geometry import Point
 

@@ -52,7 +52,7 @@ def test_perfect_prediction_has_small_point_loss(batch):
     N = batch.lanes.shape[1]
     out["lane_points"][:, :N] = batch.lanes
     losses = Criterion(HungarianMatcher(cfg), cfg)(out, batch)
-    assert float(losses["lane_pts"]) < 1e-6
+    assert losses["lane_pts"].item() < 1e-6
 
 
 def test_losses_under_bfloat16_autocast_are_float32_and_close_to_float32():

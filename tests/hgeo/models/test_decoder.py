@@ -131,7 +131,7 @@ def test_one_to_many_branch_is_training_only_and_kept_apart():
     assert out["o2m_logits"].shape == (2, 12) and out["o2m_points"].shape == (2, 12, 11, 3)
     assert out["lane_logits"].shape == (2, cfg.num_queries) and "o2m_logits" in out["aux"][0]
     losses = Criterion(HungarianMatcher(cfg), cfg)(out, batch)
-    assert float(losses["o2m_lane_pts"]) > 0 and float(losses["aux0_o2m_lane_cls"]) > 0
+    assert losses["o2m_lane_pts"].item() > 0 and losses["aux0_o2m_lane_cls"].item() > 0
     # the one-to-one outputs do not depend on the one-to-many queries (block-diagonal self-attention)
     model.eval()
     with torch.no_grad():
@@ -144,7 +144,7 @@ def test_one_to_many_branch_is_training_only_and_kept_apart():
     plain = tiny_config(**base)
     out = TopoModel(plain)(batch)
     losses = Criterion(HungarianMatcher(plain), plain)(out, batch)
-    assert float(losses["o2m_lane_cls"]) == 0 and float(losses["o2m_lane_pts"]) == 0
+    assert losses["o2m_lane_cls"].item() == 0 and losses["o2m_lane_pts"].item() == 0
 
 
 def test_denoising_queries_reconstruct_their_own_lanes():
@@ -170,7 +170,7 @@ def test_denoising_queries_reconstruct_their_own_lanes():
     out = model(batch, denoise=dn)
     assert out["dn_points"].shape == (B, 2 * N, 11, 3) and out["lane_logits"].shape == (B, cfg.num_queries)
     losses = Criterion(HungarianMatcher(cfg), cfg)(out, batch)
-    assert set(losses) == set(loss_names(cfg)) and float(losses["dn_lane_pts"]) > 0
+    assert set(losses) == set(loss_names(cfg)) and losses["dn_lane_pts"].item() > 0
     total_loss(losses, cfg.loss_weights).backward()
     assert model.decoder.dn_label.weight.grad.abs().sum() > 0
     # the matched queries never see the denoising ones

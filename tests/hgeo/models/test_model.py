@@ -49,9 +49,9 @@ def test_forward_backward_switches(gal, layers, gad, contrastive):
     assert tuple(losses) == loss_names(cfg)
     assert all(v.dim() == 0 and torch.isfinite(v) for v in losses.values())
     if contrastive and layers == (1,):
-        assert float(losses["gcl"]) > 0
+        assert losses["gcl"].item() > 0
     if gad:
-        assert float(losses["center"]) > 0
+        assert losses["center"].item() > 0
     total_loss(losses, cfg.loss_weights).backward()
     unused = [n for n, p in model.named_parameters() if p.grad is None]
     assert not unused  # every parameter takes part (DDP without find_unused_parameters)

@@ -24,8 +24,8 @@ def test_geometric_topology_in_metres_p2_w10_diagonal_masked_detached():
     pts = _lanes([(0.0, 0.0, 0.0), (10.0, 0.0, 0.0), (10.0, 3.0, 0.0)],
                  [(10.0, 0.0, 0.0), (20.0, 0.0, 0.0), (20.0, 3.0, 0.0)]).requires_grad_(True)
     T = fusion.geometric(pts)
-    assert math.isclose(float(T[0, 0, 1]), 1.0, rel_tol=1e-4)
-    assert math.isclose(float(T[0, 0, 2]), math.exp(-9.0 / 10.0), rel_tol=1e-4)  # exp(-d^2 / 10), d = 3 m
+    assert math.isclose(T[0, 0, 1].item(), 1.0, rel_tol=1e-4)
+    assert math.isclose(T[0, 0, 2].item(), math.exp(-9.0 / 10.0), rel_tol=1e-4)  # exp(-d^2 / 10), d = 3 m
     assert torch.all(torch.diagonal(T[0]) == 0)
     sim = torch.zeros(1, 3, 3, requires_grad=True)
     _, A = fusion(sim, pts)
@@ -52,7 +52,7 @@ def test_similarity_is_supervised_at_every_layer_and_lanes_hear_the_traffic_elem
     batch = fake_batch()
     out = model(batch)
     losses = Criterion(HungarianMatcher(cfg), cfg)(out, batch)
-    assert float(losses["aux0_topo_ll"]) > 0 and float(losses["aux0_topo_lt"]) > 0
+    assert losses["aux0_topo_ll"].item() > 0 and losses["aux0_topo_lt"].item() > 0
     losses["aux0_topo_ll"].backward(retain_graph=True)
     assert model.decoder.similarity[0].pair.out.weight.grad.abs().sum() > 0  # layer 1's similarity head
     model.zero_grad()
