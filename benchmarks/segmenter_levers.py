@@ -23,9 +23,8 @@ With ``--bev`` each lever's learned prior is also scored in BEV against the orac
 val frames (``hgeo.prior_score.learned_against_oracle``: covered cells, and cells some camera
 sees; the oracle is computed once, into ``OUT/oracle_bev.json``), and a second table gives the
 learned BEV IoU per class and its fraction of the oracle's (over observed cells: the fraction
-alone). Prints one line per lever
-(perspective IoU per class, train seconds) and writes ``OUT/levers.json``. One seed: a direction,
-not a verdict.
+alone). Prints one line per lever (perspective IoU per class, train seconds) and writes
+``OUT/levers.json``. One seed per run (``--seed``): a direction, not a verdict.
 """
 
 from __future__ import annotations
