@@ -6,15 +6,17 @@
 ``DATA`` is a rendered dataset with train and val splits (``benchmarks/segmenter.py``'s:
 ``configs/segmenter_scene.toml``, 8 train segments x 8 frames seed 0, 2 val x 8 seed 1);
 ``DATA2`` the same segments rendered with coverage-aware labels (``--set
-render.label_supersample=4``: the same RGB, other labels). Every lever is ``configs/segmenter.toml``
-with one change:
+render.label_supersample=4``: the same RGB, other labels). The baseline is ``configs/segmenter.toml``
+with its thin-class terms off (the cross-entropy alone: ``train.dice_weight``, ``lovasz_weight`` and
+``rare_fraction`` 0), and every lever is that baseline with one change:
 
 * ``baseline``: as it is;
 * ``dice``: ``train.dice_weight = 1``;
 * ``lovasz``: ``train.lovasz_weight = 1``;
 * ``rare``: ``train.rare_fraction = 0.25`` (stop_line);
 * ``cover``: trained on ``DATA2``'s labels;
-* levers joined with ``+`` (``dice+rare+cover``): all of their changes at once.
+* levers joined with ``+`` (``dice+rare+cover``): all of their changes at once (``dice+lovasz+rare``
+  is the shipped ``configs/segmenter.toml``).
 
 Each is trained (``hgeo.segmenter.train``) into ``OUT/<lever>`` and scored on ``DATA``'s val split
 (exact pixel-centre labels; with ``--cover-data`` also on ``DATA2``'s coverage-aware val labels) with
@@ -36,6 +38,8 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+#: the thin-class terms of the baseline: the cross-entropy alone
+BASELINE = {"dice_weight": 0.0, "lovasz_weight": 0.0, "rare_fraction": 0.0}
 LEVERS = {"baseline": {}, "dice": {"dice_weight": 1.0}, "lovasz": {"lovasz_weight": 1.0},
           "rare": {"rare_fraction": 0.25}, "cover": {}}
 
@@ -74,7 +78,7 @@ def main(argv=None) -> int:
     oracle = json.loads(oracle_path.read_text()) if args.bev and oracle_path.exists() else None
     for lever in args.levers:
         parts = lever.split("+")
-        changes = {k: v for part in parts for k, v in LEVERS[part].items()}
+        changes = {**BASELINE, **{k: v for part in parts for k, v in LEVERS[part].items()}}
         cfg = dataclasses.replace(base, train=dataclasses.replace(base.train, **changes))
         data = args.cover_data if "cover" in parts else args.data
         run = args.out / lever
