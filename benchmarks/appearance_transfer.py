@@ -1,8 +1,8 @@
 """Does appearance randomisation transfer? The perspective segmenter trained on the plain look and
-on the randomised look, scored on a held-out look neither saw.
+on the randomised look, scored on a held-out look neither saw, at one or more training budgets.
 
-    .venv/bin/python benchmarks/appearance_transfer.py --out /tmp/transfer [--steps 1000 --seeds 0 1 2
-        --segments 6 --frames 6 --val-segments 2 --width 256 --height 144 --workers 2]
+    .venv/bin/python benchmarks/appearance_transfer.py --out /tmp/transfer [--steps 1000 3000
+        --seeds 0 1 2 --segments 6 --frames 6 --val-segments 2 --width 256 --height 144 --workers 2]
 
 1. Data (``simdata generate``, crossroads and T-junctions with crosswalks, ``--width x --height``,
    4 spp), four datasets of the same scene preset that differ only in ``[appearance] look``:
@@ -11,16 +11,22 @@ on the randomised look, scored on a held-out look neither saw.
    (``--val-segments``, seed 1: the same networks as each other, unseen in training). The
    held-out look (``scenes/looks/heldout.toml``) is dusk + a wet road + vivid car paints + thick
    haze + worn paint + a low-quality camera: outside every range of ``randomised``.
-2. ``configs/segmenter.toml`` (image size and crop scaled to the renders) trained ``--steps``
-   steps on each train split, once per ``--seeds`` entry (the segmenter's seed: init, crops,
-   augmentation); same frame count, steps and schedule for both looks.
+2. ``configs/segmenter.toml`` (image size and crop scaled to the renders) trained on each train
+   split once per ``--seeds`` entry (the segmenter's seed: init, crops, augmentation) and per
+   ``--steps`` budget (each budget its own cosine schedule); the same frames, steps and schedule
+   for both looks, so both get the same compute, and the train seconds are reported beside it.
 3. Per-class perspective IoU (``hgeo.segmenter.evaluate``) of every run on ``heldout`` and on
-   ``plain_val``; per look the mean over seeds and a 95 % t interval (``mean +- t_{0.975, n-1}
-   s / sqrt(n)``). Verdict: randomised beats plain on held-out for divider and road_boundary
-   (mean above; "separated" when the intervals do not overlap).
+   ``plain_val``; per look and budget the mean over seeds and a 95 % t interval (``mean +-
+   t_{0.975, n-1} s / sqrt(n)``). Verdict at the largest budget: randomised beats plain on held-out
+   for divider and road_boundary (mean above; "separated" when the intervals do not overlap); and
+   per look the held-out mIoU gained from the second-largest budget to the largest (a curve that
+   has flattened gains little).
 
-Writes ``OUT/appearance_transfer.json`` and prints a Markdown table. The defaults took 25 min on
-a busy 2-core CPU (docs/results.md, "Appearance transfer").
+Every run writes ``OUT/seg_{look}_{seed}_{steps}/scores.json`` when it is scored, and a run whose
+file exists is not trained again: an interrupted benchmark resumes, and processes with disjoint
+``--seeds`` (and ``--skip-generate``) can share the 2 cores; a last call over all seeds gathers
+them. Writes ``OUT/appearance_transfer.json``, the curve ``OUT/appearance_transfer.png`` and prints
+a Markdown table per budget. docs/results.md, "Appearance transfer", has the measured figures.
 """
 
 from __future__ import annotations
@@ -37,6 +43,7 @@ SCENE = ROOT / "configs" / "segmenter_scene.toml"  # with the look, frame count 
 DATASETS = (("plain", "plain", "train", 0, "segments"), ("randomised", "randomised", "train", 0, "segments"),
             ("heldout", "heldout", "val", 1, "val_segments"), ("plain_val", "plain", "val", 1, "val_segments"))
 THIN = ("divider", "road_boundary")
+LOOKS = ("plain", "randomised")
 #: two-sided 95 % Student t quantiles by degrees of freedom
 T975 = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571, 6: 2.447, 7: 2.365, 8: 2.306, 9: 2.262}
 
@@ -55,14 +62,14 @@ def generate(out: Path, args) -> dict[str, float]:
     return secs
 
 
-def segmenter_config(args, seed: int):
-    """``configs/segmenter.toml`` with the render size, a crop of half of it, ``--steps`` and ``seed``."""
+def segmenter_config(args, seed: int, steps: int):
+    """``configs/segmenter.toml`` with the render size, a crop of half of it, ``steps`` and ``seed``."""
     from hgeo.segmenter.config import SegmenterConfig
 
     crop = [args.width // 2 // 16 * 16, args.height // 2 // 16 * 16 + 16]
     return SegmenterConfig.load(ROOT / "configs" / "segmenter.toml",
                                 {"model.image_size": [args.width, args.height], "train.crop": crop,
-                                 "train.steps": args.steps, "train.seed": seed})
+                                 "train.steps": steps, "train.seed": seed})
 
 
 def interval(values: list[float]) -> dict:
@@ -78,10 +85,79 @@ def interval(values: list[float]) -> dict:
     return {"mean": m, "lo": m - h, "hi": m + h, "n": len(v)}
 
 
+def run_one(args, look: str, seed: int, steps: int) -> dict:
+    """Train one segmenter and score it on both val splits; cached in the run's ``scores.json``."""
+    import json
+
+    from hgeo.dataformat import atomic_write_json
+    from hgeo.segmenter.evaluate import evaluate
+    from hgeo.segmenter.train import train
+
+    run_dir = args.out / f"seg_{look}_{seed}_{steps}"
+    cached = run_dir / "scores.json"
+    if cached.is_file():
+        return json.loads(cached.read_text())
+    summary = train(segmenter_config(args, seed, steps), args.out / look, run_dir, log=lambda *_: None)
+    scores = {name: evaluate(run_dir / "last.pt", args.out / name, "val",
+                             png=args.out / f"eval_{look}_{seed}_{steps}_{name}.png")
+              for name in ("heldout", "plain_val")}
+    run = {"look": look, "seed": seed, "steps": steps, "train_seconds": summary.get("seconds"),
+           "train_images": summary.get("images"),
+           **{name: {"iou": s["iou"], "miou": s["miou"], "images": s["images"]} for name, s in scores.items()}}
+    atomic_write_json(cached, run, indent=1, allow_nan=True)
+    return run
+
+
+def summarise(runs: list[dict], steps: int) -> dict:
+    """Per val split and look: ``{class | "miou" | "train_seconds": interval}`` over the seeds at ``steps``."""
+    at = [r for r in runs if r["steps"] == steps]
+    classes = list(at[0]["heldout"]["iou"])
+    table = {}
+    for name in ("heldout", "plain_val"):
+        table[name] = {look: {c: interval([r[name]["iou"][c] for r in at if r["look"] == look]) for c in classes}
+                       for look in LOOKS}
+        for look in LOOKS:
+            table[name][look]["miou"] = interval([r[name]["miou"] for r in at if r["look"] == look])
+            table[name][look]["train_seconds"] = interval([r["train_seconds"] for r in at if r["look"] == look])
+    return table
+
+
+def draw_curve(path: Path, tables: dict[int, dict]) -> None:
+    """Held-out (solid) and plain_val (dashed) IoU against the budget, per look, for the thin classes and mIoU."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    budgets = sorted(tables)
+    panels = (*THIN, "ped_crossing", "miou")
+    fig, axes = plt.subplots(1, len(panels), figsize=(4 * len(panels), 3.4), sharex=True)
+    for ax, c in zip(axes, panels):
+        for look, colour in zip(LOOKS, ("tab:blue", "tab:orange")):
+            for name, style in (("heldout", "-"), ("plain_val", "--")):
+                cells = [tables[b][name][look][c] for b in budgets]
+                xs = [b for b, s in zip(budgets, cells) if s["mean"] is not None]
+                ms = [s["mean"] for s in cells if s["mean"] is not None]
+                err = [[s["mean"] - s["lo"] if s["lo"] is not None else 0 for s in cells if s["mean"] is not None],
+                       [s["hi"] - s["mean"] if s["hi"] is not None else 0 for s in cells if s["mean"] is not None]]
+                ax.errorbar(xs, ms, yerr=err, fmt=style + "o", color=colour, capsize=3, ms=4,
+                            label=f"{look} on {name}")
+        ax.set_title(c if c != "miou" else "mIoU")
+        ax.set_xlabel("training steps (batch 8)")
+        ax.set_ylim(0, 1)
+        ax.grid(alpha=0.3)
+    axes[0].set_ylabel("IoU (mean, 95 % t interval)")
+    axes[0].legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--out", type=Path, required=True)
-    ap.add_argument("--steps", type=int, default=1000, help="segmenter steps per run (400 left the thin classes unlearnt)")
+    ap.add_argument("--steps", type=int, nargs="+", default=[1000],
+                    help="segmenter steps per run, one budget or several (400 left the thin classes unlearnt)")
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     ap.add_argument("--segments", type=int, default=6, help="train segments per look")
     ap.add_argument("--val-segments", type=int, default=2)
@@ -92,8 +168,7 @@ def main(argv=None) -> int:
     ap.add_argument("--skip-generate", action="store_true", help="reuse OUT's datasets")
     args = ap.parse_args(argv)
 
-    from hgeo.segmenter.evaluate import evaluate
-    from hgeo.segmenter.train import train
+    from tqdm import tqdm
 
     args.out.mkdir(parents=True, exist_ok=True)
     t_start = time.perf_counter()
@@ -101,37 +176,31 @@ def main(argv=None) -> int:
     if not args.skip_generate:
         report["generate_seconds"] = generate(args.out, args)
         print(f"generated {report['generate_seconds']}", flush=True)
+    budgets = sorted(set(args.steps))
+    plan = [(look, seed, steps) for steps in budgets for look in LOOKS for seed in args.seeds]
     runs = []
-    for look in ("plain", "randomised"):
-        for seed in args.seeds:
-            cfg = segmenter_config(args, seed)
-            run_dir = args.out / f"seg_{look}_{seed}"
-            summary = train(cfg, args.out / look, run_dir, log=lambda *_: None)
-            ckpt = run_dir / "last.pt"
-            scores = {name: evaluate(ckpt, args.out / name, "val", png=args.out / f"eval_{look}_{seed}_{name}.png")
-                      for name in ("heldout", "plain_val")}
-            runs.append({"look": look, "seed": seed, "train_seconds": summary.get("seconds"),
-                         "train_images": summary.get("images"),
-                         **{name: {"iou": s["iou"], "miou": s["miou"], "images": s["images"]}
-                            for name, s in scores.items()}})
-            print(f"{look:10s} seed {seed}: train {summary.get('seconds')} s; held-out "
-                  + ", ".join(f"{c} {v:.3f}" for c, v in scores["heldout"]["iou"].items() if v is not None), flush=True)
+    for look, seed, steps in tqdm(plan, desc="segmenters", unit="run"):
+        run = run_one(args, look, seed, steps)
+        runs.append(run)
+        tqdm.write(f"{look:10s} seed {seed} {steps:5d} steps: train {run['train_seconds']} s; held-out "
+                   + ", ".join(f"{c} {v:.3f}" for c, v in run["heldout"]["iou"].items() if v is not None))
+    tables = {steps: summarise(runs, steps) for steps in budgets}
     classes = list(runs[0]["heldout"]["iou"])
-    table = {}
-    for name in ("heldout", "plain_val"):
-        table[name] = {look: {c: interval([r[name]["iou"][c] for r in runs if r["look"] == look]) for c in classes}
-                       for look in ("plain", "randomised")}
-        for look in ("plain", "randomised"):
-            table[name][look]["miou"] = interval([r[name]["miou"] for r in runs if r["look"] == look])
+    last = tables[budgets[-1]]
     verdict = {}
     for c in THIN:
-        p, r = table["heldout"]["plain"][c], table["heldout"]["randomised"][c]
+        p, r = last["heldout"]["plain"][c], last["heldout"]["randomised"][c]
         better = p["mean"] is not None and r["mean"] is not None and r["mean"] > p["mean"]
         separated = better and p["hi"] is not None and r["lo"] is not None and r["lo"] > p["hi"]
         verdict[c] = {"randomised_better": better, "intervals_separated": separated,
                       "gain": None if not (p["mean"] is not None and r["mean"] is not None) else r["mean"] - p["mean"]}
-    report.update(runs=runs, table=table, verdict=verdict,
-                  goal_met=all(v["randomised_better"] for v in verdict.values()),
+    flattening = {}
+    if len(budgets) > 1:
+        for look in LOOKS:
+            a, b = (tables[s]["heldout"][look]["miou"]["mean"] for s in budgets[-2:])
+            flattening[look] = {"from": budgets[-2], "to": budgets[-1], "heldout_miou_gain": b - a}
+    report.update(runs=runs, tables={str(k): v for k, v in tables.items()}, verdict=verdict,
+                  flattening=flattening, goal_met=all(v["randomised_better"] for v in verdict.values()),
                   total_seconds=round(time.perf_counter() - t_start, 1))
 
     def cell(s):
@@ -139,20 +208,25 @@ def main(argv=None) -> int:
             return "-"
         return f"{s['mean']:.3f}" + (f" [{s['lo']:.3f}, {s['hi']:.3f}]" if s["lo"] is not None else "")
 
-    lines = [f"| trained on | scored on | {' | '.join(classes)} | mIoU |", "|---" * (len(classes) + 3) + "|"]
-    for name in ("heldout", "plain_val"):
-        for look in ("plain", "randomised"):
-            row = table[name][look]
-            lines.append(f"| {look} | {name} | " + " | ".join(cell(row[c]) for c in classes) + f" | {cell(row['miou'])} |")
+    lines = [f"| steps | trained on | scored on | {' | '.join(classes)} | mIoU | train s |", "|---" * (len(classes) + 5) + "|"]
+    for steps in budgets:
+        for name in ("heldout", "plain_val"):
+            for look in LOOKS:
+                row = tables[steps][name][look]
+                lines.append(f"| {steps} | {look} | {name} | " + " | ".join(cell(row[c]) for c in classes)
+                             + f" | {cell(row['miou'])} | {row['train_seconds']['mean']:.0f} |")
     print("\n".join(lines))
     for c, v in verdict.items():
-        print(f"{c}: randomised {'beats' if v['randomised_better'] else 'does NOT beat'} plain on held-out "
-              f"(gain {v['gain']:+.3f}{', intervals separated' if v['intervals_separated'] else ''})"
+        print(f"{c} at {budgets[-1]} steps: randomised {'beats' if v['randomised_better'] else 'does NOT beat'} "
+              f"plain on held-out (gain {v['gain']:+.3f}{', intervals separated' if v['intervals_separated'] else ''})"
               if v["gain"] is not None else f"{c}: no score")
+    for look, f in flattening.items():
+        print(f"{look}: held-out mIoU {f['heldout_miou_gain']:+.3f} from {f['from']} to {f['to']} steps")
     print(f"total {report['total_seconds']} s")
     report["markdown"] = "\n".join(lines)
     from hgeo.dataformat import atomic_write_json
     atomic_write_json(args.out / "appearance_transfer.json", report, indent=1, allow_nan=True)
+    draw_curve(args.out / "appearance_transfer.png", tables)
     return 0
 
 
