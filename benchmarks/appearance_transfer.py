@@ -22,6 +22,12 @@ on the randomised look, scored on a held-out look neither saw, at one or more tr
    per look the held-out mIoU gained from the second-largest budget to the largest (a curve that
    has flattened gains little).
 
+4. ``--leave-out FACTOR ...`` (when randomisation loses): for each factor group of ``FACTORS``, a
+   train split in the randomised look with that group set to its neutral value (the same networks
+   and seed), trained at ``--leave-out-steps`` (default: the largest budget) with the same seeds.
+   Per factor the paired difference to the full randomised look on held-out (mean over seeds and
+   a 95 % t interval): a factor whose removal raises the held-out score is one that hurts.
+
 Every run writes ``OUT/seg_{look}_{seed}_{steps}/scores.json`` when it is scored, and a run whose
 file exists is not trained again: an interrupted benchmark resumes, and processes with disjoint
 ``--seeds`` (and ``--skip-generate``) can share the 2 cores; a last call over all seeds gathers
@@ -44,17 +50,39 @@ DATASETS = (("plain", "plain", "train", 0, "segments"), ("randomised", "randomis
             ("heldout", "heldout", "val", 1, "val_segments"), ("plain_val", "plain", "val", 1, "val_segments"))
 THIN = ("divider", "road_boundary")
 LOOKS = ("plain", "randomised")
+#: factor group of the randomised look -> the ``[appearance]`` values that switch it off (the neutral
+#: defaults of ``simdata.config.AppearanceConfig``); the rest of scenes/looks/randomised.toml stays
+FACTORS = {
+    "sky": {"appearance.overcast": 0.0, "appearance.hour": [9.0, 16.0]},
+    "haze": {"appearance.haze": [0.0, 0.0]},
+    "asphalt": {"appearance.asphalt_texture": [0.0, 0.0]},
+    "paint": {"appearance.paint_wear": [0.0, 0.0], "appearance.dash_missing": [0.0, 0.0]},
+    "vehicles": {"appearance.vehicle_classes": {"car": 1.0}, "appearance.parked_cars": [0.0, 0.0]},
+    "camera": {"appearance.exposure": [0.0, 0.0], "appearance.white_balance": [0.0, 0.0],
+               "appearance.vignetting": [0.0, 0.0], "appearance.noise": [0.0, 0.0],
+               "appearance.jpeg_quality": [90, 90]},
+}
 #: two-sided 95 % Student t quantiles by degrees of freedom
 T975 = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571, 6: 2.447, 7: 2.365, 8: 2.306, 9: 2.262}
 
 
+def datasets(leave_out) -> list[tuple[str, str, str, int, str, dict]]:
+    """(name, look, split, seed, segments argument, extra scene values) of every dataset of a run."""
+    out = [(*d, {}) for d in DATASETS]
+    out += [(f"randomised_no_{f}", "randomised", "train", 0, "segments", FACTORS[f]) for f in leave_out]
+    return out
+
+
 def generate(out: Path, args) -> dict[str, float]:
+    """Generate every dataset; with ``--skip-generate`` only those without a ``manifest.json``."""
     from simdata.invoke import generate as simdata_generate
 
     secs = {}
-    for name, look, split, seed, seg_key in DATASETS:
-        sets = {"scene.name": f"transfer_{look}", "appearance.look": look, "frames.count": args.frames,
-                "rig.image_size": [args.width, args.height]}
+    for name, look, split, seed, seg_key, extra in datasets(args.leave_out):
+        if args.skip_generate and (out / name / "manifest.json").is_file():
+            continue
+        sets = {"scene.name": f"transfer_{name}", "appearance.look": look, "frames.count": args.frames,
+                "rig.image_size": [args.width, args.height], **extra}
         t0 = time.perf_counter()
         simdata_generate(SCENE, out / name, split=split, segments=getattr(args, seg_key), seed=seed,
                          workers=args.workers, sets=sets)
@@ -102,24 +130,44 @@ def run_one(args, look: str, seed: int, steps: int) -> dict:
                              png=args.out / f"eval_{look}_{seed}_{steps}_{name}.png")
               for name in ("heldout", "plain_val")}
     run = {"look": look, "seed": seed, "steps": steps, "train_seconds": summary.get("seconds"),
+           "train_cpu_seconds": summary.get("cpu_seconds"),
            "train_images": summary.get("images"),
            **{name: {"iou": s["iou"], "miou": s["miou"], "images": s["images"]} for name, s in scores.items()}}
     atomic_write_json(cached, run, indent=1, allow_nan=True)
     return run
 
 
-def summarise(runs: list[dict], steps: int) -> dict:
+def summarise(runs: list[dict], steps: int, looks) -> dict:
     """Per val split and look: ``{class | "miou" | "train_seconds": interval}`` over the seeds at ``steps``."""
     at = [r for r in runs if r["steps"] == steps]
-    classes = list(at[0]["heldout"]["iou"])
+    classes = list(runs[0]["heldout"]["iou"])
     table = {}
     for name in ("heldout", "plain_val"):
         table[name] = {look: {c: interval([r[name]["iou"][c] for r in at if r["look"] == look]) for c in classes}
-                       for look in LOOKS}
-        for look in LOOKS:
+                       for look in looks}
+        for look in looks:
             table[name][look]["miou"] = interval([r[name]["miou"] for r in at if r["look"] == look])
             table[name][look]["train_seconds"] = interval([r["train_seconds"] for r in at if r["look"] == look])
     return table
+
+
+def leave_one_out(runs: list[dict], steps: int, factors) -> dict:
+    """Per factor: held-out ``{class | "miou": paired interval}`` of leaving it out minus the full
+    randomised look, over the seeds both have at ``steps``."""
+    def at(look):
+        return {r["seed"]: r["heldout"] for r in runs if r["look"] == look and r["steps"] == steps}
+
+    full = at("randomised")
+    out = {}
+    for f in factors:
+        loo = at(f"randomised_no_{f}")
+        seeds = sorted(set(full) & set(loo))
+        cells = {c: interval([loo[s]["iou"][c] - full[s]["iou"][c] for s in seeds
+                              if loo[s]["iou"][c] is not None and full[s]["iou"][c] is not None])
+                 for c in (*THIN, "ped_crossing")}
+        cells["miou"] = interval([loo[s]["miou"] - full[s]["miou"] for s in seeds])
+        out[f] = cells
+    return out
 
 
 def draw_curve(path: Path, tables: dict[int, dict]) -> None:
@@ -165,7 +213,11 @@ def main(argv=None) -> int:
     ap.add_argument("--width", type=int, default=256)
     ap.add_argument("--height", type=int, default=144)
     ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--skip-generate", action="store_true", help="reuse OUT's datasets")
+    ap.add_argument("--skip-generate", action="store_true",
+                    help="reuse OUT's datasets (generate only those without a manifest.json)")
+    ap.add_argument("--leave-out", nargs="*", default=[], choices=sorted(FACTORS),
+                    help="factor groups of the randomised look to leave out one at a time")
+    ap.add_argument("--leave-out-steps", type=int, default=None, help="budget of the leave-one-out runs")
     args = ap.parse_args(argv)
 
     from tqdm import tqdm
@@ -173,18 +225,23 @@ def main(argv=None) -> int:
     args.out.mkdir(parents=True, exist_ok=True)
     t_start = time.perf_counter()
     report: dict = {"args": {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items()}}
-    if not args.skip_generate:
-        report["generate_seconds"] = generate(args.out, args)
+    report["generate_seconds"] = generate(args.out, args)
+    if report["generate_seconds"]:
         print(f"generated {report['generate_seconds']}", flush=True)
     budgets = sorted(set(args.steps))
+    loo_steps = args.leave_out_steps or budgets[-1]
+    loo_looks = [f"randomised_no_{f}" for f in args.leave_out]
     plan = [(look, seed, steps) for steps in budgets for look in LOOKS for seed in args.seeds]
+    plan += [(look, seed, loo_steps) for look in loo_looks for seed in args.seeds]
+    if args.leave_out and loo_steps not in budgets:
+        plan += [("randomised", seed, loo_steps) for seed in args.seeds]
     runs = []
     for look, seed, steps in tqdm(plan, desc="segmenters", unit="run"):
         run = run_one(args, look, seed, steps)
         runs.append(run)
         tqdm.write(f"{look:10s} seed {seed} {steps:5d} steps: train {run['train_seconds']} s; held-out "
                    + ", ".join(f"{c} {v:.3f}" for c, v in run["heldout"]["iou"].items() if v is not None))
-    tables = {steps: summarise(runs, steps) for steps in budgets}
+    tables = {steps: summarise(runs, steps, LOOKS) for steps in budgets}
     classes = list(runs[0]["heldout"]["iou"])
     last = tables[budgets[-1]]
     verdict = {}
@@ -199,8 +256,10 @@ def main(argv=None) -> int:
         for look in LOOKS:
             a, b = (tables[s]["heldout"][look]["miou"]["mean"] for s in budgets[-2:])
             flattening[look] = {"from": budgets[-2], "to": budgets[-1], "heldout_miou_gain": b - a}
+    loo = leave_one_out(runs, loo_steps, args.leave_out) if args.leave_out else {}
+    loo_table = summarise(runs, loo_steps, ["randomised", *loo_looks]) if args.leave_out else {}
     report.update(runs=runs, tables={str(k): v for k, v in tables.items()}, verdict=verdict,
-                  flattening=flattening, goal_met=all(v["randomised_better"] for v in verdict.values()),
+                  flattening=flattening, leave_one_out={"steps": loo_steps, "difference": loo, "table": loo_table}, goal_met=all(v["randomised_better"] for v in verdict.values()),
                   total_seconds=round(time.perf_counter() - t_start, 1))
 
     def cell(s):
@@ -222,6 +281,19 @@ def main(argv=None) -> int:
               if v["gain"] is not None else f"{c}: no score")
     for look, f in flattening.items():
         print(f"{look}: held-out mIoU {f['heldout_miou_gain']:+.3f} from {f['from']} to {f['to']} steps")
+    if loo:
+        cols = (*THIN, "ped_crossing", "miou")
+        lines += ["", (f"Leave one out at {loo_steps} steps: held-out IoU, then the paired difference to the full "
+                       "randomised look (positive: the factor hurts)"), "",
+                  "| randomised look | " + " | ".join(cols) + " | " + " | ".join(f"Δ {c}" for c in cols) + " |",
+                  "|---" * (1 + 2 * len(cols)) + "|"]
+        for look in ["randomised", *loo_looks]:
+            row = loo_table["heldout"][look]
+            diff = loo.get(look.removeprefix("randomised_no_"), {}) if look != "randomised" else {}
+            lines.append(f"| {'full' if look == 'randomised' else 'without ' + look.removeprefix('randomised_no_')} | "
+                         + " | ".join(cell(row[c]) for c in cols) + " | "
+                         + " | ".join(cell(diff[c]) if diff else "(reference)" for c in cols) + " |")
+        print("\n".join(lines[-(len(loo_looks) + 3):]))
     print(f"total {report['total_seconds']} s")
     report["markdown"] = "\n".join(lines)
     from hgeo.dataformat import atomic_write_json

@@ -85,12 +85,13 @@ def train(cfg: SegmenterConfig, data: Path, out: Path, log=print) -> dict:
     """Train on ``data``'s train split; write ``out/last.pt``, ``log.jsonl``, ``train.json``.
 
     Returns:
-        the summary written to ``train.json`` (``steps``, ``seconds``, ``frames``, ``images``,
+        the summary written to ``train.json`` (``steps``, ``seconds`` of wall clock, ``cpu_seconds``
+        of this process, which the machine's other load does not inflate, ``frames``, ``images``,
         ``class_weights``, ``final_loss``).
     """
     from hgeo.dataformat import atomic_write
 
-    t0 = time.perf_counter()
+    t0, cpu0 = time.perf_counter(), time.process_time()
     if cfg.train.threads:
         torch.set_num_threads(cfg.train.threads)
     torch.manual_seed(cfg.train.seed)
@@ -125,7 +126,8 @@ def train(cfg: SegmenterConfig, data: Path, out: Path, log=print) -> dict:
     save(out / "last.pt", model, cfg, cfg.train.steps, weights.tolist())
     atomic_write(out / "log.jsonl", ("\n".join(lines) + "\n").encode())
     n_frames = len({n.rsplit("/", 1)[0] for n in ds.names})
-    summary = {"steps": cfg.train.steps, "seconds": round(time.perf_counter() - t0, 2), "frames": n_frames,
+    summary = {"steps": cfg.train.steps, "seconds": round(time.perf_counter() - t0, 2),
+               "cpu_seconds": round(time.process_time() - cpu0, 2), "frames": n_frames,
                "images": len(ds.names), "image_size": list(cfg.model.image_size),
                "class_weights": dict(zip(SEG_CLASSES, [round(float(v), 4) for v in weights])),
                "final_loss": round(float(loss.detach()), 5), "threads": torch.get_num_threads()}

@@ -138,6 +138,7 @@ def test_thin_class_levers_train_and_are_stored_only_when_set(data, tmp_path):
                                 rare_classes=("stop_line", "ped_crossing"), steps=2)
     out = train(levers, data, tmp_path / "levers", log=lambda *_: None)
     assert np.isfinite(out["final_loss"])
+    assert 0 < out["cpu_seconds"]
     logged = json.loads((tmp_path / "levers" / "log.jsonl").read_text().splitlines()[0])
     assert {"ce", "dice", "lovasz"} <= set(logged) and 0 <= logged["dice"] <= 1 and 0 <= logged["lovasz"] <= 1
     _, cfg, state = load(tmp_path / "levers" / "last.pt")
