@@ -12,11 +12,14 @@ the one `simdata` module `hgeo` writes through).
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import os
 import pickle
 import secrets
+import signal
+import threading
 from pathlib import Path
 from typing import Any
 
@@ -24,6 +27,37 @@ import numpy as np
 
 #: tries at a free temporary name before giving up (names are random: a clash is rare)
 _TEMP_TRIES = 100
+
+
+@contextlib.contextmanager
+def signals_held(signums=(signal.SIGINT, signal.SIGTERM)):
+    """Hold ``signums`` back inside the block and let them in at its end: a temporary created inside
+    is bound to its name before an interrupt's handler runs, so the handler's cleanup finds it.
+
+    Python runs signal handlers in the main thread only, whichever thread the signal reached, so the
+    block swaps the main thread's Python handlers for a recorder and, at its end, puts them back and
+    hands each recorded signal to its handler (a default action is taken by sending the signal
+    again). Off the main thread no handler can interrupt the block, and nothing is changed.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    caught: list[int] = []
+    previous = {}
+    for signum in signums:
+        if signal.getsignal(signum) is not None:  # None: a handler not set from Python, left alone
+            previous[signum] = signal.signal(signum, lambda n, _frame: caught.append(n))
+    try:
+        yield
+    finally:
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
+        for signum in caught:
+            handler = previous[signum]
+            if callable(handler):
+                handler(signum, None)
+            elif handler == signal.SIG_DFL:
+                os.kill(os.getpid(), signum)
 
 
 def make_temp_file(folder: Path, prefix: str, suffix: str = "") -> tuple[int, str]:
@@ -62,13 +96,16 @@ def atomic_write(path: Path | str, data: bytes) -> None:
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = make_temp_file(path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    tmp = None
     try:
+        with signals_held():  # an interrupt right after the file is made still finds it to remove
+            fd, tmp = make_temp_file(path.parent, prefix=f".{path.name}.", suffix=".tmp")
         with os.fdopen(fd, "wb") as f:
             f.write(data)
         os.replace(tmp, path)
     except BaseException:
-        Path(tmp).unlink(missing_ok=True)
+        if tmp is not None:
+            Path(tmp).unlink(missing_ok=True)
         raise
 
 

@@ -20,7 +20,7 @@ from simdata import config as scene_config
 from simdata import layout, writer
 from simdata.bev_raster import rasterize, rasterize_world, world_footprints, write_bev
 from simdata.drive import drive
-from simdata.files import atomic_write_json, make_temp_dir, to_jsonable
+from simdata.files import atomic_write_json, make_temp_dir, signals_held, to_jsonable
 from simdata.frame import annotate
 from simdata.job import (
     BASE_TIMESTAMP_US,
@@ -175,8 +175,10 @@ def build_segment(job: GenerateJob, index: int, previous: dict | None = None) ->
     if previous is not None and still_valid(final, previous, expected):
         return previous, {"reused": True, "pid": os.getpid(), "rss_mib": _peak_rss_mib()}
     split_dir.mkdir(parents=True, exist_ok=True)
-    tmp = make_temp_dir(split_dir, prefix=f".{seg_id}.")  # the umask's mode, not mkdtemp's 0700
+    tmp = None
     try:
+        with signals_held():  # an interrupt right after the folder is made still finds it to remove
+            tmp = make_temp_dir(split_dir, prefix=f".{seg_id}.")  # the umask's mode, not mkdtemp's 0700
         sumo_dir = layout.sumo_dir(tmp)
         sumo_dir.mkdir()
         net_path, roadmap, ego_frames = drive_segment(job, cfg, params, seed, index, sumo_dir)
@@ -199,11 +201,13 @@ def build_segment(job: GenerateJob, index: int, previous: dict | None = None) ->
             shutil.rmtree(final)
         tmp.rename(final)
     except Exception as exc:
-        shutil.rmtree(tmp, ignore_errors=True)
+        if tmp is not None:
+            shutil.rmtree(tmp, ignore_errors=True)
         raise GenerateError(f"segment {seg_id} ({params.family}, seed {seed}): "
                             f"{type(exc).__name__}: {exc}") from exc
     except BaseException:  # an interrupt: clean up, let it through unchanged
-        shutil.rmtree(tmp, ignore_errors=True)
+        if tmp is not None:
+            shutil.rmtree(tmp, ignore_errors=True)
         raise
     return record, {"reused": False, "pid": os.getpid(), "rss_mib": _peak_rss_mib(),
                     "rss_first_last_frame_mib": (rss[0], rss[-1])}

@@ -95,3 +95,42 @@ def test_temporary_names_are_new_files(tmp_path):
         os.close(fd)
         names.add(path)
     assert len(names) == 20 and all(p.endswith(".tmp") and "/.x." in p for p in names)
+
+
+def test_an_interrupt_right_after_the_temporary_is_made_leaves_nothing(tmp_path, monkeypatch):
+    """SIGINT arriving between the temporary's creation and the write: the write is interrupted
+    (KeyboardInterrupt) and the temporary is removed, not left behind under its random name."""
+    import os
+    import signal
+
+    import simdata.files as files
+
+    real = files.make_temp_file
+
+    def made_then_interrupted(*args, **kwargs):
+        out = real(*args, **kwargs)
+        os.kill(os.getpid(), signal.SIGINT)  # its handler would run at the next bytecode
+        return out
+
+    monkeypatch.setattr(files, "make_temp_file", made_then_interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        atomic_write(tmp_path / "f.bin", b"data")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_signals_held_delivers_a_held_signal_to_its_handler_at_the_end():
+    import os
+    import signal
+
+    from simdata.files import signals_held
+
+    seen = []
+    previous = signal.signal(signal.SIGTERM, lambda n, _f: seen.append(n))
+    try:
+        with signals_held():
+            os.kill(os.getpid(), signal.SIGTERM)
+            assert seen == []
+        assert seen == [signal.SIGTERM]
+        assert signal.getsignal(signal.SIGTERM) is not None and seen == [signal.SIGTERM]
+    finally:
+        signal.signal(signal.SIGTERM, previous)
