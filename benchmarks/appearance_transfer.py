@@ -177,6 +177,8 @@ def draw_curve(path: Path, tables: dict[int, dict]) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from simdata.files import atomic_write_figure
+
     budgets = sorted(tables)
     panels = (*THIN, "ped_crossing", "miou")
     fig, axes = plt.subplots(1, len(panels), figsize=(4 * len(panels), 3.4), sharex=True)
@@ -197,8 +199,7 @@ def draw_curve(path: Path, tables: dict[int, dict]) -> None:
     axes[0].set_ylabel("IoU (mean, 95 % t interval)")
     axes[0].legend(fontsize=7)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    atomic_write_figure(path, fig, dpi=110)
 
 
 def main(argv=None) -> int:
@@ -259,7 +260,8 @@ def main(argv=None) -> int:
     loo = leave_one_out(runs, loo_steps, args.leave_out) if args.leave_out else {}
     loo_table = summarise(runs, loo_steps, ["randomised", *loo_looks]) if args.leave_out else {}
     report.update(runs=runs, tables={str(k): v for k, v in tables.items()}, verdict=verdict,
-                  flattening=flattening, leave_one_out={"steps": loo_steps, "difference": loo, "table": loo_table}, goal_met=all(v["randomised_better"] for v in verdict.values()),
+                  flattening=flattening, leave_one_out={"steps": loo_steps, "difference": loo, "table": loo_table},
+                  goal_met=all(v["randomised_better"] for v in verdict.values()),
                   total_seconds=round(time.perf_counter() - t_start, 1))
 
     def cell(s):
@@ -283,17 +285,17 @@ def main(argv=None) -> int:
         print(f"{look}: held-out mIoU {f['heldout_miou_gain']:+.3f} from {f['from']} to {f['to']} steps")
     if loo:
         cols = (*THIN, "ped_crossing", "miou")
+        loo_lines = ["| randomised look | " + " | ".join(cols) + " | " + " | ".join(f"Δ {c}" for c in cols) + " |",
+                     "|---" * (1 + 2 * len(cols)) + "|",
+                     "| full | " + " | ".join(cell(loo_table["heldout"]["randomised"][c]) for c in cols) + " | "
+                     + " | ".join("(reference)" for _ in cols) + " |"]
+        for f in args.leave_out:
+            row = loo_table["heldout"][f"randomised_no_{f}"]
+            loo_lines.append(f"| without {f} | " + " | ".join(cell(row[c]) for c in cols) + " | "
+                             + " | ".join(cell(loo[f][c]) for c in cols) + " |")
+        print("\n".join(loo_lines))
         lines += ["", (f"Leave one out at {loo_steps} steps: held-out IoU, then the paired difference to the full "
-                       "randomised look (positive: the factor hurts)"), "",
-                  "| randomised look | " + " | ".join(cols) + " | " + " | ".join(f"Δ {c}" for c in cols) + " |",
-                  "|---" * (1 + 2 * len(cols)) + "|"]
-        for look in ["randomised", *loo_looks]:
-            row = loo_table["heldout"][look]
-            diff = loo.get(look.removeprefix("randomised_no_"), {}) if look != "randomised" else {}
-            lines.append(f"| {'full' if look == 'randomised' else 'without ' + look.removeprefix('randomised_no_')} | "
-                         + " | ".join(cell(row[c]) for c in cols) + " | "
-                         + " | ".join(cell(diff[c]) if diff else "(reference)" for c in cols) + " |")
-        print("\n".join(lines[-(len(loo_looks) + 3):]))
+                       "randomised look (positive: the factor hurts)"), "", *loo_lines]
     print(f"total {report['total_seconds']} s")
     report["markdown"] = "\n".join(lines)
     from hgeo.dataformat import atomic_write_json

@@ -103,7 +103,7 @@ def test_an_interrupt_right_after_the_temporary_is_made_leaves_nothing(tmp_path,
     import os
     import signal
 
-    import simdata.files as files
+    from simdata import files
 
     real = files.make_temp_file
 
@@ -125,12 +125,16 @@ def test_signals_held_delivers_a_held_signal_to_its_handler_at_the_end():
     from simdata.files import signals_held
 
     seen = []
-    previous = signal.signal(signal.SIGTERM, lambda n, _f: seen.append(n))
+
+    def handler(n, _frame):
+        seen.append(n)
+
+    previous = signal.signal(signal.SIGTERM, handler)
     try:
         with signals_held():
             os.kill(os.getpid(), signal.SIGTERM)
             assert seen == []
         assert seen == [signal.SIGTERM]
-        assert signal.getsignal(signal.SIGTERM) is not None and seen == [signal.SIGTERM]
+        assert signal.getsignal(signal.SIGTERM) is handler  # the block put the handler back
     finally:
         signal.signal(signal.SIGTERM, previous)
