@@ -62,8 +62,6 @@ FACTORS = {
                "appearance.vignetting": [0.0, 0.0], "appearance.noise": [0.0, 0.0],
                "appearance.jpeg_quality": [90, 90]},
 }
-#: two-sided 95 % Student t quantiles by degrees of freedom
-T975 = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571, 6: 2.447, 7: 2.365, 8: 2.306, 9: 2.262}
 
 
 def datasets(leave_out) -> list[tuple[str, str, str, int, str, dict]]:
@@ -101,16 +99,14 @@ def segmenter_config(args, seed: int, steps: int):
 
 
 def interval(values: list[float]) -> dict:
-    """Mean and 95 % t interval of ``values`` (None entries are dropped)."""
-    v = [x for x in values if x is not None]
-    if not v:
-        return {"mean": None, "lo": None, "hi": None, "n": 0}
-    m = sum(v) / len(v)
-    if len(v) < 2:
-        return {"mean": m, "lo": None, "hi": None, "n": 1}
-    s = math.sqrt(sum((x - m) ** 2 for x in v) / (len(v) - 1))
-    h = T975.get(len(v) - 1, 1.96) * s / math.sqrt(len(v))
-    return {"mean": m, "lo": m - h, "hi": m + h, "n": len(v)}
+    """Mean and 95 % t interval of ``values`` (``hgeo.experiment.stats.t_interval``; None entries are
+    dropped, and an undefined mean or end is None)."""
+    from hgeo.experiment.stats import t_interval
+
+    t = t_interval([x for x in values if x is not None])
+    def end(x):
+        return None if math.isnan(x) else x
+    return {"mean": end(t.mean), "lo": end(t.low), "hi": end(t.high), "n": t.n}
 
 
 def run_one(args, look: str, seed: int, steps: int) -> dict:
