@@ -104,6 +104,16 @@ def split_segments(manifest: dict, split: str) -> dict[str, list[str]]:
     return {r["segment_id"]: frame_names(r) for r in sorted(records, key=lambda r: r["segment_id"])}
 
 
+def _same_file(a, b) -> bool:
+    """Whether two preset paths (absolute, or relative to the working folder) name one file."""
+    if not isinstance(a, str) or not isinstance(b, str):
+        return False
+    try:
+        return a == b or Path(a).resolve() == Path(b).resolve()
+    except OSError:
+        return False
+
+
 def _first_difference(old, new, key: str) -> tuple[str, object, object] | None:
     """(dotted key, old value, new value) of the first leaf where two JSON values differ."""
     if isinstance(old, dict) and isinstance(new, dict):
@@ -160,6 +170,11 @@ class Manifest:
         }
         old = self.data.get("splits", {}).get(job.split, {})
         old = old if isinstance(old, dict) and not job.overwrite else {}
+        if _same_file(old.get("scene"), job.scene):  # one preset, spelt another way: keep the recorded spelling
+            self.head["scene"] = old["scene"]
+            old_source = (old.get("config") or {}).get("source")
+            if _same_file(old_source, self.head["config"].get("source")):
+                self.head["config"]["source"] = old_source
         if old.get("segments"):
             self._check_same_inputs(old)
         same_run = all(old.get(k) == v for k, v in self.head.items())

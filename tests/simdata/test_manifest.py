@@ -121,3 +121,21 @@ def test_the_manifest_refuses_another_subset_in_the_folder(tmp_path):
             Manifest(_job(tmp_path, subset="subset_A", **kw), cfg, "v2.1.0")
     assert (tmp_path / "manifest.json").read_bytes() == before
     Manifest(_job(tmp_path, split="train"), cfg, "v2.1.0")  # the same subset: another split is fine
+
+
+def test_resume_takes_a_preset_path_spelt_another_way(tmp_path, monkeypatch):
+    """`--resume` of the same preset file, given relative once and absolute once, reuses the records
+    and keeps the spelling the manifest recorded; another file is still refused."""
+    cfg = load_scene("tiny")
+    (tmp_path / "p").mkdir()
+    (tmp_path / "p" / "a.toml").write_text("")
+    (tmp_path / "p" / "b.toml").write_text("")
+    monkeypatch.chdir(tmp_path)
+    out = tmp_path / "out"
+    m = Manifest(_job(out, scene="p/a.toml"), cfg, "v2.1.0")
+    m.start()
+    m.done({"segment_id": "00000", "files": {}})
+    again = Manifest(_job(out, scene=str(tmp_path / "p" / "a.toml"), resume=True), cfg, "v2.1.0")
+    assert sorted(again.previous) == ["00000"] and again.head["scene"] == "p/a.toml"
+    with pytest.raises(ValueError, match=r"--resume: .* was made with scene = \"p/a.toml\""):
+        Manifest(_job(out, scene="p/b.toml", resume=True), cfg, "v2.1.0")
