@@ -113,8 +113,14 @@ def test_an_interrupt_right_after_the_temporary_is_made_leaves_nothing(tmp_path,
         return out
 
     monkeypatch.setattr(files, "make_temp_file", made_then_interrupted)
-    with pytest.raises(KeyboardInterrupt):
-        atomic_write(tmp_path / "f.bin", b"data")
+    # Python's own SIGINT handler, whatever the process inherited: a shell that starts a job in the
+    # background hands it SIGINT ignored, and Python then keeps it ignored
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            atomic_write(tmp_path / "f.bin", b"data")
+    finally:
+        signal.signal(signal.SIGINT, previous)
     assert list(tmp_path.iterdir()) == []
 
 
