@@ -22,7 +22,7 @@ class CheckpointError(ValueError):
 
 
 def git_revision() -> str:
-    root = Path(__file__).resolve().parents[2]
+    root = Path(__file__).resolve().parents[1]  # the checkout holding the hgeo package
     try:
         rev = subprocess.run(['git', 'rev-parse', 'HEAD'], cwd=root, capture_output=True, text=True, check=False,
                              timeout=10).stdout.strip()
