@@ -1,7 +1,7 @@
 """The segmenter's thin-class levers, one at a time against the baseline, at the same step count.
 
     python benchmarks/segmenter_levers.py --data DATA --out OUT [--cover-data DATA2] [--steps N] [--seed S]
-        [--levers baseline dice lovasz rare cover] [--bev]
+        [--levers baseline dice lovasz rare cover] [--bev] [--set model.channels=[16,32,64,128] ...]
 
 ``DATA`` is a rendered dataset with train and val splits (``benchmarks/segmenter.py``'s:
 ``configs/segmenter_scene.toml``, 8 train segments x 8 frames seed 0, 2 val x 8 seed 1);
@@ -54,6 +54,8 @@ def main(argv=None) -> int:
     ap.add_argument("--levers", nargs="+", default=list(LEVERS),
                     help=f"levers to run, of {', '.join(LEVERS)}, or several joined with + (default: each alone)")
     ap.add_argument("--bev", action="store_true", help="also score each lever's prior in BEV against the oracle")
+    ap.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
+                    help="override a key of configs/segmenter.toml for every lever (repeatable)")
     args = ap.parse_args(argv)
     for lever in args.levers:
         if any(part not in LEVERS for part in lever.split("+")):
@@ -66,8 +68,9 @@ def main(argv=None) -> int:
     from hgeo.segmenter.config import SEG_CLASSES, SegmenterConfig
     from hgeo.segmenter.evaluate import evaluate
     from hgeo.segmenter.train import train
+    from simdata.tomlconfig import parse_assignments
 
-    base = SegmenterConfig.load(ROOT / "configs" / "segmenter.toml")
+    base = SegmenterConfig.load(ROOT / "configs" / "segmenter.toml", parse_assignments(args.sets))
     if args.steps:
         base = base.replace_train(steps=args.steps)
     if args.seed is not None:
