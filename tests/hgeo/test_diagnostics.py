@@ -4,6 +4,7 @@ on an untrained tiny model (real SUMO + Mitsuba frames)."""
 from __future__ import annotations
 
 import json
+import pickle
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -311,3 +312,30 @@ def test_lane_breakdown_bins_every_gt_lane_once_per_breakdown(tiny_run, tmp_path
                                      '--frames', f'{seg}:0', f'{seg}:1', '--out', str(out)])
     sheet.main()
     assert out.read_bytes()[:4] == b'\x89PNG'
+
+
+def test_lane_nms_zeroes_the_lower_of_two_near_lanes_only():
+    sc = _benchmark('lane_scoring')
+    x = np.linspace(0.0, 20.0, 11)
+    line = lambda y: np.stack([x, np.full_like(x, y), np.zeros_like(x)], 1)
+    preds = [line(0.0), line(0.5), line(4.0)]
+    conf = np.array([0.6, 0.9, 0.3])
+    assert sc.nms_confidences(preds, conf, 1.0).tolist() == [0.0, 0.9, 0.3]
+    assert sc.nms_confidences(preds, conf, 0.4).tolist() == conf.tolist()  # nothing within 0.4 m
+    assert sc.nms_confidences(preds, conf, 5.0).tolist() == [0.0, 0.9, 0.0]
+    assert sc.nms_confidences(preds[:1], conf[:1], 1.0).tolist() == [0.6]
+
+
+def test_lane_scoring_report_on_a_trained_run(tiny_run, tmp_path, monkeypatch):
+    sc = _benchmark('lane_scoring')
+    out = tmp_path / 'scoring.json'
+    monkeypatch.setattr('sys.argv', ['lane_scoring', '--ckpt', str(tiny_run.a), '--data', str(tiny_run.data),
+                                     '--radii', '0', '2', '--out', str(out)])
+    assert sc.main() == 0
+    report = json.loads(out.read_text())
+    assert report['DET_l'] == pytest.approx(report['DET_l_official'], abs=1e-6)
+    assert report['DET_l_nms']['0'] == report['DET_l']  # a radius of 0 suppresses nothing
+    assert 0.0 <= report['DET_l_oracle_scores'] <= 1.0
+    sub = pickle.loads((tmp_path / 'scoring_eval.pkl').read_bytes())
+    assert sum(b['predictions'] for b in report['bins']) == sum(
+        len(r['predictions']['lane_centerline']) for r in sub['results'].values())
