@@ -368,6 +368,12 @@ class ModelConfig:
             (``hgeo.models.vectormap.VectorMapModel``, StreamMapNet: divider, road-boundary and
             pedestrian-crossing polylines of ``num_points`` points) needs ``decoder = "refine"`` and has
             neither GCL nor a traffic-element head.
+        lane_quality: the lane classification target of a matched query. 0 (the default, TopoLogic
+            and the paper): 1. > 0: the lane's localisation quality ``exp(-d / lane_quality)``, with d
+            the mean distance in metres between its points and its GT's (detached), learned with a
+            quality focal loss (``hgeo.models.criterion.quality_focal``; GFL, VarifocalNet), so the
+            confidence ranks lanes by how close they lie. Unmatched queries keep the target 0. Not in
+            TopoLogic or the paper.
         num_cams: camera views the model takes (one learned embedding each): 6 for subset_B, 7 for
             subset_A. None (the default) follows ``len(data.cameras)`` (``resolved``), and 6
             (``views``) where no camera list is known.
@@ -410,6 +416,7 @@ class ModelConfig:
     z_range: tuple[float, float] = (-4.0, 4.0)
     focal_alpha: float = 0.25
     focal_gamma: float = 2.0
+    lane_quality: float = 0.0
     gal: GALConfig = field(default_factory=GALConfig)
     gcl: GCLConfig = field(default_factory=GCLConfig)
     matcher: MatcherCosts = field(default_factory=MatcherCosts)
@@ -453,6 +460,8 @@ class ModelConfig:
             raise ValueError(f"bev_input must be one of {', '.join(repr(v) for v in BEV_INPUTS)}, got {self.bev_input!r}")
         if self.num_points < 2 or self.decoder_layers < 1 or self.bev_layers < 0 or self.deform_points < 1:
             raise ValueError("num_points >= 2, decoder_layers >= 1, bev_layers >= 0, deform_points >= 1 required")
+        if not self.lane_quality >= 0.0:
+            raise ValueError(f"lane_quality must be >= 0 metres (0: binary targets), got {self.lane_quality}")
         if self.bev_neck < 0:
             raise ValueError(f"bev_neck must be >= 0 (residual blocks), got {self.bev_neck}")
 

@@ -1,7 +1,8 @@
 """Criterion (unweighted named losses) and ``total_loss`` (the one place weights apply).
 
 Loss keys (always all present, zero when a part is switched off):
-``lane_cls`` sigmoid focal over all queries / #GT lanes; ``lane_pts`` matched L1 (normalised BEV
+``lane_cls`` sigmoid focal over all queries / #GT lanes (with ``ModelConfig.lane_quality`` > 0 the quality
+focal loss, the matched queries' targets their localisation quality); ``lane_pts`` matched L1 (normalised BEV
 coordinates, mean over points of |du|+|dv|+|dw|) / #GT lanes; ``te_cls`` softmax focal over the 14
 classes (unmatched -> no-object) / #GT TEs; ``te_l1`` (cxcywh, summed over 4) and ``te_giou`` (1 - GIoU)
 / #GT TEs; ``topo_ll`` sigmoid focal of the similarity logits (``topology_ll_sim``, TopoLogic supervises them,
@@ -56,6 +57,16 @@ def sigmoid_focal(logits: torch.Tensor, targets: torch.Tensor, alpha: float, gam
     return (a_t * (1 - p_t).pow(gamma) * ce).sum()
 
 
+def quality_focal(logits: torch.Tensor, targets: torch.Tensor, alpha: float, gamma: float) -> torch.Tensor:
+    """Element-wise quality focal loss (GFL's QFL with RetinaNet's alpha), summed: ``a_t * |t - p|^gamma *
+    BCE(p, t)`` for soft targets t in [0, 1], ``a_t = alpha * t + (1 - alpha) * (1 - t)``. For targets of 0
+    and 1 it is `sigmoid_focal`."""
+    p = logits.sigmoid()
+    ce = F.binary_cross_entropy_with_logits(logits, targets, reduction="none")
+    a_t = alpha * targets + (1 - alpha) * (1 - targets)
+    return (a_t * (targets - p).abs().pow(gamma) * ce).sum()
+
+
 def softmax_focal(logits: torch.Tensor, targets: torch.Tensor, gamma: float) -> torch.Tensor:
     """logits (M, C), targets (M,) -> sum of (1 - p_t)^gamma * CE."""
     logp = logits.log_softmax(-1).gather(-1, targets[:, None]).squeeze(-1)
@@ -97,13 +108,19 @@ class Criterion(nn.Module):
     def _lane_losses(self, logits, points, gt, matches, n_lanes):
         target = torch.zeros_like(logits)
         pts_sum = logits.sum() * 0.0
+        tau = self.cfg.lane_quality
         for b, (pi, gi) in enumerate(matches):
             if pi.numel():
-                target[b, pi.to(logits.device)] = 1.0
-                p = to_normalized(points[b, pi.to(points.device)], self.cfg)
-                g = to_normalized(gt[b, gi.to(gt.device)], self.cfg)
+                pm, gm = points[b, pi.to(points.device)], gt[b, gi.to(gt.device)]
+                if tau > 0:  # the matched lane's localisation quality, metres (ModelConfig.lane_quality)
+                    quality = torch.exp(-(pm.detach() - gm).norm(dim=-1).mean(-1) / tau)
+                    target[b, pi.to(logits.device)] = quality.to(target.dtype)
+                else:
+                    target[b, pi.to(logits.device)] = 1.0
+                p, g = to_normalized(pm, self.cfg), to_normalized(gm, self.cfg)
                 pts_sum = pts_sum + (p - g).abs().sum(-1).mean(-1).sum()
-        cls = sigmoid_focal(logits, target, self.cfg.focal_alpha, self.cfg.focal_gamma) / n_lanes
+        focal = quality_focal if tau > 0 else sigmoid_focal
+        cls = focal(logits, target, self.cfg.focal_alpha, self.cfg.focal_gamma) / n_lanes
         return cls, pts_sum / n_lanes
 
     def forward(self, outputs: dict, batch: Any) -> dict[str, torch.Tensor]:

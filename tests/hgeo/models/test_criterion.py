@@ -104,3 +104,35 @@ def test_gcl_with_the_batch_lane_groups_is_the_gcl_that_groups_itself(unmatched)
     kept = groups.clone()
     b = rnd(out, replace(batch, lane_groups=kept))["gcl"]
     assert torch.equal(a, b) and torch.equal(kept, groups)
+
+
+def test_quality_focal_is_sigmoid_focal_on_binary_targets_and_favours_the_target_on_soft_ones():
+    from hgeo.models.criterion import quality_focal, sigmoid_focal
+
+    logits = torch.linspace(-4.0, 4.0, 9)
+    binary = (torch.arange(9) % 2).float()
+    assert torch.allclose(quality_focal(logits, binary, 0.25, 2.0), sigmoid_focal(logits, binary, 0.25, 2.0), rtol=1e-5)
+    soft = torch.full((9,), 0.3)
+    per = torch.stack([quality_focal(x[None], soft[:1], 0.25, 2.0) for x in logits])
+    best = logits[per.argmin()].sigmoid()
+    assert abs(float(best) - 0.3) < 0.15  # the loss is lowest where the confidence meets the quality target
+
+
+def test_lane_quality_targets_follow_the_matched_lanes_distance(batch):
+    cfg = tiny_config(lane_quality=1.0)
+    assert tiny_config().lane_quality == 0.0  # off by default: binary targets
+    with pytest.raises(ValueError, match="lane_quality"):
+        tiny_config(lane_quality=-1.0)
+    out = TopoModel(cfg)(batch)
+    N = batch.lanes.shape[1]
+    out = {**out, "lane_points": torch.zeros_like(out["lane_points"]) + 40.0}
+    out["lane_points"][:, :N] = batch.lanes
+    near = {**out, "lane_logits": torch.full_like(out["lane_logits"], -9.0)}
+    near["lane_logits"][:, :N][batch.lane_valid.bool()] = 9.0  # confident on the exact GT lanes: quality 1
+    far = {**near, "lane_points": out["lane_points"].clone()}
+    far["lane_points"][:, :N] = batch.lanes + 3.0  # the same lanes 3 m off in x, y and z
+    crit = Criterion(HungarianMatcher(cfg), cfg)
+    exact, off = crit(near, batch)["lane_cls"], crit(far, batch)["lane_cls"]
+    binary = Criterion(HungarianMatcher(tiny_config()), tiny_config())
+    assert float(exact) < 0.01 and float(off) > 10 * float(exact)  # a confident lane 5.2 m off is penalised
+    assert float(binary(far, batch)["lane_cls"]) < 0.01  # with binary targets it is not
