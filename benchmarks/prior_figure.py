@@ -21,24 +21,28 @@ from pathlib import Path
 import numpy as np
 
 
+def covered(meta: dict, cameras, cfg) -> np.ndarray:
+    """(H, W) bool: the BEV cells inside the IPM range that some camera of the frame images (the cells
+    ``hgeo.prior_score`` scores)."""
+    from hgeo.data.ipm import camera_coverage, ipm_range_mask
+    from hgeo.prior_score import frame_calibration
+
+    K, T, hw = frame_calibration(meta, cameras)
+    return ipm_range_mask(cfg).numpy() & camera_coverage(K, T, hw, cfg)[0].numpy()
+
+
 def busiest_frame(root: Path, split: str, cfg) -> int:
     """Index of the frame of ``split`` whose reference raster holds the most ped_crossing and stop_line
     cells inside the covered IPM range."""
     from hgeo.data.dataset import OpenLaneDataset
-    from hgeo.data.ipm import camera_coverage, ipm_range_mask
-    from hgeo.prior_score import frame_calibration, reference_bev
+    from hgeo.prior_score import reference_bev
 
     ds = OpenLaneDataset(root, split, cfg, with_images=False)
     rare = [k for k, c in enumerate(cfg.prior.classes) if c in ("ped_crossing", "stop_line")]
-    inside = ipm_range_mask(cfg).numpy()
     counts = []
     for i, token in enumerate(ds.tokens):
         ref = reference_bev(root, token, cfg)
-        if ref is None:
-            counts.append(-1)
-            continue
-        K, T, hw = frame_calibration(ds.info(i), ds.cameras)
-        counts.append(int((ref[rare] & inside & camera_coverage(K, T, hw, cfg)[0].numpy()).sum()))
+        counts.append(-1 if ref is None else int((ref[rare] & covered(ds.info(i), ds.cameras, cfg)).sum()))
     return int(np.argmax(counts))
 
 
@@ -52,15 +56,9 @@ def main(argv=None) -> int:
                     "frame with the most crossing and stop-line cells in view)")
     args = ap.parse_args(argv)
 
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     from hgeo.data.config import DataConfig
     from hgeo.data.dataset import OpenLaneDataset
-    from hgeo.data.ipm import camera_coverage, ipm_range_mask
-    from hgeo.prior_score import frame_calibration, iou_counts, reference_bev
-    from simdata.files import atomic_write_figure
+    from hgeo.prior_score import iou_counts, panels_png, reference_bev
 
     base = DataConfig()
     if args.frame is None:
@@ -78,27 +76,17 @@ def main(argv=None) -> int:
     ref = reference_bev(args.data, token, base)
     if ref is None:
         ap.error(f"{args.data}/{'/'.join(token)}: no bev/ raster or -ls.json to compare against")
-    K, T, hw = frame_calibration(meta, ds.cameras)
-    mask = ipm_range_mask(base).numpy() & camera_coverage(K, T, hw, base)[0].numpy()
+    mask = covered(meta, ds.cameras, base)
 
-    classes = base.prior.classes
-    ext = [base.bev_range[1], -base.bev_range[1], -base.bev_range[0], base.bev_range[0]]
-    fig, axes = plt.subplots(3, len(classes), figsize=(2.3 * len(classes), 11), squeeze=False)
-    rows = [("oracle", priors["gt"]), ("learned", priors["learned"]), ("raster", ref & mask)]
-    for r, (label, layers) in enumerate(rows):
-        for c, name in enumerate(classes):
-            ax = axes[r, c]
-            ax.imshow(np.asarray(layers[c], np.float32), cmap="magma", vmin=0, vmax=1, extent=ext)
-            ax.contour(np.flipud(mask), [0.5], colors="c", linewidths=0.5, extent=ext)
-            title = f"{label}: {name}"
-            if label != "raster":
-                inter, union = iou_counts(layers > 0.5, ref, mask)
-                title += f"\nIoU {inter[c] / union[c]:.2f}" if union[c] else "\nIoU -"
-            ax.set_title(title, fontsize=8)
-            ax.tick_params(labelsize=6)
-    fig.suptitle(f"{'/'.join(token)}: oracle and learned prior against the BEV raster (segmenter {args.segmenter.parent.name})", fontsize=8)
-    fig.tight_layout()
-    atomic_write_figure(args.out, fig, dpi=110)
+    def ious(layers: np.ndarray) -> list[str]:
+        inter, union = iou_counts(layers > 0.5, ref, mask)
+        return [f"IoU {i / u:.2f}" if u else "IoU -" for i, u in zip(inter, union)]
+
+    rows = [("oracle", priors["gt"], ious(priors["gt"])), ("learned", priors["learned"], ious(priors["learned"])),
+            ("raster", ref & mask, None)]
+    panels_png(args.out, rows, mask, base.prior.classes, base,
+               f"{'/'.join(token)}: oracle and learned prior against the BEV raster "
+               f"(segmenter {args.segmenter.parent.name})")
     print(args.out)
     return 0
 

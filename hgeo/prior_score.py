@@ -209,6 +209,12 @@ def compare_png(path: Path, prior: np.ndarray, ref: np.ndarray, mask: np.ndarray
                 title: str) -> None:
     """IPM evidence (top row) and reference raster (bottom row) per class; the cyan contour is
     the scored region ``mask`` (H, W) bool."""
+    panels_png(path, [("IPM", prior, None), ("raster", ref & mask, None)], mask, classes, cfg, title)
+
+
+def panels_png(path: Path, rows: list, mask: np.ndarray, classes, cfg: DataConfig, title: str) -> None:
+    """One row of BEV panels per ``(label, layers (C, H, W), notes)`` of ``rows``, one column per class;
+    ``notes``, None or C strings, is a second title line per panel. The cyan contour is ``mask`` (H, W)."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -216,14 +222,14 @@ def compare_png(path: Path, prior: np.ndarray, ref: np.ndarray, mask: np.ndarray
     from simdata.files import atomic_write_figure
 
     C = len(classes)
-    fig, axes = plt.subplots(2, C, figsize=(2.2 * C, 8.5), squeeze=False)
+    fig, axes = plt.subplots(len(rows), C, figsize=(2.2 * C, 4.25 * len(rows)), squeeze=False)
     ext = [cfg.bev_range[1], -cfg.bev_range[1], -cfg.bev_range[0], cfg.bev_range[0]]
-    for c, name in enumerate(classes):
-        for row, (img, lab) in enumerate([(prior[c], "IPM"), (ref[c] & mask, "raster")]):
+    for row, (lab, layers, notes) in enumerate(rows):
+        for c, name in enumerate(classes):
             ax = axes[row, c]
-            ax.imshow(img, cmap="magma", vmin=0, vmax=1, extent=ext)
+            ax.imshow(np.asarray(layers[c], np.float32), cmap="magma", vmin=0, vmax=1, extent=ext)
             ax.contour(np.flipud(mask), [0.5], colors="c", linewidths=0.5, extent=ext)
-            ax.set_title(f"{lab}: {name}", fontsize=8)
+            ax.set_title(f"{lab}: {name}" + (f"\n{notes[c]}" if notes else ""), fontsize=8)
             ax.tick_params(labelsize=6)
     fig.suptitle(title, fontsize=8)
     fig.tight_layout()
