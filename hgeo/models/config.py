@@ -374,6 +374,12 @@ class ModelConfig:
             quality focal loss (``hgeo.models.criterion.quality_focal``; GFL, VarifocalNet), so the
             confidence ranks lanes by how close they lie. Unmatched queries keep the target 0. Not in
             TopoLogic or the paper.
+        lane_rescore: the weight W of the BEV centerline heatmap in the confidence of a lane at
+            inference (needs ``bev_seg = true``). 0 (the default, TopoLogic and the paper): the
+            confidence is ``sigmoid(lane_logits)``. In (0, 1]: ``sigmoid(lane_logits)^(1 - W) *
+            heat^W``, with heat the mean of ``sigmoid(bev_seg)`` sampled bilinearly at the lane's
+            points (``TopoModel``'s ``lane_heat``): a lane lying off every centerline the dense head
+            sees is ranked down. Training and its losses are unchanged. Not in TopoLogic or the paper.
         num_cams: camera views the model takes (one learned embedding each): 6 for subset_B, 7 for
             subset_A. None (the default) follows ``len(data.cameras)`` (``resolved``), and 6
             (``views``) where no camera list is known.
@@ -417,6 +423,7 @@ class ModelConfig:
     focal_alpha: float = 0.25
     focal_gamma: float = 2.0
     lane_quality: float = 0.0
+    lane_rescore: float = 0.0
     gal: GALConfig = field(default_factory=GALConfig)
     gcl: GCLConfig = field(default_factory=GCLConfig)
     matcher: MatcherCosts = field(default_factory=MatcherCosts)
@@ -462,6 +469,11 @@ class ModelConfig:
             raise ValueError("num_points >= 2, decoder_layers >= 1, bev_layers >= 0, deform_points >= 1 required")
         if not self.lane_quality >= 0.0:
             raise ValueError(f"lane_quality must be >= 0 metres (0: binary targets), got {self.lane_quality}")
+        if not 0.0 <= self.lane_rescore <= 1.0:
+            raise ValueError(f"lane_rescore must be in [0, 1] (the heatmap's weight in the lane confidence), got "
+                             f"{self.lane_rescore}")
+        if self.lane_rescore and not self.bev_seg:
+            raise ValueError("lane_rescore > 0 scores the lanes with the BEV centerline heatmap: set bev_seg = true")
         if self.bev_neck < 0:
             raise ValueError(f"bev_neck must be >= 0 (residual blocks), got {self.bev_neck}")
 

@@ -21,6 +21,28 @@ from .inputs import batch_field
 Outputs = dict[str, Any]
 
 
+def lane_heat(bev_seg: torch.Tensor, points: torch.Tensor) -> torch.Tensor:
+    """The mean of the BEV centerline heatmap along each lane.
+
+    Args:
+        bev_seg: (B, h, w) logits; row 0 is the front, column 0 the left (``coords.bev_cell_uv``).
+        points: (B, Q, K, 2 or 3) normalised (u, v[, w]).
+
+    Returns:
+        (B, Q) the mean over the K points of ``sigmoid(bev_seg)`` sampled bilinearly (0 outside the grid).
+
+    Raises:
+        ValueError: the batch sizes differ, or the points are not (B, Q, K, 2 or 3).
+    """
+    if bev_seg.dim() != 3 or points.dim() != 4 or points.shape[-1] not in (2, 3) or points.shape[0] != bev_seg.shape[0]:
+        raise ValueError(f"lane_heat: bev_seg (B, h, w) and points (B, Q, K, 2|3), got {tuple(bev_seg.shape)} "
+                         f"and {tuple(points.shape)}")
+    u, v = points[..., 0], points[..., 1]
+    grid = torch.stack((1.0 - 2.0 * v, 1.0 - 2.0 * u), dim=-1).to(bev_seg.dtype)  # (x: columns, y: rows)
+    heat = nn.functional.grid_sample(bev_seg.sigmoid()[:, None], grid, align_corners=False, padding_mode="zeros")
+    return heat[:, 0].mean(-1)
+
+
 class TopoModel(nn.Module):
     """``forward(batch) -> Outputs`` (docs/hgeo_design.md). Reads only ``images (B, 6, 3, H, W)``,
     ``intrinsics (B, 6, 3, 3)``, ``ego_SE3_cam (B, 6, 4, 4)`` and ``prior_bev (B, C, Hp, Wp)`` (only when
@@ -37,7 +59,10 @@ class TopoModel(nn.Module):
     - ``gcl_embed (B, Q, proj_dim)`` L2-normalised when ``gcl.contrastive``,
     - ``bev_seg (B, bev_h, bev_w)`` logits of the BEV centerline map when ``bev_seg`` (with
       ``query_init = "bev_topk"`` its top-k cells seed the queries once ``seeding`` is on:
-      ``start_seeding``),
+      ``start_seeding``), and ``lane_heat (B, Q)`` in [0, 1]: its sigmoid at each lane's points,
+      averaged (``lane_heat``; detached),
+    - ``lane_scores (B, Q)`` the lanes' confidences, ``sigmoid(lane_logits)^(1 - W) * lane_heat^W``,
+      in eval mode when ``lane_rescore = W > 0`` (without it the confidence is ``sigmoid(lane_logits)``),
     - ``o2m_logits (B, Qo)``, ``o2m_points (B, Qo, 11, 3)`` metres (also in each ``aux`` entry): the
       one-to-many branch, in training mode only,
     - ``dn_logits (B, Nd)``, ``dn_points (B, Nd, 11, 3)`` metres (also in ``aux``) and ``denoise`` (the
@@ -107,6 +132,10 @@ class TopoModel(nn.Module):
             out["gcl_embed"] = self.projection(q)
         if bev_seg is not None:
             out["bev_seg"] = bev_seg
+            out["lane_heat"] = lane_heat(bev_seg.detach(), last["points"].detach())
+            w = self.cfg.lane_rescore
+            if w > 0 and not self.training:
+                out["lane_scores"] = out["lane_logits"].sigmoid() ** (1.0 - w) * out["lane_heat"].clamp(min=0.0) ** w
         if "o2m_logits" in last and self.training:  # the one-to-many branch is training only
             out["o2m_logits"], out["o2m_points"] = last["o2m_logits"], to_meters(last["o2m_points"], self.cfg)
             for a, d in zip(out["aux"], layers[:-1]):

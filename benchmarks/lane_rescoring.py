@@ -1,0 +1,96 @@
+"""Lane confidences rescored with the BEV centerline heatmap (`model.lane_rescore`), at several weights.
+
+    .venv/bin/python benchmarks/lane_rescoring.py --ckpt RUN/last.pt --data DATA [--split val]
+        [--weights 0 0.25 0.5 0.75 1] [--out OUT.json]
+
+The checkpoint runs once over DATA's split (it needs `model.bev_seg = true`, which trains the dense
+head). Each weight W then scores the same predictions with the confidence
+`sigmoid(lane_logits)^(1 - W) * lane_heat^W` (`hgeo.models.model.lane_heat`: the heatmap's mean
+along the lane), as `model.lane_rescore = W` would at inference, with the official metrics
+(`hgeo.metrics.evaluate_centerline`). W = 0 is the model's own confidence. Also printed: the
+share of the predictions that lie within 3 m of a GT lane among the top-ranked (the 13 highest of
+each frame, about the GT count), for each W.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from hgeo import diagnostics as dg
+from hgeo.metrics import evaluate_centerline
+from hgeo.train.evaluate import open_split, predict
+from hgeo.train.submission import submission
+from simdata.files import atomic_write_json
+
+TOP_K = 13
+
+
+def rescored(results: dict, heat: dict, weight: float) -> dict:
+    """A copy of the per-frame `results` (`hgeo.train.evaluate.predict`, every query kept, in query
+    order) with each lane's confidence `c^(1 - weight) * h^weight`, h its frame's `heat` row."""
+    out = {}
+    for token, r in results.items():
+        p = r["predictions"]
+        h = heat[token]
+        lanes = [{**lane, "confidence": float(lane["confidence"] ** (1.0 - weight) * max(h[i], 0.0) ** weight)}
+                 for i, lane in enumerate(p["lane_centerline"])]
+        out[token] = {"predictions": {**p, "lane_centerline": lanes}}
+    return out
+
+
+def top_precision(frames: list[dict], k: int = TOP_K, radius: float = 3.0) -> float:
+    """Share of each frame's `k` highest-confidence predictions that lie within `radius` metres
+    (discrete Fréchet) of some GT lane, over `dg.lane_frames` frames."""
+    hits, n = 0, 0
+    for f in frames:
+        conf = np.asarray(f["conf"], np.float64)
+        if not len(conf):
+            continue
+        top = np.argsort(-conf, kind="stable")[:k]
+        near = f["frechet"].min(0)[top] < radius if f["frechet"].size else np.zeros(len(top), bool)
+        hits, n = hits + int(near.sum()), n + len(top)
+    return hits / max(n, 1)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--ckpt", type=Path, required=True)
+    ap.add_argument("--data", type=Path, required=True)
+    ap.add_argument("--split", default="val")
+    ap.add_argument("--weights", type=float, nargs="+", default=[0.0, 0.25, 0.5, 0.75, 1.0])
+    ap.add_argument("--out", type=Path)
+    args = ap.parse_args(argv)
+
+    model, cfg, _state, gt, ds, loader, device = open_split(args.ckpt, args.data, args.split, device="cpu")
+    if not cfg.model.bev_seg:
+        raise SystemExit(f"{args.ckpt}: model.bev_seg is false, so the model has no BEV centerline heatmap to rescore with")
+    heat: dict = {}
+
+    def keep_heat(outputs, batch):
+        for b, token in enumerate(batch.tokens):
+            heat[tuple(token)] = outputs["lane_heat"][b].float().cpu().numpy()
+
+    with torch.no_grad():
+        results = predict(model, loader, device, progress=True, cameras=ds.cameras, on_outputs=keep_heat)
+    results = {t: r for t, r in results.items() if t in gt}
+    report = {"ckpt": str(args.ckpt), "split": args.split, "frames": len(results), "weights": {}}
+    print(f"{args.ckpt} on {args.split} ({len(results)} frames)")
+    print(f"  {'W':>5s} {'DET_l':>7s} {'TOP_ll':>7s} {'OLS':>7s}  top-{TOP_K} within 3 m")
+    for w in args.weights:
+        sub = submission(rescored(results, heat, w))
+        metrics = {k: float(v) for k, v in evaluate_centerline(gt, sub, split=args.split).items()}
+        metrics[f"top{TOP_K}_within_3m"] = top_precision(dg.lane_frames(gt, sub, args.split))
+        report["weights"][f"{w:g}"] = metrics
+        print(f"  {w:5.2f} {metrics['DET_l']:7.4f} {metrics['TOP_ll']:7.4f} {metrics['OLS']:7.4f}  "
+              f"{metrics[f'top{TOP_K}_within_3m']:.3f}")
+    if args.out:
+        atomic_write_json(args.out, report, indent=1)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
