@@ -339,3 +339,29 @@ def test_lane_scoring_report_on_a_trained_run(tiny_run, tmp_path, monkeypatch):
     sub = pickle.loads((tmp_path / 'scoring_eval.pkl').read_bytes())
     assert sum(b['predictions'] for b in report['bins']) == sum(
         len(r['predictions']['lane_centerline']) for r in sub['results'].values())
+
+
+def test_lane_rescoring_weights_the_heatmap_in_and_zero_keeps_the_models_scores(tiny_run, tmp_path, monkeypatch):
+    from hgeo.experiment.references import untrained_checkpoint
+    from hgeo.train.config import Config
+    from hgeo.train.evaluate import evaluate
+
+    rs = _benchmark('lane_rescoring')
+    lanes = [{'id': 0, 'confidence': 0.64}, {'id': 1, 'confidence': 0.25}]
+    results = {('val', 's', '0'): {'predictions': {'lane_centerline': lanes, 'traffic_element': []}}}
+    heat = {('val', 's', '0'): np.array([0.25, 1.0])}
+    conf = lambda w: [x['confidence'] for x in rs.rescored(results, heat, w)[('val', 's', '0')]['predictions']['lane_centerline']]
+    assert conf(0.0) == [0.64, 0.25] and conf(1.0) == [0.25, 1.0] and conf(0.5) == pytest.approx([0.4, 0.5])
+    assert lanes[0]['confidence'] == 0.64  # the input is left as it was
+
+    with pytest.raises(SystemExit, match='bev_seg'):  # the tiny config has no dense head
+        rs.main(['--ckpt', str(tiny_run.a), '--data', str(tiny_run.data)])
+    ckpt = untrained_checkpoint(Config.load(ROOT / 'configs' / 'tiny.toml', {'model.bev_seg': True}), tmp_path / 'seg.pt')
+    out = tmp_path / 'rescoring.json'
+    assert rs.main(['--ckpt', str(ckpt), '--data', str(tiny_run.data), '--weights', '0', '1', '--out', str(out)]) == 0
+    report = json.loads(out.read_text())
+    official = evaluate(ckpt, tiny_run.data, split='val', progress=False)
+    assert report['weights']['0']['DET_l'] == pytest.approx(official['DET_l'], abs=1e-6)
+    assert report['weights']['0']['TOP_ll'] == pytest.approx(official['TOP_ll'], abs=1e-6)
+    assert set(report['weights']) == {'0', '1'} and report['frames'] == 2
+    assert all(0.0 <= m['top13_within_3m'] <= 1.0 for m in report['weights'].values())
