@@ -30,6 +30,14 @@ def make_extrinsics() -> torch.Tensor:
     return torch.stack(out)
 
 
+def straight_lane(x0: float, x1: float, y: float, n: int = 11) -> torch.Tensor:
+    """(n, 3) metres: a lane from x0 to x1 at lateral offset y, z = 0."""
+    pts = torch.zeros(n, 3)
+    pts[:, 0] = torch.linspace(x0, x1, n)
+    pts[:, 1] = y
+    return pts
+
+
 def fake_batch(B: int = 2, H: int = 36, W: int = 64, N: int = 3, T: int = 2, C: int = 4, empty_first: bool = False,
                seed: int = 0) -> Batch:
     g = torch.Generator().manual_seed(seed)

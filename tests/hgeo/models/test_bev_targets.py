@@ -8,12 +8,7 @@ import torch
 from hgeo.models import tiny_config
 from hgeo.models.bev_targets import centerline_cells
 
-
-def _straight(x0, x1, y, n=11):
-    pts = torch.zeros(n, 3)
-    pts[:, 0] = torch.linspace(x0, x1, n)
-    pts[:, 1] = y
-    return pts
+from .conftest import straight_lane as _straight
 
 
 def test_a_straight_lane_fills_one_column_over_its_length():

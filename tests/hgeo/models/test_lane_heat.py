@@ -11,12 +11,7 @@ from hgeo.models.coords import to_normalized
 from hgeo.models.model import lane_heat
 from hgeo.train.submission import to_submission
 
-
-def _straight(x0, x1, y, n=11):
-    pts = torch.zeros(n, 3)
-    pts[:, 0] = torch.linspace(x0, x1, n)
-    pts[:, 1] = y
-    return pts
+from .conftest import straight_lane as _straight
 
 
 def test_the_heat_of_a_lane_is_high_on_its_own_cells_and_low_off_them():
