@@ -146,6 +146,9 @@ def main(argv=None) -> int:
     ap.add_argument('--threads', type=int, default=0, help='torch threads (0: torch default)')
     ap.add_argument('--title', default='')
     ap.add_argument('--init-from', type=Path, help="start from this checkpoint's weights (a fresh schedule)")
+    ap.add_argument('--no-references', action='store_true',
+                    help='skip the constant and nearest-prior predictors (e.g. a warm restart on the data of a '
+                         'curve that has them)')
     ap.add_argument('--train-eval-frames', type=int, default=40,
                     help='training frames scored at each point, evenly spread (0: all)')
     args = ap.parse_args(argv)
@@ -203,12 +206,13 @@ def main(argv=None) -> int:
               'init_from': str(args.init_from) if args.init_from else None,
               'threads': torch.get_num_threads(), 'points': [], 'losses': []}
     try:
-        report['constant'] = constant_predictor(args.data, args.const_frames)
-        c = report['constant']['best']
-        print(f'constant predictor (best of {report["constant"]["frames"]} frames): val DET_l {c["DET_l"]:.4f} '
-              f'TOP_ll {c["TOP_ll"]:.4f} OLS {c["OLS"]:.4f}; median DET_l {report["constant"]["median_DET_l"]:.4f}',
-              flush=True)
-        if cfg.data.prior.source != 'none':
+        if not args.no_references:
+            report['constant'] = constant_predictor(args.data, args.const_frames)
+            c = report['constant']['best']
+            print(f'constant predictor (best of {report["constant"]["frames"]} frames): val DET_l {c["DET_l"]:.4f} '
+                  f'TOP_ll {c["TOP_ll"]:.4f} OLS {c["OLS"]:.4f}; median DET_l {report["constant"]["median_DET_l"]:.4f}',
+                  flush=True)
+        if cfg.data.prior.source != 'none' and not args.no_references:
             near = nearest_prior_predictor(args.data, cfg.data)
             report['nearest_prior'] = {k: near[k] for k in ('metrics', 'frames', 'mean_iou', 'mean_shift_m')}
             m = near['metrics']
