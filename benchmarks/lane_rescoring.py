@@ -1,7 +1,7 @@
 """Lane confidences rescored with the BEV centerline heatmap (`model.lane_rescore`), at several weights.
 
     .venv/bin/python benchmarks/lane_rescoring.py --ckpt RUN/last.pt --data DATA [--split val]
-        [--weights 0 0.25 0.5 0.75 1] [--out OUT.json]
+        [--weights 0 0.25 0.5 0.75 1] [--out OUT.json] [--figure OUT.png [--figure-weight W]]
 
 The checkpoint runs once over DATA's split (it needs `model.bev_seg = true`, which trains the dense
 head). Each weight W then scores the same predictions with the confidence
@@ -9,7 +9,8 @@ head). Each weight W then scores the same predictions with the confidence
 along the lane), as `model.lane_rescore = W` would at inference, with the official metrics
 (`hgeo.metrics.evaluate_centerline`). W = 0 is the model's own confidence. Also printed: the
 share of the predictions that lie within 3 m of a GT lane among the top-ranked (the 13 highest of
-each frame, about the GT count), for each W.
+each frame, about the GT count), for each W. `--figure` draws the val frame with the most GT lanes:
+the heatmap, the GT lanes and each ranking's top 13, green within 3 m of a GT lane, red beyond.
 """
 
 from __future__ import annotations
@@ -56,6 +57,37 @@ def top_precision(frames: list[dict], k: int = TOP_K, radius: float = 3.0) -> fl
     return hits / max(n, 1)
 
 
+def figure(path: Path, frame: dict, heatmap: np.ndarray, heat: np.ndarray, weight: float, x_range, y_range) -> None:
+    """Two BEV panels of one `dg.lane_frames` frame over its `heatmap` (h, w) in [0, 1]: the top
+    `TOP_K` lanes by the model's confidence and by the confidence rescored with `weight`."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from simdata.files import atomic_write_figure
+
+    conf = np.asarray(frame["conf"], np.float64)
+    near = frame["frechet"].min(0) < 3.0 if frame["frechet"].size else np.zeros(len(conf), bool)
+    ext = [y_range[1], y_range[0], x_range[0], x_range[1]]  # column 0 left, row 0 front
+    fig, axes = plt.subplots(1, 2, figsize=(6.4, 6.0))
+    for ax, w in zip(axes, (0.0, weight)):
+        score = conf ** (1.0 - w) * np.clip(heat, 0.0, None) ** w
+        top = np.argsort(-score, kind="stable")[:TOP_K]
+        ax.imshow(heatmap, cmap="gray", vmin=0, vmax=1, extent=ext)
+        for g in frame["gts"]:
+            ax.plot(g[:, 1], g[:, 0], color="c", lw=2.5, alpha=0.6)
+        for i in top:
+            p = frame["preds"][i]
+            ax.plot(p[:, 1], p[:, 0], color="g" if near[i] else "r", lw=1.2)
+        ax.set_title(f"top {TOP_K}, W = {w:g}: {int(near[top].sum())} within 3 m", fontsize=8)
+        ax.set_xlim(ext[0], ext[1])
+        ax.set_ylim(ext[2], ext[3])
+        ax.tick_params(labelsize=6)
+    fig.suptitle(f"{'/'.join(frame['token'])}: heatmap (grey), GT lanes (cyan)", fontsize=8)
+    fig.tight_layout()
+    atomic_write_figure(path, fig, dpi=110)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--ckpt", type=Path, required=True)
@@ -63,16 +95,20 @@ def main(argv=None) -> int:
     ap.add_argument("--split", default="val")
     ap.add_argument("--weights", type=float, nargs="+", default=[0.0, 0.25, 0.5, 0.75, 1.0])
     ap.add_argument("--out", type=Path)
+    ap.add_argument("--figure", type=Path)
+    ap.add_argument("--figure-weight", type=float, default=0.5)
     args = ap.parse_args(argv)
 
     model, cfg, _state, gt, ds, loader, device = open_split(args.ckpt, args.data, args.split, device="cpu")
     if not cfg.model.bev_seg:
         raise SystemExit(f"{args.ckpt}: model.bev_seg is false, so the model has no BEV centerline heatmap to rescore with")
     heat: dict = {}
+    maps: dict = {}
 
     def keep_heat(outputs, batch):
         for b, token in enumerate(batch.tokens):
             heat[tuple(token)] = outputs["lane_heat"][b].float().cpu().numpy()
+            maps[tuple(token)] = outputs["bev_seg"][b].float().sigmoid().cpu().numpy()
 
     with torch.no_grad():
         results = predict(model, loader, device, progress=True, cameras=ds.cameras, on_outputs=keep_heat)
@@ -89,6 +125,12 @@ def main(argv=None) -> int:
               f"{metrics[f'top{TOP_K}_within_3m']:.3f}")
     if args.out:
         atomic_write_json(args.out, report, indent=1)
+    if args.figure:
+        frames = dg.lane_frames(gt, submission(results), args.split)
+        f = max(frames, key=lambda f: len(f["gts"]))
+        t = tuple(f["token"])
+        figure(args.figure, f, maps[t], heat[t], args.figure_weight, cfg.model.x_range, cfg.model.y_range)
+        print(f"wrote {args.figure}")
     return 0
 
 

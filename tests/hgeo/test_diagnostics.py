@@ -358,7 +358,10 @@ def test_lane_rescoring_weights_the_heatmap_in_and_zero_keeps_the_models_scores(
         rs.main(['--ckpt', str(tiny_run.a), '--data', str(tiny_run.data)])
     ckpt = untrained_checkpoint(Config.load(ROOT / 'configs' / 'tiny.toml', {'model.bev_seg': True}), tmp_path / 'seg.pt')
     out = tmp_path / 'rescoring.json'
-    assert rs.main(['--ckpt', str(ckpt), '--data', str(tiny_run.data), '--weights', '0', '1', '--out', str(out)]) == 0
+    png = tmp_path / 'rescoring.png'
+    assert rs.main(['--ckpt', str(ckpt), '--data', str(tiny_run.data), '--weights', '0', '1', '--out', str(out),
+                    '--figure', str(png)]) == 0
+    assert png.read_bytes()[:4] == b'\x89PNG'
     report = json.loads(out.read_text())
     official = evaluate(ckpt, tiny_run.data, split='val', progress=False)
     assert report['weights']['0']['DET_l'] == pytest.approx(official['DET_l'], abs=1e-6)
