@@ -9,8 +9,9 @@ head). Each weight W then scores the same predictions with the confidence
 along the lane), as `model.lane_rescore = W` would at inference, with the official metrics
 (`hgeo.metrics.evaluate_centerline`). W = 0 is the model's own confidence. Also printed: the
 share of the predictions that lie within 3 m of a GT lane among the top-ranked (the 13 highest of
-each frame, about the GT count), for each W. `--figure` draws the val frame with the most GT lanes:
-the heatmap, the GT lanes and each ranking's top 13, green within 3 m of a GT lane, red beyond.
+each frame, about the GT count), for each W. `--figure` draws the frame whose top 13 gain or lose the
+most lanes within 3 m by the rescoring (`--figure-weight`), ties broken by the GT count: the
+heatmap, the GT lanes and each ranking's top 13, green within 3 m of a GT lane, red beyond.
 """
 
 from __future__ import annotations
@@ -46,15 +47,19 @@ def rescored(results: dict, heat: dict, weight: float) -> dict:
 def top_precision(frames: list[dict], k: int = TOP_K, radius: float = 3.0) -> float:
     """Share of each frame's `k` highest-confidence predictions that lie within `radius` metres
     (discrete Fréchet) of some GT lane, over `dg.lane_frames` frames."""
-    hits, n = 0, 0
-    for f in frames:
-        conf = np.asarray(f["conf"], np.float64)
-        if not len(conf):
-            continue
-        top = np.argsort(-conf, kind="stable")[:k]
-        near = f["frechet"].min(0)[top] < radius if f["frechet"].size else np.zeros(len(top), bool)
-        hits, n = hits + int(near.sum()), n + len(top)
-    return hits / max(n, 1)
+    hits = sum(top_hits(f, None, 0.0, k, radius) for f in frames)
+    return hits / max(sum(min(k, len(f["conf"])) for f in frames), 1)
+
+
+def top_hits(frame: dict, heat, weight: float, k: int = TOP_K, radius: float = 3.0) -> int:
+    """How many of a `dg.lane_frames` frame's `k` best lanes, by confidence rescored with `weight`
+    and the lanes' `heat` (unused at weight 0), lie within `radius` metres of a GT lane."""
+    conf = np.asarray(frame["conf"], np.float64)
+    if weight:
+        conf = conf ** (1.0 - weight) * np.clip(heat, 0.0, None) ** weight
+    if not len(conf) or not frame["frechet"].size:
+        return 0
+    return int((frame["frechet"].min(0)[np.argsort(-conf, kind="stable")[:k]] < radius).sum())
 
 
 def figure(path: Path, frame: dict, heatmap: np.ndarray, heat: np.ndarray, weight: float, x_range, y_range) -> None:
@@ -127,7 +132,9 @@ def main(argv=None) -> int:
         atomic_write_json(args.out, report, indent=1)
     if args.figure:
         frames = dg.lane_frames(gt, submission(results), args.split)
-        f = max(frames, key=lambda f: len(f["gts"]))
+        w = args.figure_weight
+        f = max(frames, key=lambda f: (abs(top_hits(f, heat[tuple(f["token"])], w) - top_hits(f, None, 0.0)),
+                                       len(f["gts"])))
         t = tuple(f["token"])
         figure(args.figure, f, maps[t], heat[t], args.figure_weight, cfg.model.x_range, cfg.model.y_range)
         print(f"wrote {args.figure}")
