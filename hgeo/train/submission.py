@@ -28,8 +28,8 @@ def to_submission(outputs: dict, batch, score_threshold: float = 0.0) -> dict:
     """Per-frame predictions `{token: {'predictions': {...}}}` for one batch.
 
     Lanes: `lane_centerline` items with `points` (11, 3) metres (ego) and `confidence` =
-    `lane_scores` where the model gives them (`ModelConfig.lane_rescore`), else sigmoid(lane_logits). Traffic elements: `points` (2, 2) = [[x1, y1], [x2, y2]] pixels of the
-    ORIGINAL CAM_FRONT image, `attribute` = argmax over the 13 attribute classes, `confidence` =
+    `lane_scores` where the model gives them (`ModelConfig.lane_rescore`), else sigmoid(lane_logits).
+    Traffic elements: `points` (2, 2) = [[x1, y1], [x2, y2]] pixels of the ORIGINAL CAM_FRONT image, `attribute` = argmax over the 13 attribute classes, `confidence` =
     its softmax probability (the no-object class excluded). Queries below `score_threshold` are
     dropped. Topology: sigmoid probabilities between the kept items. Ids are unique across lanes
     and traffic elements of a frame (lanes 0..n-1, TEs n..n+k-1).
