@@ -24,6 +24,7 @@ import torch
 
 from hgeo import diagnostics as dg
 from hgeo.metrics import evaluate_centerline
+from hgeo.models.model import rescore
 from hgeo.train.evaluate import open_split, predict
 from hgeo.train.submission import submission
 from simdata.files import atomic_write_json
@@ -33,33 +34,28 @@ TOP_K = 13
 
 def rescored(results: dict, heat: dict, weight: float) -> dict:
     """A copy of the per-frame `results` (`hgeo.train.evaluate.predict`, every query kept, in query
-    order) with each lane's confidence `c^(1 - weight) * h^weight`, h its frame's `heat` row."""
+    order) with each lane's confidence rescored (`hgeo.models.model.rescore`) with its frame's `heat` row."""
     out = {}
     for token, r in results.items():
         p = r["predictions"]
-        h = heat[token]
-        lanes = [{**lane, "confidence": float(lane["confidence"] ** (1.0 - weight) * max(h[i], 0.0) ** weight)}
-                 for i, lane in enumerate(p["lane_centerline"])]
+        conf = rescore(np.array([lane["confidence"] for lane in p["lane_centerline"]], np.float64), heat[token], weight)
+        lanes = [{**lane, "confidence": float(c)} for lane, c in zip(p["lane_centerline"], conf)]
         out[token] = {"predictions": {**p, "lane_centerline": lanes}}
     return out
 
 
-def top_precision(frames: list[dict], k: int = TOP_K, radius: float = 3.0) -> float:
-    """Share of each frame's `k` highest-confidence predictions that lie within `radius` metres
-    (discrete Fréchet) of some GT lane, over `dg.lane_frames` frames."""
-    hits = sum(top_hits(f, None, 0.0, k, radius) for f in frames)
-    return hits / max(sum(min(k, len(f["conf"])) for f in frames), 1)
-
-
-def top_hits(frame: dict, heat, weight: float, k: int = TOP_K, radius: float = 3.0) -> int:
-    """How many of a `dg.lane_frames` frame's `k` best lanes, by confidence rescored with `weight`
-    and the lanes' `heat` (unused at weight 0), lie within `radius` metres of a GT lane."""
-    conf = np.asarray(frame["conf"], np.float64)
-    if weight:
-        conf = conf ** (1.0 - weight) * np.clip(heat, 0.0, None) ** weight
+def top_hits(frame: dict, conf: np.ndarray, k: int = TOP_K, radius: float = 3.0) -> int:
+    """How many of a `dg.lane_frames` frame's `k` best lanes by `conf` (one per prediction) lie
+    within `radius` metres (discrete Fréchet) of a GT lane."""
     if not len(conf) or not frame["frechet"].size:
         return 0
-    return int((frame["frechet"].min(0)[np.argsort(-conf, kind="stable")[:k]] < radius).sum())
+    return int((frame["frechet"].min(0)[np.argsort(-np.asarray(conf), kind="stable")[:k]] < radius).sum())
+
+
+def top_precision(frames: list[dict], confs: list, k: int = TOP_K) -> float:
+    """Share of each frame's `k` highest-`confs` predictions within 3 m of some GT lane, over
+    `dg.lane_frames` frames."""
+    return sum(top_hits(f, c, k) for f, c in zip(frames, confs)) / max(sum(min(k, len(c)) for c in confs), 1)
 
 
 def figure(path: Path, frame: dict, heatmap: np.ndarray, heat: np.ndarray, weight: float, x_range, y_range) -> None:
@@ -76,7 +72,7 @@ def figure(path: Path, frame: dict, heatmap: np.ndarray, heat: np.ndarray, weigh
     ext = [y_range[1], y_range[0], x_range[0], x_range[1]]  # column 0 left, row 0 front
     fig, axes = plt.subplots(1, 2, figsize=(6.4, 6.0))
     for ax, w in zip(axes, (0.0, weight)):
-        score = conf ** (1.0 - w) * np.clip(heat, 0.0, None) ** w
+        score = rescore(conf, heat, w)
         top = np.argsort(-score, kind="stable")[:TOP_K]
         ax.imshow(heatmap, cmap="gray", vmin=0, vmax=1, extent=ext)
         for g in frame["gts"]:
@@ -121,21 +117,23 @@ def main(argv=None) -> int:
     report = {"ckpt": str(args.ckpt), "split": args.split, "frames": len(results), "weights": {}}
     print(f"{args.ckpt} on {args.split} ({len(results)} frames)")
     print(f"  {'W':>5s} {'DET_l':>7s} {'TOP_ll':>7s} {'OLS':>7s}  top-{TOP_K} within 3 m")
+    frames = dg.lane_frames(gt, submission(results), args.split)  # the geometry, once: only the scores change
+    own = [np.asarray(f["conf"], np.float64) for f in frames]
     for w in args.weights:
-        sub = submission(rescored(results, heat, w))
-        metrics = {k: float(v) for k, v in evaluate_centerline(gt, sub, split=args.split).items()}
-        metrics[f"top{TOP_K}_within_3m"] = top_precision(dg.lane_frames(gt, sub, args.split))
+        metrics = {k: float(v) for k, v in
+                   evaluate_centerline(gt, submission(rescored(results, heat, w)), split=args.split).items()}
+        metrics[f"top{TOP_K}_within_3m"] = top_precision(
+            frames, [rescore(c, heat[tuple(f["token"])], w) for f, c in zip(frames, own)])
         report["weights"][f"{w:g}"] = metrics
         print(f"  {w:5.2f} {metrics['DET_l']:7.4f} {metrics['TOP_ll']:7.4f} {metrics['OLS']:7.4f}  "
               f"{metrics[f'top{TOP_K}_within_3m']:.3f}")
     if args.out:
         atomic_write_json(args.out, report, indent=1)
     if args.figure:
-        frames = dg.lane_frames(gt, submission(results), args.split)
         w = args.figure_weight
-        f = max(frames, key=lambda f: (abs(top_hits(f, heat[tuple(f["token"])], w) - top_hits(f, None, 0.0)),
-                                       len(f["gts"])))
-        t = tuple(f["token"])
+        change = [abs(top_hits(f, rescore(c, heat[tuple(f["token"])], w)) - top_hits(f, c)) for f, c in zip(frames, own)]
+        i = max(range(len(frames)), key=lambda i: (change[i], len(frames[i]["gts"])))
+        f, t = frames[i], tuple(frames[i]["token"])
         figure(args.figure, f, maps[t], heat[t], args.figure_weight, cfg.model.x_range, cfg.model.y_range)
         print(f"wrote {args.figure}")
     return 0

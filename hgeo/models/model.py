@@ -43,6 +43,12 @@ def lane_heat(bev_seg: torch.Tensor, points: torch.Tensor) -> torch.Tensor:
     return heat[:, 0].mean(-1)
 
 
+def rescore(conf, heat, weight: float):
+    """``conf^(1 - weight) * heat^weight``: the lane confidence of ``ModelConfig.lane_rescore``, for
+    tensors or arrays of one shape (confidences and ``lane_heat``, both in [0, 1])."""
+    return conf ** (1.0 - weight) * heat ** weight
+
+
 class TopoModel(nn.Module):
     """``forward(batch) -> Outputs`` (docs/hgeo_design.md). Reads only ``images (B, 6, 3, H, W)``,
     ``intrinsics (B, 6, 3, 3)``, ``ego_SE3_cam (B, 6, 4, 4)`` and ``prior_bev (B, C, Hp, Wp)`` (only when
@@ -135,7 +141,7 @@ class TopoModel(nn.Module):
             out["lane_heat"] = lane_heat(bev_seg.detach(), last["points"].detach())
             w = self.cfg.lane_rescore
             if w > 0 and not self.training:
-                out["lane_scores"] = out["lane_logits"].sigmoid() ** (1.0 - w) * out["lane_heat"].clamp(min=0.0) ** w
+                out["lane_scores"] = rescore(out["lane_logits"].sigmoid(), out["lane_heat"], w)
         if "o2m_logits" in last and self.training:  # the one-to-many branch is training only
             out["o2m_logits"], out["o2m_points"] = last["o2m_logits"], to_meters(last["o2m_points"], self.cfg)
             for a, d in zip(out["aux"], layers[:-1]):
