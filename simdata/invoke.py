@@ -38,9 +38,9 @@ class GenerateCommandError(RuntimeError):
 
 def generate_args(scene, out, *, split: str = "train", segments: int = 1, frames: int | None = None,
                   seed: int = 0, workers: int = 1, render: bool = True, resume: bool = True,
-                  sets: dict | None = None) -> list[str]:
+                  sets: dict | None = None, subset: str | None = None) -> list[str]:
     """The ``simdata generate`` arguments of a run (``sets``: ``{dotted scene key: value}``, as
-    ``--set KEY=VALUE``, values written as TOML)."""
+    ``--set KEY=VALUE``, values written as TOML; ``subset``: ``--subset``, e.g. ``subset_A``)."""
     args = ["generate", str(scene), "--out", str(out), "--split", split, "--segments", str(segments),
             "--seed", str(seed), "--workers", str(workers)]
     if frames is not None:
@@ -49,6 +49,8 @@ def generate_args(scene, out, *, split: str = "train", segments: int = 1, frames
         args.append("--no-render")
     if resume:
         args.append("--resume")
+    if subset:
+        args += ["--subset", subset]
     for key, value in (sets or {}).items():
         args += ["--set", f"{key}={toml_value(value)}"]
     return args
@@ -56,7 +58,7 @@ def generate_args(scene, out, *, split: str = "train", segments: int = 1, frames
 
 def generate(scene, out, *, split: str = "train", segments: int = 1, frames: int | None = None, seed: int = 0,
              workers: int = 1, render: bool = True, resume: bool = True, sets: dict | None = None,
-             progress: bool = False, cwd=None) -> Path:
+             subset: str | None = None, progress: bool = False, cwd=None) -> Path:
     """``simdata generate SCENE --out OUT ...`` in a child process; returns ``out``.
 
     Args:
@@ -64,6 +66,7 @@ def generate(scene, out, *, split: str = "train", segments: int = 1, frames: int
         frames: frames per segment (None: the preset's ``frames.count``).
         resume: keep the finished segments of a run made from the same inputs (``--resume``).
         sets: scene overrides, ``{dotted key: value}`` (``{"road.lanes": 2}``).
+        subset: ``--subset`` (None: the preset's rig; ``subset_A``: the seven Argoverse 2 cameras).
         progress: show simdata's progress bar and messages as they come (otherwise its output is
             kept quiet); its last error line is reported either way.
         cwd: simdata's working folder (a relative ``scene`` and ``out`` are taken from there).
@@ -72,7 +75,7 @@ def generate(scene, out, *, split: str = "train", segments: int = 1, frames: int
         GenerateCommandError: simdata exited with an error (a bad scene, a failed segment).
     """
     args = generate_args(scene, out, split=split, segments=segments, frames=frames, seed=seed, workers=workers,
-                         render=render, resume=resume, sets=sets)
+                         render=render, resume=resume, sets=sets, subset=subset)
     if not progress:
         args.append("--quiet")
     proc = subprocess.Popen([sys.executable, "-m", "simdata.cli", *args], stdout=None if progress else subprocess.DEVNULL,

@@ -1,7 +1,9 @@
 """`hgeo experiment prepare|run|report|check|references`.
 
-    hgeo experiment prepare --protocol cpu [--out DATA] [--workers W]
+    hgeo experiment prepare --protocol cpu [--out DATA] [--workers W] [--pretraining-only]
     hgeo experiment run     --protocol cpu --table core [--data DATA] [--runs RUNS] [--seeds N] [--rows a,b] [--workers W]
+    hgeo experiment run     --protocol cpu --table pretraining [--shifts a,b] [--frames 10,30] [--freeze none]
+                            [--pretrained 'DIR/seed{seed}/last.pt'] [--data DATA] [--runs RUNS] [--seeds N] [--workers W]
     hgeo experiment report  --protocol cpu --table core [--runs RUNS] [--results DIR]
     hgeo experiment check   --protocol cpu --table core --against docs/results/core.json [--runs RUNS] [--rows a,b]
     hgeo experiment references --protocol cpu [--data DATA] [--split val|ood] [--const-frames K] [--max-shift M]
@@ -12,6 +14,9 @@
 `check` exits 1 when a value moved outside its stored interval; user errors are one line, exit 2.
 `references` scores the constant and the nearest-prior predictors (`hgeo.experiment.references`) on
 a prepared split into `DATA/references/<split>.json`, reused while its inputs are unchanged.
+`--table pretraining` is the protocol's `[experiment.pretraining]` (`hgeo.experiment.pretraining`):
+pretraining, then fine-tuning against scratch on each target; `prepare` writes the targets into
+`DATA/shifts/` (with `--pretraining-only`, only them), and `report` writes `RESULTS/pretraining.*`.
 """
 
 from __future__ import annotations
@@ -48,6 +53,8 @@ def add_experiment(sub) -> None:
     common(q, table=False)
     q.add_argument('--out', help='data folder (default experiments/<protocol>/data)')
     q.add_argument('--workers', type=positive_int, help='simdata generate --workers (default: the protocol\'s)')
+    q.add_argument('--pretraining-only', action='store_true',
+                   help='only the targets of [experiment.pretraining] (DATA/shifts/), not the splits')
     q.set_defaults(func=prepare_cmd)
 
     q = cmds.add_parser('run', help='train and score every (row, seed) of a table; finished runs are reused')
@@ -57,6 +64,7 @@ def add_experiment(sub) -> None:
     q.add_argument('--seeds', type=positive_int, help='seeds per row (default: the protocol\'s [experiment] seeds)')
     q.add_argument('--rows', help='comma-separated rows (default: all)')
     q.add_argument('--workers', type=positive_int, default=1, help='runs in parallel (threads split among them)')
+    pretraining_args(q)
     q.set_defaults(func=run_cmd)
 
     q = cmds.add_parser('report', help='write RESULTS/<table>.json, .md and .png from the finished runs')
@@ -64,6 +72,8 @@ def add_experiment(sub) -> None:
     q.add_argument('--runs', help='run folders (default experiments/<protocol>/runs)')
     q.add_argument('--results', help='output folder (default experiments/<protocol>/results)')
     q.add_argument('--seeds', type=positive_int, help='seeds per row (default: the protocol\'s)')
+    q.add_argument('--data', help='--table pretraining: prepared data (default experiments/<protocol>/data)')
+    q.add_argument('--pretrained', help='--table pretraining: the checkpoints the runs were fine-tuned from')
     q.set_defaults(func=report_cmd)
 
     q = cmds.add_parser('check', help='fail when a row\'s mean moved outside the interval of a stored report')
@@ -89,6 +99,23 @@ def add_experiment(sub) -> None:
     q.set_defaults(func=references_cmd)
 
 
+def pretraining_args(q) -> None:
+    q.add_argument('--shifts', help='--table pretraining: comma-separated targets (default: all)')
+    q.add_argument('--frames', help='--table pretraining: comma-separated frame counts (default: all)')
+    q.add_argument('--freeze', help='--table pretraining: comma-separated freeze variants (default: all)')
+    q.add_argument('--pretrained', help="--table pretraining: fine-tune these checkpoints ('{seed}' in the path) "
+                                        'instead of training the pretrain runs')
+
+
+def _frames(text: str | None) -> list[int] | None:
+    if not text:
+        return None
+    try:
+        return [int(x) for x in _rows(text)]
+    except ValueError:
+        raise ValueError(f'--frames: expected comma-separated frame counts, got {text!r}') from None
+
+
 def _load(args, command: str):
     from hgeo.experiment.protocol import load_protocol
     args.protocol_obj = load_protocol(args.protocol)
@@ -102,7 +129,12 @@ def prepare_cmd(args) -> int:
     try:
         protocol = _load(args, 'prepare')
         out = Path(args.out) if args.out else _default(args, 'data')
-        prepare(protocol, out, args.workers, echo=print, progress=True)
+        if args.pretraining_only and protocol.pretraining is None:
+            raise ProtocolError(f'--pretraining-only: {protocol.path} has no [experiment.pretraining] table')
+        if not args.pretraining_only:
+            prepare(protocol, out, args.workers, echo=print, progress=True)
+        from hgeo.experiment.pretraining import prepare_shifts
+        prepare_shifts(protocol, out, args.workers or protocol.workers, echo=print, progress=True)
     except (ProtocolError, ValueError) as e:
         return _fail('prepare', e)
     except Exception as e:  # noqa: BLE001 - a failed segment (simdata's GenerateError) and the like, in one line
@@ -121,8 +153,14 @@ def run_cmd(args) -> int:
         data = Path(args.data) if args.data else _default(args, 'data')
         runs = Path(args.runs) if args.runs else _default(args, 'runs')
         with sigterm_interrupts():  # SIGTERM stops the runs as Ctrl-C does (run_table stops its workers)
-            results = run_table(protocol, args.table, data, runs, seeds=args.seeds, rows=_rows(args.rows),
-                                workers=args.workers, echo=print)
+            if args.table == 'pretraining' and protocol.pretraining is not None:
+                from hgeo.experiment.pretraining import run_pretraining
+                results = run_pretraining(protocol, data, runs, seeds=args.seeds, shifts=_rows(args.shifts),
+                                          frames=_frames(args.frames), freeze=_rows(args.freeze),
+                                          pretrained=args.pretrained, workers=args.workers, echo=print)
+            else:
+                results = run_table(protocol, args.table, data, runs, seeds=args.seeds, rows=_rows(args.rows),
+                                    workers=args.workers, echo=print)
     except (ProtocolError, ValueError, OSError) as e:
         return _fail('run', e)
     except KeyboardInterrupt as e:
@@ -145,6 +183,8 @@ def report_cmd(args) -> int:
     try:
         protocol = _load(args, 'report')
         runs = Path(args.runs) if args.runs else _default(args, 'runs')
+        if args.table == 'pretraining' and protocol.pretraining is not None:
+            return _pretraining_report(args, protocol, runs)
         report = build(protocol, args.table, runs, args.seeds)
         if not any(r['seeds'] for r in report['rows'].values()):
             return _fail('report', f'{runs}: no finished run of table {args.table}: run hgeo experiment run first')
@@ -153,6 +193,17 @@ def report_cmd(args) -> int:
         return _fail('report', e)
     from hgeo.experiment.report import markdown
     print(markdown(report))
+    print('hgeo experiment report: ' + ', '.join(map(str, paths)))
+    return 0
+
+
+def _pretraining_report(args, protocol, runs) -> int:
+    from hgeo.experiment import pretraining_report as pr
+
+    data = Path(args.data) if args.data else _default(args, 'data')
+    report = pr.build(protocol, runs, data, seeds=args.seeds, pretrained=args.pretrained)
+    paths = pr.write(report, Path(args.results) if args.results else _default(args, 'results'))
+    print(pr.markdown(report))
     print('hgeo experiment report: ' + ', '.join(map(str, paths)))
     return 0
 

@@ -210,6 +210,7 @@ class Protocol:
         every: steps between points of a learning curve.
         const_frames: training frames a learning curve tries as the constant predictor.
         presets: `{name: Preset}`.
+        pretraining: the `[experiment.pretraining]` table (`hgeo.experiment.pretraining.Pretraining`), or None.
     """
 
     name: str
@@ -224,6 +225,7 @@ class Protocol:
     every: int = 100
     const_frames: int = 8
     presets: dict = field(default_factory=dict)
+    pretraining: object = None
 
     def table(self, name: str) -> Table:
         if name not in self.tables:
@@ -295,6 +297,9 @@ def load_protocol(name_or_path) -> Protocol:
         for name in SPLITS:
             if not isinstance(exp['splits'].get(name), dict):
                 raise ProtocolError(f'{path}: experiment.splits.{name}: expected a table (scene, segments, frames, seed)')
+        pretraining = exp.pop('pretraining', None)
+        if pretraining is not None and not isinstance(pretraining, dict):
+            raise ProtocolError(f'{path}: experiment.pretraining: expected a table, got {show(pretraining)}')
         spec = build(ExperimentSpec, exp, 'experiment', source)
     except ConfigError as e:
         raise ProtocolError(str(e)) from None
@@ -318,9 +323,15 @@ def load_protocol(name_or_path) -> Protocol:
             raise ProtocolError(f'{path}: {where}.baseline: {show(baseline)} is not a row ({", ".join(rows)})')
         tables[tname] = Table(tname, rows, baseline, t.missing_views)
 
+    if 'pretraining' in tables:
+        raise ProtocolError(f'{path}: experiment.tables.pretraining: the name belongs to [experiment.pretraining]')
     scenes = sorted({Path(s.scene_path) for s in splits.values() if Path(s.scene_path).is_file()})
-    return Protocol(spec.name or path.stem, path, _file_hash(path, scenes), spec.seeds, spec.workers, splits,
-                    tables, run, spec.segmenter_config, spec.every, spec.const_frames, spec.presets)
+    protocol = Protocol(spec.name or path.stem, path, _file_hash(path, scenes), spec.seeds, spec.workers, splits,
+                        tables, run, spec.segmenter_config, spec.every, spec.const_frames, spec.presets)
+    if pretraining is None:
+        return protocol
+    from hgeo.experiment.pretraining import parse
+    return replace(protocol, pretraining=parse(protocol, pretraining))
 
 
 def config_hash(config: dict) -> str:

@@ -26,8 +26,9 @@ from hgeo.train.run_log import median_step_seconds
 from simdata.files import atomic_write, atomic_write_json
 
 
-def _train(cfg, data: str, train_dir: Path, untrained: bool) -> int:
-    """Train (or resume) into `train_dir`; the step of its `last.pt`."""
+def _train(cfg, data: str, train_dir: Path, untrained: bool, init_from: str | None = None) -> int:
+    """Train (or resume) into `train_dir`, a new run starting from the weights of `init_from` when
+    given; the step of its `last.pt`."""
     from hgeo.train.checkpoint import load_checkpoint
     from hgeo.train.loop import Harness, train_with
 
@@ -35,8 +36,26 @@ def _train(cfg, data: str, train_dir: Path, untrained: bool) -> int:
     target = 0 if untrained else cfg.train.steps
     step = int(load_checkpoint(ckpt)['step']) if ckpt.exists() else None
     if step is None or step < target:
-        train_with(Harness(stop_after=target), cfg, data, train_dir, resume=step is not None, progress=False)
+        train_with(Harness(stop_after=target), cfg, data, train_dir, resume=step is not None, progress=False,
+                   init_from=init_from if step is None else None)
     return int(load_checkpoint(ckpt)['step'])
+
+
+def curve(train_dir: Path, names) -> list[dict]:
+    """The in-training evaluations of `train_dir/metrics.jsonl` (`train.eval_interval`), in step order:
+    `[{'step', name: value ...}]` (the last record of a step, after a resume)."""
+    path = train_dir / 'metrics.jsonl'
+    points: dict = {}
+    if path.exists():
+        for line in path.read_text().splitlines():
+            try:
+                rec = json.loads(line)
+            except ValueError:
+                continue  # a line cut by a kill
+            ev = rec.get('eval') if isinstance(rec, dict) else None
+            if isinstance(ev, dict) and 'error' not in ev:
+                points[int(rec['step'])] = {'step': int(rec['step'])} | {k: ev[k] for k in names if k in ev}
+    return [points[k] for k in sorted(points)]
 
 
 def _params(ckpt: Path) -> int:
@@ -78,7 +97,7 @@ def run_one(run_dir: Path, data: str) -> dict:
     cfg = data_segmenter(Config.from_flat(spec['config'], str(run_dir / 'run.json')), data)
     train_dir = run_dir / 'train'
     t0 = time.perf_counter()
-    step = _train(cfg, data, train_dir, spec['untrained'])
+    step = _train(cfg, data, train_dir, spec['untrained'], spec.get('init_from'))
     train_seconds = time.perf_counter() - t0
     ckpt = train_dir / 'last.pt'
     scores: dict = {}
@@ -109,6 +128,8 @@ def run_one(run_dir: Path, data: str) -> dict:
         'eval_ms_per_frame': statistics.mean(eval_ms) if eval_ms else float('nan'),
         'train_seconds': train_seconds, 'scores': scores,
     }
+    if cfg.train.eval_interval:
+        metrics['curve'] = curve(train_dir, metric_names)
     atomic_write_json(run_dir / 'metrics.json', metrics, indent=2, allow_nan=True)
     return metrics
 

@@ -42,6 +42,12 @@ class TrainConfig:
             right-hand traffic. Centerline models only. Drawn per step from a generator seeded by
             (`seed`, step): resume-exact.
         backbone_lr_mult: the image backbone's learning rate is `lr` times this (TopoLogic: 0.1).
+        freeze: top-level modules of the model that are not trained (fine-tuning: `backbone`,
+            `bev_encoder`, `prior_embed`, `bev_neck`, ...): their parameters get no gradient and no
+            optimiser state, and their batch norms keep their running statistics (the modules stay
+            in eval mode). A name that is not a module of the model stops the run at start-up.
+        frames: train on the first `frames` frames of the train split, in the split's order (the
+            few-frame targets of fine-tuning: 10 frames are the first 10 of 30); 0: all of them.
         cpu_mkldnn: use oneDNN (mkldnn) kernels when training on CPU. Off by default: with torch 2.13
             the oneDNN 1x1-convolution weight-gradient kernel corrupts the heap (segfault/abort in
             backward) for the backbone's small feature maps (e.g. 128x72 images).
@@ -67,6 +73,8 @@ class TrainConfig:
     drop_views: float = 0.0
     bev_half_turn: float = 0.0
     backbone_lr_mult: float = 1.0
+    freeze: tuple[str, ...] = ()
+    frames: int = 0
     cpu_mkldnn: bool = False
 
     def __post_init__(self):
@@ -79,6 +87,7 @@ class TrainConfig:
             ('ckpt_interval', self.ckpt_interval >= 1), ('num_workers', self.num_workers >= 0),
             ('drop_views', 0.0 <= self.drop_views <= 1.0),
             ('bev_half_turn', 0.0 <= self.bev_half_turn <= 1.0), ('backbone_lr_mult', self.backbone_lr_mult >= 0),
+            ('frames', self.frames >= 0), ('freeze', len(set(self.freeze)) == len(self.freeze)),
         )
         for name, ok in checks:
             if not ok:

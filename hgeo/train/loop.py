@@ -28,7 +28,7 @@ from hgeo.train.distributed import Dist
 from hgeo.train.errors import NonFiniteLoss, TrainingError, failed_step, kept
 from hgeo.train.factory import build_model
 from hgeo.train.in_training_eval import InTrainingEval
-from hgeo.train.param_groups import param_groups
+from hgeo.train.param_groups import freeze, param_groups
 from hgeo.train.run_folder import RunFolder
 from hgeo.train.sampler import EpochSampler
 from hgeo.train.schedule import warmup_cosine
@@ -182,6 +182,10 @@ def start(cfg, dist: Dist, device: torch.device, total: int, saved: dict | None 
     except (ValueError, TypeError, AssertionError, RuntimeError) as e:  # e.g. a negative size in the config
         raise TrainingError(f'cannot build the model of {cfg.source}: {e}') from None
     model.to(device)
+    try:
+        freeze(model, tc.freeze)
+    except ValueError as e:
+        raise TrainingError(f'{cfg.source}: {e}') from None
     if hasattr(criterion, 'to'):
         criterion.to(device)
     optimizer = torch.optim.AdamW(param_groups(model, tc), lr=tc.lr)
@@ -300,6 +304,7 @@ def _loop(run: RunFolder, state: TrainState, tc, ds, sampler: EpochSampler, per_
     t_start = time.perf_counter()
     last_loss = float('nan')
     state.model.train()
+    freeze(state.model, tc.freeze)
     first = state.step
     try:
         while state.step < end:
@@ -334,6 +339,7 @@ def _loop(run: RunFolder, state: TrainState, tc, ds, sampler: EpochSampler, per_
                     run.save(state, state.step)
                 if evaluating and dist.main:  # the other ranks wait at the next collective
                     run.log.eval(state.step, evaluator(state.model, state.step, state.device, run.revision))
+                    freeze(state.model, tc.freeze)  # the evaluation put the model back in training mode
     except NonFiniteLoss:
         # every rank raises it at the same step (`finite_everywhere` is a collective): meet once more, as
         # at a normal end, so that no rank tears the process group down while a peer still uses it

@@ -33,6 +33,11 @@ def training_set(cfg, data_root, dataset=None):
     ds = dataset if dataset is not None else _train_split(cfg, data_root)
     if len(ds) == 0:
         raise TrainingError(f'no training frames in {data_root}')
+    if cfg.train.frames:
+        if cfg.train.frames > len(ds):
+            raise TrainingError(f'{cfg.source}: train.frames = {cfg.train.frames}, but the train split of '
+                                f'{data_root} has {len(ds)} frames; expected at most {len(ds)}')
+        ds = FirstFrames(ds, cfg.train.frames)
     _warn_uncached_priors(ds, cfg)
     gcl = getattr(cfg.model, 'gcl', None)
     if gcl is not None and gcl.contrastive and getattr(cfg.model, 'task', 'centerline') == 'centerline':
@@ -44,6 +49,31 @@ def training_set(cfg, data_root, dataset=None):
     except (OSError, KeyError, ValueError, TypeError) as e:
         raise unreadable_first_frame(e, ds, data_root) from None
     return ds
+
+
+class FirstFrames:
+    """The first `n` frames of a dataset (`train.frames`), its other attributes passed through.
+
+    Args:
+        dataset: indexable, with `len`.
+        n: frames kept, `1 <= n <= len(dataset)`.
+    """
+
+    def __init__(self, dataset, n: int):
+        self.ds, self.n = dataset, n  # `ds`: the name the wrappers of a split share (`unreadable_first_frame`)
+
+    def __len__(self) -> int:
+        return self.n
+
+    def __getitem__(self, i: int):
+        if not -self.n <= i < self.n:
+            raise IndexError(f'frame {i} of {self.n}')
+        return self.ds[i % self.n]
+
+    def __getattr__(self, name):
+        if name == 'ds':  # not set yet (e.g. while unpickling in a loader worker)
+            raise AttributeError(name)
+        return getattr(self.ds, name)
 
 
 def _warn_uncached_priors(ds, cfg) -> None:
