@@ -211,6 +211,7 @@ def prepare_shifts(protocol: Protocol, data, workers: int = 1, echo=print, progr
     from hgeo.prior_score import cache_priors, unrendered
     from simdata.files import atomic_write_json
     from simdata.invoke import GenerateCommandError, generate
+    from simdata.tomlconfig import toml_value
 
     table = protocol.pretraining
     if table is None:
@@ -221,7 +222,7 @@ def prepare_shifts(protocol: Protocol, data, workers: int = 1, echo=print, progr
         for split, (segments, frames, seed) in s.splits().items():
             echo(f'pretraining target {name}: simdata generate {s.scene} --split {split} --segments {segments} '
                  f'--frames {frames} --seed {seed}' + (f' --subset {s.subset}' if s.subset else '')
-                 + ''.join(f' --set {k}={v!r}' for k, v in s.set.items()))
+                 + ''.join(f" --set '{k}={toml_value(v)}'" for k, v in s.set.items()))
             try:
                 generate(_scene(s.scene), root, split=split, segments=segments, frames=frames, seed=seed,
                          workers=workers, sets=s.set, subset=s.subset or None, progress=progress)
@@ -324,7 +325,7 @@ def plan(protocol: Protocol, data, runs, *, seeds: int | None = None, shifts: li
     for name in names:
         shift = table.shifts[name]
         root = shift_data(data, name)
-        arms = [('zero_shot', 0, table.finetune[variants[0]], True)]
+        arms = [('zero_shot', 0, next(iter(table.finetune.values())), True)]  # untrained: freeze is moot
         for n in counts:
             arms.append(('scratch', n, table.scratch, False))
             arms += [(f'finetune_{v}', n, table.finetune[v], False) for v in variants]

@@ -51,3 +51,15 @@ def prepared(tiny_protocol, tmp_path_factory) -> Path:
     data = tmp_path_factory.mktemp('tiny') / 'data'
     prepare(load_protocol(tiny_protocol), data, echo=lambda line: None)
     return data
+
+
+@pytest.fixture(scope='session')
+def smoke_data(tmp_path_factory) -> Path:
+    """`hgeo experiment prepare --protocol smoke` (its splits and its pretraining targets), once per session."""
+    pytest.importorskip('mitsuba')
+    pytest.importorskip('libsumo')
+    from hgeo.cli import main
+
+    out = tmp_path_factory.mktemp('smoke') / 'data'
+    assert main(['experiment', 'prepare', '--protocol', 'smoke', '--out', str(out)]) == 0
+    return out

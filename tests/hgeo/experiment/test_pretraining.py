@@ -17,12 +17,8 @@ SMOKE = ROOT / 'configs' / 'experiments' / 'smoke.toml'
 
 
 @pytest.fixture(scope='module')
-def data(tmp_path_factory):
-    pytest.importorskip('mitsuba')
-    pytest.importorskip('libsumo')
-    out = tmp_path_factory.mktemp('pretraining') / 'data'
-    assert main(['experiment', 'prepare', '--protocol', 'smoke', '--out', str(out)]) == 0
-    return out
+def data(smoke_data):
+    return smoke_data
 
 
 @pytest.fixture(scope='module')
@@ -130,6 +126,9 @@ def test_plan_refuses_unknown_choices(tmp_path):
         ('pretrain', 0, 0), ('pretrain', 0, 1), ('zero_shot', 0, 0), ('zero_shot', 0, 1),
         ('scratch', 1, 0), ('scratch', 1, 1), ('finetune_none', 1, 0), ('finetune_none', 1, 1)]
     assert plan(protocol, tmp_path, tmp_path, pretrained='/x/seed{seed}.pt')[0].spec['init_from'] == '/x/seed0.pt'
+    zero = [p.spec['config_hash'] for p in runs if p.arm == 'zero_shot']
+    alone = plan(protocol, tmp_path, tmp_path, shifts=['family'], freeze=['backbone'])
+    assert [p.spec['config_hash'] for p in alone if p.arm == 'zero_shot'] == zero  # the same runs either way
     for kw, flag in (({'shifts': ['look']}, '--shifts'), ({'frames': [3]}, '--frames'), ({'freeze': ['bev']}, '--freeze')):
         with pytest.raises(ProtocolError, match=flag):
             plan(protocol, tmp_path, tmp_path, **kw)

@@ -21,12 +21,8 @@ def _digest(folder: Path) -> dict:
 
 
 @pytest.fixture(scope='module')
-def data(tmp_path_factory):
-    pytest.importorskip('mitsuba')
-    pytest.importorskip('libsumo')
-    out = tmp_path_factory.mktemp('experiment') / 'data'
-    assert main(['experiment', 'prepare', '--protocol', 'smoke', '--out', str(out)]) == 0
-    return out
+def data(smoke_data):
+    return smoke_data
 
 
 @pytest.fixture(scope='module')

@@ -34,8 +34,8 @@ def test_a_frozen_module_does_not_move():
         net(torch.randn(8, 3)).pow(2).mean().backward()
         opt.step()
     after = net.state_dict()
-    for k in before:
-        assert torch.equal(before[k], after[k]) == k.startswith('backbone.'), k  # running stats included
+    for k, was in before.items():
+        assert torch.equal(was, after[k]) == k.startswith('backbone.'), k  # running stats included
 
 
 def test_an_unknown_module_is_named():
