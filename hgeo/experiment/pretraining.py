@@ -24,7 +24,8 @@ fine-tuned and for how long:
     set = {}                              # scene overrides (simdata generate --set)
 
 `hgeo experiment prepare` writes each target into `DATA/shifts/<name>/` (an OpenLane-V2 root with a
-train and a val split, its prior cache, and `shift.json`). Runs, each a `hgeo.experiment.worker`:
+train and a val split, its prior cache, the constant and nearest-prior references of its val split
+copied from its train split, `references/val.json`, and `shift.json`). Runs, each a `hgeo.experiment.worker`:
 
     RUNS/pretraining/pretrain/seed<k>/             pretrain_steps on the protocol's train split
     RUNS/pretraining/<shift>/zero_shot/seed<k>/    the pretrained weights on the target, no step
@@ -235,6 +236,9 @@ def prepare_shifts(protocol: Protocol, data, workers: int = 1, echo=print, progr
         elif cfg.prior.source != 'none' and cfg.prior.cache:
             res = cache_priors(root, cfg, ['train', 'val'], progress=progress, desc=f'prior {name}')
             echo(f'pretraining target {name}: prior cache {res["key"]}: {res["written"]} written, {res["kept"]} kept')
+        refs = shift_references(root, cfg)
+        echo(f'pretraining target {name}: references on val: ' + ', '.join(
+            f'{k} DET_l {v["metrics"]["DET_l"]:.4f} TOP_ll {v["metrics"]["TOP_ll"]:.4f}' for k, v in refs.items()))
         atomic_write_json(root / 'shift.json', {'shift': name, 'hash': s.hash(), 'scene': s.scene,
                                                 'splits': s.splits(), 'subset': s.subset, 'set': s.set}, indent=2)
         out.append(root)
@@ -461,3 +465,28 @@ __all__ = [
     'run_pretraining',
     'shift_data',
 ]
+
+
+def references_file(root: Path) -> Path:
+    """Where `shift_references` keeps a target's references: `<target>/references/val.json`."""
+    return Path(root) / 'references' / 'val.json'
+
+
+def shift_references(root, data_cfg, progress: bool = False) -> dict:
+    """The constant and nearest-prior references (`hgeo.experiment.references`) of a target's val split,
+    copied from its whole train split, computed into `references_file` or read from it while its
+    inputs are unchanged; `{'constant': {...}, 'nearest_prior': {...}}`, each with `metrics`."""
+    from hgeo.experiment.references import CONST_FRAMES, MAX_SHIFT_M, compute_references, reference_inputs
+    from simdata.files import atomic_write_json
+
+    path = references_file(root)
+    inputs = reference_inputs(root, 'val', data_cfg, CONST_FRAMES, MAX_SHIFT_M)
+    try:
+        stored = json.loads(path.read_text())
+        if stored.get('inputs') == inputs:
+            return stored['references']
+    except (OSError, ValueError):
+        pass
+    refs = compute_references(root, 'val', data_cfg, CONST_FRAMES, MAX_SHIFT_M, progress)
+    atomic_write_json(path, {'inputs': inputs, 'references': refs}, indent=1)
+    return json.loads(json.dumps(refs))

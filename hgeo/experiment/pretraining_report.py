@@ -17,7 +17,7 @@ import json
 import math
 from pathlib import Path
 
-from hgeo.experiment.pretraining import METRICS, VERDICT_METRICS, plan
+from hgeo.experiment.pretraining import METRICS, VERDICT_METRICS, plan, references_file, shift_data
 from hgeo.experiment.protocol import Protocol
 from hgeo.experiment.run import is_finished
 from hgeo.experiment.stats import paired_difference, t_interval, verdict
@@ -77,7 +77,8 @@ def build(protocol: Protocol, runs, data='.', *, seeds: int | None = None, pretr
     for shift in table.shifts:
         runs_of = found.get(shift, {})
         zero = {s: _final(m) for s, m in runs_of.get(('zero_shot', 0), {}).items()}
-        entry = {'zero_shot': {'seeds': zero, 'stats': _stats(zero)}, 'frames': {}}
+        entry = {'zero_shot': {'seeds': zero, 'stats': _stats(zero)}, 'frames': {},
+                 'references': _references(shift_data(data, shift))}
         for n in table.spec.frames:
             scratch = runs_of.get(('scratch', n), {})
             scratch_final = {s: _final(m) for s, m in scratch.items()}
@@ -97,6 +98,15 @@ def build(protocol: Protocol, runs, data='.', *, seeds: int | None = None, pretr
             entry['frames'][str(n)] = arms
         report['shifts'][shift] = entry
     return report
+
+
+def _references(root: Path) -> dict:
+    """`{name: {metric: value}}` of the references `prepare` stored for a target ({} without them)."""
+    try:
+        refs = json.loads(references_file(root).read_text())['references']
+    except (OSError, ValueError, KeyError):
+        return {}
+    return {name: {m: ref['metrics'][m] for m in METRICS} for name, ref in refs.items()}
 
 
 def _stats(finals: dict) -> dict:
@@ -143,6 +153,9 @@ def markdown(report: dict) -> str:
         lines += [f'**{shift}**', '',
                   '| frames | run | DET_l | TOP_ll | OLS | Δ DET_l | verdict | Δ OLS | steps to scratch\'s DET_l | s/step |',
                   '|---|---|---|---|---|---|---|---|---|---|']
+        for name, ref in entry.get('references', {}).items():
+            lines.append(f'| all | {name.replace("_", "-")} guess | {ref["DET_l"]:.3f} | {ref["TOP_ll"]:.3f} | '
+                         f'{ref["OLS"]:.3f} | | | | | |')
         z = entry['zero_shot']['stats']
         lines.append(f'| – | zero-shot | {_ci(z["DET_l"])} | {_ci(z["TOP_ll"])} | {_ci(z["OLS"])} | | | | | |')
         for n, arms in entry['frames'].items():
@@ -192,6 +205,8 @@ def figure(report: dict):
                 ax.plot(c['steps'], mean, ls='--' if scratch else '-', color=colour, label=name.replace('_', ' '))
                 if not any(math.isnan(x) for x in low):
                     ax.fill_between(c['steps'], low, high, color=colour, alpha=0.15, lw=0)
+            for (name, ref), ls in zip(report['shifts'][shift].get('references', {}).items(), (':', '-.'), strict=False):
+                ax.axhline(ref['DET_l'], color='k', ls=ls, lw=0.8, label=f'{name.replace("_", "-")} guess')
             ax.set_title(f'{shift}, {n} frames', fontsize=9)
             ax.grid(alpha=0.3)
             if j == 0:

@@ -41,6 +41,8 @@ def test_prepare_writes_each_target(data):
         assert len(list((root / 'train').glob(f'*/image/{cams}/*.jpg'))) == 2
         assert len(list((root / 'val').glob(f'*/image/{cams}/*.jpg'))) == 1
         assert list((root / 'train').glob('*/prior/*/*.npz'))  # the table's prior, cached
+        refs = json.loads((root / 'references' / 'val.json').read_text())['references']
+        assert set(refs) == {'constant', 'nearest_prior'} and 0 <= refs['constant']['metrics']['DET_l'] <= 1
 
 
 def test_fine_tuning_starts_from_the_pretrained_weights(runs):
@@ -84,6 +86,7 @@ def test_report_and_resume(data, runs, tmp_path, capsys):
     assert set(report['shifts']) == {'family', 'rig'} and not report['missing']
     for entry in report['shifts'].values():
         assert entry['zero_shot']['stats']['DET_l']['n'] == 2
+        assert set(entry['references']) == {'constant', 'nearest_prior'}
         for arms in entry['frames'].values():
             assert set(arms) == {'scratch', 'finetune_none', 'finetune_backbone'}
             ft = arms['finetune_none']
