@@ -94,6 +94,9 @@ def build(protocol: Protocol, runs, data='.', *, seeds: int | None = None, pretr
                                           {s: v[m] for s, v in scratch_final.items()})
                     arm['diff'][m] = d.to_dict()
                     arm['verdict'][m] = verdict(d)
+                gain = paired_difference({s: v['DET_l'] for s, v in finals.items()},
+                                         {s: v['DET_l'] for s, v in zero.items()})
+                arm['gain_over_zero_shot'] = {'DET_l': gain.to_dict(), 'verdict': verdict(gain)}
                 arms[f'finetune_{variant}'] = arm
             entry['frames'][str(n)] = arms
         report['shifts'][shift] = entry
@@ -144,6 +147,16 @@ def _ci(iv: dict, signed: bool = False) -> str:
     return f'{f(iv["mean"])} [{f(iv["low"])}, {f(iv["high"])}]'
 
 
+def _seconds(value: float) -> str:
+    return '–' if math.isnan(value) else f'{value:.2f}'
+
+
+def _arm_title(name: str) -> str:
+    """`finetune_none` -> `fine-tune`, `finetune_bev` -> `fine-tune, bev frozen`."""
+    variant = name.removeprefix('finetune_')
+    return 'fine-tune' if variant == 'none' else f'fine-tune, {variant} frozen'
+
+
 def markdown(report: dict) -> str:
     """One Markdown table per target: the zero-shot row, then per frame count scratch and each fine-tuning."""
     lines = [(f'Pretraining ({report["protocol"]}): fine-tuning the pretrained model ({report["pretrained"]}) '
@@ -151,27 +164,31 @@ def markdown(report: dict) -> str:
              'held-out val of the target, mean [95 % t] over seeds; Δ and its verdict are paired with scratch.'), '']
     for shift, entry in report['shifts'].items():
         lines += [f'**{shift}**', '',
-                  '| frames | run | DET_l | TOP_ll | OLS | Δ DET_l | verdict | Δ OLS | steps to scratch\'s DET_l | s/step |',
-                  '|---|---|---|---|---|---|---|---|---|---|']
+                  ('| frames | run | DET_l | TOP_ll | OLS | Δ DET_l | verdict | Δ OLS | steps to scratch\'s DET_l | '
+                  'Δ DET_l vs zero-shot | s/step |'),
+                  '|---|---|---|---|---|---|---|---|---|---|---|']
         for name, ref in entry.get('references', {}).items():
             lines.append(f'| all | {name.replace("_", "-")} guess | {ref["DET_l"]:.3f} | {ref["TOP_ll"]:.3f} | '
-                         f'{ref["OLS"]:.3f} | | | | | |')
+                         f'{ref["OLS"]:.3f} | | | | | | |')
         z = entry['zero_shot']['stats']
-        lines.append(f'| – | zero-shot | {_ci(z["DET_l"])} | {_ci(z["TOP_ll"])} | {_ci(z["OLS"])} | | | | | |')
+        lines.append(f'| – | zero-shot | {_ci(z["DET_l"])} | {_ci(z["TOP_ll"])} | {_ci(z["OLS"])} | | | | | | |')
         for n, arms in entry['frames'].items():
             for name, arm in arms.items():
                 s = arm['stats']
                 if name == 'scratch':
-                    lines.append(f'| {n} | scratch | {_ci(s["DET_l"])} | {_ci(s["TOP_ll"])} | {_ci(s["OLS"])} | | | | | '
-                                 f'{arm["train_s_per_step"]:.2f} |')
+                    lines.append(f'| {n} | scratch | {_ci(s["DET_l"])} | {_ci(s["TOP_ll"])} | {_ci(s["OLS"])} | | | | | | '
+                                 f'{_seconds(arm["train_s_per_step"])} |')
                     continue
+                if not arm['stats']['DET_l']['n']:
+                    continue  # a variant not run (yet)
                 reach = arm.get('steps_to_scratch') or {}
                 steps = ('–' if not reach.get('of') else
                          f'{reach["median"]:.0f} ({reach["reached"]}/{reach["of"]})' if reach.get('reached') else
                          f'not reached (0/{reach["of"]})')
-                lines.append(f'| {n} | {name.replace("_", " ")} | {_ci(s["DET_l"])} | {_ci(s["TOP_ll"])} | '
+                lines.append(f'| {n} | {_arm_title(name)} | {_ci(s["DET_l"])} | {_ci(s["TOP_ll"])} | '
                              f'{_ci(s["OLS"])} | {_ci(arm["diff"]["DET_l"], True)} | {arm["verdict"]["DET_l"]} | '
-                             f'{_ci(arm["diff"]["OLS"], True)} | {steps} | {arm["train_s_per_step"]:.2f} |')
+                             f'{_ci(arm["diff"]["OLS"], True)} | {steps} | '
+                             f'{_ci(arm["gain_over_zero_shot"]["DET_l"], True)} | {_seconds(arm["train_s_per_step"])} |')
         lines.append('')
     if report['missing']:
         lines.append(f'Not finished: {len(report["missing"])} runs '
@@ -202,7 +219,8 @@ def figure(report: dict):
                 scratch = name == 'scratch'
                 colour = 'grey' if scratch else colours[k % len(colours)]
                 mean, low, high = (c['DET_l'][key] for key in ('mean', 'low', 'high'))
-                ax.plot(c['steps'], mean, ls='--' if scratch else '-', color=colour, label=name.replace('_', ' '))
+                ax.plot(c['steps'], mean, ls='--' if scratch else '-', color=colour,
+                        label='scratch' if scratch else _arm_title(name))
                 if not any(math.isnan(x) for x in low):
                     ax.fill_between(c['steps'], low, high, color=colour, alpha=0.15, lw=0)
             for (name, ref), ls in zip(report['shifts'][shift].get('references', {}).items(), (':', '-.'), strict=False):
