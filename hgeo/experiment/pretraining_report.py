@@ -8,7 +8,8 @@
                                curves with their intervals
     RESULTS/pretraining.md     one table per target
     RESULTS/pretraining.png    DET_l learning curves, fine-tuning against scratch, one panel per
-                               (target, frame count), mean over seeds with the 95 % band
+                               (target, frame count), mean over seeds with the 95 % band (clipped to
+                               [0, 1]), the references as horizontal lines
 """
 
 from __future__ import annotations
@@ -221,11 +222,13 @@ def figure(report: dict):
                 mean, low, high = (c['DET_l'][key] for key in ('mean', 'low', 'high'))
                 ax.plot(c['steps'], mean, ls='--' if scratch else '-', color=colour,
                         label='scratch' if scratch else _arm_title(name))
-                if not any(math.isnan(x) for x in low):
-                    ax.fill_between(c['steps'], low, high, color=colour, alpha=0.15, lw=0)
+                if not any(math.isnan(x) for x in low):  # the band clipped to DET_l's range
+                    ax.fill_between(c['steps'], [max(0.0, x) for x in low], [min(1.0, x) for x in high],
+                                    color=colour, alpha=0.15, lw=0)
             for (name, ref), ls in zip(report['shifts'][shift].get('references', {}).items(), (':', '-.'), strict=False):
                 ax.axhline(ref['DET_l'], color='k', ls=ls, lw=0.8, label=f'{name.replace("_", "-")} guess')
             ax.set_title(f'{shift}, {n} frames', fontsize=9)
+            ax.set_ylim(bottom=0.0)
             ax.grid(alpha=0.3)
             if j == 0:
                 ax.set_ylabel('held-out DET_l')

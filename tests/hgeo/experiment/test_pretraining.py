@@ -91,7 +91,7 @@ def test_report_and_resume(data, runs, tmp_path, capsys):
             assert set(arms) == {'scratch', 'finetune_none', 'finetune_backbone'}
             ft = arms['finetune_none']
             assert ft['diff']['DET_l']['n'] == 2 and ft['verdict']['DET_l']
-            assert ft['steps_to_scratch']['of'] == 2
+            assert ft['steps_to_scratch']['of'] == 2 and ft['gain_over_zero_shot']['DET_l']['n'] == 2
             assert ft['curve']['steps'] == [0, 1, 2] and arms['scratch']['curve']['steps'] == [1, 2]
     assert (tmp_path / 'pretraining.png').stat().st_size > 0
     assert '**family**' in (tmp_path / 'pretraining.md').read_text()
