@@ -117,8 +117,10 @@ def _frames(text: str | None) -> list[int] | None:
 
 
 def _load(args, command: str):
+    from hgeo.experiment.pretraining import parse
     from hgeo.experiment.protocol import load_protocol
     args.protocol_obj = load_protocol(args.protocol)
+    parse(args.protocol_obj)  # a bad [experiment.pretraining] fails before any work, as a bad row does
     return args.protocol_obj
 
 

@@ -154,12 +154,14 @@ class Pretraining:
         return self.spec.shifts
 
 
-def parse(protocol: Protocol, table: dict | None) -> Pretraining | None:
-    """The protocol file's `[experiment.pretraining]` (`table`, as read), checked; None without one.
+def parse(protocol: Protocol) -> Pretraining | None:
+    """The protocol file's `[experiment.pretraining]` (`protocol.pretraining`, as read), checked; None
+    without one.
 
     Raises:
         ProtocolError: a bad key or value, naming the file and the key.
     """
+    table = protocol.pretraining
     if table is None:
         return None
     source = str(protocol.path)
@@ -214,7 +216,7 @@ def prepare_shifts(protocol: Protocol, data, workers: int = 1, echo=print, progr
     from simdata.invoke import GenerateCommandError, generate
     from simdata.tomlconfig import toml_value
 
-    table = protocol.pretraining
+    table = parse(protocol)
     if table is None:
         return []
     out = []
@@ -311,7 +313,7 @@ def plan(protocol: Protocol, data, runs, *, seeds: int | None = None, shifts: li
     Raises:
         ProtocolError: an unknown shift, frame count or freeze variant.
     """
-    table = protocol.pretraining
+    table = parse(protocol)
     if table is None:
         raise ProtocolError(f'{protocol.path}: no [experiment.pretraining] table')
     names = _pick(shifts, list(table.shifts), '--shifts')
@@ -396,7 +398,7 @@ def run_pretraining(protocol: Protocol, data, runs, *, seeds: int | None = None,
     """
     planned = plan(protocol, data, runs, seeds=seeds, shifts=shifts, frames=frames, freeze=freeze,
                    pretrained=pretrained)
-    table = protocol.pretraining
+    table = parse(protocol)
     if not pretrained:
         check_prepared(protocol, Path(data))
     for name in {p.shift for p in planned if p.shift}:

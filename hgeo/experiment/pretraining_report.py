@@ -18,7 +18,7 @@ import json
 import math
 from pathlib import Path
 
-from hgeo.experiment.pretraining import METRICS, VERDICT_METRICS, plan, references_file, shift_data
+from hgeo.experiment.pretraining import METRICS, VERDICT_METRICS, parse, plan, references_file, shift_data
 from hgeo.experiment.protocol import Protocol
 from hgeo.experiment.run import is_finished
 from hgeo.experiment.stats import paired_difference, t_interval, verdict
@@ -62,7 +62,7 @@ def _mean_curve(curves: dict) -> dict:
 
 def build(protocol: Protocol, runs, data='.', *, seeds: int | None = None, pretrained: str | None = None) -> dict:
     """The report of the finished runs of the pretraining table (see the module docstring)."""
-    table = protocol.pretraining
+    table = parse(protocol)
     planned = [p for p in plan(protocol, data, runs, seeds=seeds, pretrained=pretrained) if p.shift]
     found: dict = {}
     missing = []

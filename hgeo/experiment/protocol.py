@@ -210,7 +210,8 @@ class Protocol:
         every: steps between points of a learning curve.
         const_frames: training frames a learning curve tries as the constant predictor.
         presets: `{name: Preset}`.
-        pretraining: the `[experiment.pretraining]` table (`hgeo.experiment.pretraining.Pretraining`), or None.
+        pretraining: the `[experiment.pretraining]` table as written, or None; `hgeo.experiment.pretraining.parse`
+            checks it (`hgeo experiment` does when it loads the protocol).
     """
 
     name: str
@@ -225,7 +226,7 @@ class Protocol:
     every: int = 100
     const_frames: int = 8
     presets: dict = field(default_factory=dict)
-    pretraining: object = None
+    pretraining: dict | None = None
 
     def table(self, name: str) -> Table:
         if name not in self.tables:
@@ -328,10 +329,7 @@ def load_protocol(name_or_path) -> Protocol:
     scenes = sorted({Path(s.scene_path) for s in splits.values() if Path(s.scene_path).is_file()})
     protocol = Protocol(spec.name or path.stem, path, _file_hash(path, scenes), spec.seeds, spec.workers, splits,
                         tables, run, spec.segmenter_config, spec.every, spec.const_frames, spec.presets)
-    if pretraining is None:
-        return protocol
-    from hgeo.experiment.pretraining import parse
-    return replace(protocol, pretraining=parse(protocol, pretraining))
+    return replace(protocol, pretraining=pretraining)
 
 
 def config_hash(config: dict) -> str:

@@ -113,10 +113,14 @@ def _protocol(tmp_path, old: str, new: str) -> Path:
     ('seed = 20\n', 'seed = 20\ncolour = 1\n', 'colour'),
 ])
 def test_a_bad_table_names_the_key(tmp_path, old, new, key):
+    from hgeo.experiment.pretraining import parse
     from hgeo.experiment.protocol import ProtocolError, load_protocol
 
+    protocol = load_protocol(_protocol(tmp_path, old, new))
     with pytest.raises(ProtocolError, match=key.replace('.', r'\.')):
-        load_protocol(_protocol(tmp_path, old, new))
+        parse(protocol)
+    assert main(['experiment', 'report', '--protocol', str(protocol.path), '--table', 'core',
+                 '--runs', str(tmp_path)]) == 2  # every command checks the table first
 
 
 def test_plan_refuses_unknown_choices(tmp_path):
