@@ -46,7 +46,16 @@ from pathlib import Path
 from typing import Annotated
 
 from hgeo.experiment.pool import Finished, Job, available_cores, run_pool
-from hgeo.experiment.protocol import Protocol, ProtocolError, Row, Table, config_hash, run_config
+from hgeo.experiment.protocol import (
+    Protocol,
+    ProtocolError,
+    Row,
+    Table,
+    _plain,
+    config_hash,
+    run_config,
+    scene_path,
+)
 from hgeo.experiment.run import RunResult, _prepare_folder, check_prepared, is_finished, run_spec
 from simdata.tomlconfig import ConfigError, Number, build, flatten, show
 
@@ -96,8 +105,6 @@ class ShiftSpec:
     def hash(self) -> str:
         """sha256 (hex, 16 digits) of what the target's data depends on, its scene file included."""
         import hashlib
-
-        from hgeo.experiment.protocol import scene_path
 
         h = hashlib.sha256(json.dumps([self.scene, self.splits(), self.subset, self.set], sort_keys=True).encode())
         p = Path(scene_path(self.scene))
@@ -227,7 +234,7 @@ def prepare_shifts(protocol: Protocol, data, workers: int = 1, echo=print, progr
                  f'--frames {frames} --seed {seed}' + (f' --subset {s.subset}' if s.subset else '')
                  + ''.join(f" --set '{k}={toml_value(v)}'" for k, v in s.set.items()))
             try:
-                generate(_scene(s.scene), root, split=split, segments=segments, frames=frames, seed=seed,
+                generate(scene_path(s.scene), root, split=split, segments=segments, frames=frames, seed=seed,
                          workers=workers, sets=s.set, subset=s.subset or None, progress=progress)
             except GenerateCommandError as e:
                 raise ProtocolError(f'experiment.pretraining.shifts.{name}: {e}') from None
@@ -245,11 +252,6 @@ def prepare_shifts(protocol: Protocol, data, workers: int = 1, echo=print, progr
                                                 'splits': s.splits(), 'subset': s.subset, 'set': s.set}, indent=2)
         out.append(root)
     return out
-
-
-def _scene(scene: str) -> str:
-    from hgeo.experiment.protocol import scene_path
-    return scene_path(scene)
 
 
 def _data_config(protocol: Protocol, flat: dict):
@@ -381,10 +383,6 @@ def check_pretrained(table: Pretraining, path: Path) -> None:
         if _plain(saved.get(k)) != _plain(want[k]):
             raise ProtocolError(f'--pretrained: {path} has {k} = {saved.get(k)!r}, the table\'s fine-tuning has '
                                 f'{want[k]!r}: set experiment.pretraining.pretrain to the checkpoint\'s model')
-
-
-def _plain(value):
-    return json.loads(json.dumps(value, default=list))
 
 
 def run_pretraining(protocol: Protocol, data, runs, *, seeds: int | None = None, shifts: list[str] | None = None,

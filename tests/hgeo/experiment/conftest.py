@@ -53,13 +53,19 @@ def prepared(tiny_protocol, tmp_path_factory) -> Path:
     return data
 
 
-@pytest.fixture(scope='session')
+_SMOKE_DATA: dict = {}  # the prepared smoke folder, shared by the modules of one pytest run
+
+
+@pytest.fixture(scope='module')
 def smoke_data(tmp_path_factory) -> Path:
-    """`hgeo experiment prepare --protocol smoke` (its splits and its pretraining targets), once per session."""
+    """`hgeo experiment prepare --protocol smoke` (its splits and its pretraining targets), made once per
+    pytest run and shared by the modules that read it (`test_smoke`, `test_pretraining`)."""
     pytest.importorskip('mitsuba')
     pytest.importorskip('libsumo')
     from hgeo.cli import main
 
-    out = tmp_path_factory.mktemp('smoke') / 'data'
-    assert main(['experiment', 'prepare', '--protocol', 'smoke', '--out', str(out)]) == 0
-    return out
+    if 'path' not in _SMOKE_DATA:
+        out = tmp_path_factory.mktemp('smoke') / 'data'
+        assert main(['experiment', 'prepare', '--protocol', 'smoke', '--out', str(out)]) == 0
+        _SMOKE_DATA['path'] = out
+    return _SMOKE_DATA['path']
