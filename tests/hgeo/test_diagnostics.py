@@ -368,3 +368,56 @@ def test_lane_rescoring_weights_the_heatmap_in_and_zero_keeps_the_models_scores(
     assert report['weights']['0']['TOP_ll'] == pytest.approx(official['TOP_ll'], abs=1e-6)
     assert set(report['weights']) == {'0', '1'} and report['frames'] == 2
     assert all(0.0 <= m['top13_within_3m'] <= 1.0 for m in report['weights'].values())
+
+
+def test_second_stage_scorer_features_read_the_prior_where_the_lane_lies():
+    from hgeo.data.config import DataConfig
+
+    ss = _benchmark('second_stage_scorer')
+    cfg = DataConfig()
+    H, W = cfg.bev_size
+    grid = np.zeros((2, H, W), np.float32)
+    grid[0, 0, 0] = 1.0  # the front-left corner cell of the divider channel
+    assert ss.sample_bev(grid, np.array([[cfg.bev_range[0] - 0.1, cfg.bev_range[1] - 0.1], [0.0, 0.0], [99.0, 0.0]]),
+                         cfg.bev_range).tolist() == [[1.0, 0.0, 0.0], [0.0, 0.0, 0.0]]
+    prior = np.zeros((4, H, W), np.float32)
+    dy = 2 * cfg.bev_range[1] / W
+    for y in (1.6, -1.6):  # road boundaries 1.6 m to either side of the lane along x at y = 0
+        prior[1, :, int((cfg.bev_range[1] - y) / dy)] = 1.0
+    on_road, off_road, duplicate = lane(0.0, 0.0, 20.0), lane(12.0, 0.0, 20.0), lane(0.3, 0.0, 20.0)
+    X = ss.geometry_features([on_road, off_road, duplicate], np.array([0.9, 0.8, 0.4]), prior, cfg)
+    assert X.shape == (3, 2 * 4 + 14)
+    left, right = X[:, 8], X[:, 9]
+    assert left[0] == right[0] == 1.0 and left[1] == right[1] == 0.0
+    assert X[:, 12].tolist() == [1.0, 1.0, 1.0]  # every point inside the IPM range
+    assert X[:, 13] == pytest.approx([20.0, 20.0, 20.0])  # length
+    assert X[:, 20].tolist() == [0.0, 0.0, 1.0] and X[2, 21] == pytest.approx(0.9)  # the higher-scored lane 0.3 m away
+
+
+def test_second_stage_scorer_fits_soft_targets_and_reports_the_models_own_det_l(tiny_run, tmp_path):
+    from hgeo.train.evaluate import evaluate
+
+    ss = _benchmark('second_stage_scorer')
+    assert ss.soft_target(np.array([0.5, 1.5, 2.5, 4.0, np.inf])).tolist() == pytest.approx([1.0, 2 / 3, 1 / 3, 0.0, 0.0])
+    rng = np.random.default_rng(0)
+    X = rng.normal(size=(400, 3)).astype(np.float32)
+    y = (X[:, 1] > 0).astype(np.float32)
+    score = ss.fit_scorer(X, y, seed=0)(X)
+    pairs = score[y == 1][:, None] > score[y == 0][None, :]
+    assert pairs.mean() > 0.99  # a separable target is ranked (almost) perfectly: the AUC
+    assert np.array_equal(score, ss.fit_scorer(X, y, seed=0)(X))  # seeded: the same scores
+
+    with pytest.raises(SystemExit, match='DATA:SPLIT'):
+        ss.main(['--ckpt', str(tiny_run.a), '--calib', 'nosplit', '--data', str(tiny_run.data)])
+    with pytest.raises(SystemExit, match='--features'):
+        ss.main(['--ckpt', str(tiny_run.a), '--calib', f'{tiny_run.data}:val', '--data', str(tiny_run.data),
+                 '--features', 'logit,colour'])
+    out = tmp_path / 'scorer.json'
+    assert ss.main(['--ckpt', str(tiny_run.a), '--seeds', '0', '--calib', f'{tiny_run.data}:val', '--data',
+                    str(tiny_run.data), '--features', 'logit,emb,geo', '--out', str(out)]) == 0
+    report = json.loads(out.read_text())
+    official = evaluate(tiny_run.a, tiny_run.data, split='val', progress=False)
+    assert report['DET_l']['own']['mean'] == pytest.approx(official['DET_l'], abs=1e-6)
+    assert set(report['DET_l']) == {'own', 'scorer', 'geometric_mean', 'ranked_by_distance'}
+    assert all(0.0 <= v['mean'] <= 1.0 for v in report['DET_l'].values())
+    assert report['DET_l']['scorer']['minus_own']['verdict'] == 'no detectable difference'  # one seed: no interval
