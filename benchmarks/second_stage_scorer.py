@@ -127,22 +127,21 @@ def split_features(ckpt: Path, data: Path, split: str, groups: tuple[str, ...]) 
             extra[tuple(token)] = {
                 "logit": outputs["lane_logits"][b].float().reshape(-1, 1).numpy(),
                 "heat": outputs["lane_heat"][b].float().reshape(-1, 1).numpy() if "lane_heat" in outputs else None,
-                "emb": captured["q"][b].float().numpy()}
+                "emb": captured["q"][b].float().numpy(),
+                "prior": batch.prior_bev[b].float().numpy()}  # what the model read, not read again
 
     with torch.no_grad():
         results = predict(model, loader, device, progress=False, cameras=ds.cameras, on_outputs=keep)
     hook.remove()
     results = {t: r for t, r in results.items() if t in gt}
     frames = dg.lane_frames(gt, submission(results), split)
-    index = {tuple(t): k for k, t in enumerate(ds.tokens)}
     X, nearest, frame = [], [], []
     for k, f in enumerate(frames):
         t = tuple(f["token"])
         parts = []
         for g in groups:
             if g == "geo":
-                prior = ds.prior(index[t]).numpy()
-                parts.append(geometry_features(f["preds"], f["conf"], prior, cfg.data))
+                parts.append(geometry_features(f["preds"], f["conf"], extra[t]["prior"], cfg.data))
             else:
                 parts.append(extra[t][g])
         X.append(np.concatenate(parts, 1))
@@ -182,11 +181,6 @@ def det_l_of(split: dict, scores: np.ndarray) -> float:
     """DET_l of a `split_features` split ranked by `scores` (one per query)."""
     frames = split["frames"]
     return dg.det_l(dg.lane_matrices(frames), [scores[split["frame"] == k] for k in range(len(frames))])
-
-
-def _json(interval) -> dict:
-    """An `Interval` as JSON: NaN (no interval from one seed) as null."""
-    return {k: None if isinstance(v, float) and np.isnan(v) else v for k, v in interval.to_dict().items()}
 
 
 def main(argv=None) -> int:
@@ -230,16 +224,16 @@ def main(argv=None) -> int:
     print(f"\n{args.split} DET_l over seeds {args.seeds}, features {','.join(groups)}")
     for arm in arms:
         iv = t_interval(list(per_seed[arm].values()))
-        entry = {"per_seed": per_seed[arm], **_json(iv)}
+        entry = {"per_seed": per_seed[arm], **iv.to_dict()}
         line = f"  {arm:20s} {iv.mean:.4f} [{iv.low:.4f}, {iv.high:.4f}]"
         if arm != "own":
             d = paired_difference(per_seed[arm], per_seed["own"])
-            entry["minus_own"] = {**_json(d), "verdict": verdict(d)}
+            entry["minus_own"] = {**d.to_dict(), "verdict": verdict(d)}
             line += f"   minus own {d.mean:+.4f} [{d.low:+.4f}, {d.high:+.4f}] {verdict(d)}"
         report["DET_l"][arm] = entry
         print(line)
     if args.out:
-        atomic_write_json(args.out, report, indent=1)
+        atomic_write_json(args.out, report, indent=1, allow_nan=True)  # one seed: no interval (NaN)
     return 0
 
 
