@@ -12,6 +12,7 @@ The jobs around the loop live beside it: `distributed` (DDP), `sampler`, `memory
 
 from __future__ import annotations
 
+import gc
 import math
 import random
 import time
@@ -105,6 +106,7 @@ def train_with(harness: Harness, cfg, data_root, out_dir, *, resume: bool = Fals
     mkldnn_before = torch.backends.mkldnn.enabled
     if dev.type == 'cpu' and not tc.cpu_mkldnn:
         torch.backends.mkldnn.enabled = False  # see TrainConfig.cpu_mkldnn
+    state = None
     try:
         # start-up: everything that can fail on bad input runs before the run folder is touched
         ds = startup.training_set(cfg, data_root, harness.dataset)
@@ -122,6 +124,9 @@ def train_with(harness: Harness, cfg, data_root, out_dir, *, resume: bool = Fals
         return {**result, 'init_from': report} if report else result
     finally:
         torch.backends.mkldnn.enabled = mkldnn_before
+        if state is not None:  # the DDP wrapper's reducer goes before the process group it holds
+            state.train_model = None
+            gc.collect()
         distributed.shutdown(dist)
 
 
