@@ -32,7 +32,7 @@ def _write(tmp_path, text):
     return p
 
 
-@pytest.mark.parametrize('name', ['smoke', 'cpu', 'gpu'])
+@pytest.mark.parametrize('name', ['smoke', 'cpu', 'cpu960', 'gpu'])
 def test_shipped_protocols_load(name):
     p = load_protocol(name)
     assert p.path == ROOT / 'configs' / 'experiments' / f'{name}.toml' and len(p.hash) == 64
