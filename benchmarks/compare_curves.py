@@ -3,9 +3,11 @@
     .venv/bin/python benchmarks/compare_curves.py --out docs/figures/cmp.png \
         RUN_A/learning_curve.json:"label A" RUN_B/learning_curve.json:"label B" ...
 
-Draws train and held-out val DET_l against steps, one colour per run (train dashed, val solid), the
-best constant predictor and the nearest-prior predictor of the first run as grey lines, and prints a Markdown table: DET_l (train /
-val), val TOP_ll and val OLS at every step the runs share, and each run's median s/step.
+Draws train and held-out val DET_l against steps, one colour per label (train dashed, val solid), the
+best constant predictor and the nearest-prior predictor of the first run that has them as grey lines, and prints a
+Markdown table: DET_l (train / val), val TOP_ll and val OLS at every step the runs share, and each
+run's median s/step. Runs given the same label (the seeds of one arm) are drawn as their mean, with
+the band between their lowest and highest value.
 """
 
 from __future__ import annotations
@@ -34,6 +36,22 @@ def table(runs: list[tuple[str, dict]]) -> str:
     return '\n'.join(lines)
 
 
+def arms(runs: list[tuple[str, dict]]) -> dict:
+    """`{label: [run, ...]}` in the order the labels first appear."""
+    out: dict = {}
+    for label, d in runs:
+        out.setdefault(label, []).append(d)
+    return out
+
+
+def curve(group: list[dict], part: str) -> tuple[list, list, list, list]:
+    """(steps, lowest, mean, highest) of `part`'s DET_l over the runs of one arm, at the steps all of them have."""
+    per_run = [{p['step']: p[part]['DET_l'] for p in d['points']} for d in group]
+    steps = sorted(set.intersection(*(set(r) for r in per_run)))
+    values = [[r[s] for r in per_run] for s in steps]
+    return steps, [min(v) for v in values], [sum(v) / len(v) for v in values], [max(v) for v in values]
+
+
 def figure(runs: list[tuple[str, dict]], out: Path) -> None:
     import matplotlib
     matplotlib.use('Agg')
@@ -42,15 +60,19 @@ def figure(runs: list[tuple[str, dict]], out: Path) -> None:
     from simdata.files import atomic_write_figure
 
     fig, ax = plt.subplots(figsize=(7, 4), dpi=120)
-    for i, (label, d) in enumerate(runs):
-        steps = [p['step'] for p in d['points']]
+    for i, (label, group) in enumerate(arms(runs).items()):
         c = f'C{i}'
-        ax.plot(steps, [p['val']['DET_l'] for p in d['points']], '-o', color=c, ms=3, label=f'{label}: val')
-        ax.plot(steps, [p['train']['DET_l'] for p in d['points']], '--', color=c, alpha=0.7, label=f'{label}: train')
-    const = runs[0][1].get('constant', {}).get('best', {}).get('DET_l')
+        n = f' ({len(group)} runs)' if len(group) > 1 else ''
+        for part, style, alpha in (('val', '-o', 1.0), ('train', '--', 0.7)):
+            steps, lo, mean, hi = curve(group, part)
+            ax.plot(steps, mean, style, color=c, ms=3, alpha=alpha, label=f'{label}{n}: {part}')
+            if len(group) > 1:
+                ax.fill_between(steps, lo, hi, color=c, alpha=0.12 * alpha, lw=0)
+    refs = next((d for _, d in runs if d.get('constant') or d.get('nearest_prior')), {})
+    const = (refs.get('constant') or {}).get('best', {}).get('DET_l')
     if const is not None:
         ax.axhline(const, color='0.5', lw=1, label=f'constant predictor (val) {const:.3f}')
-    near = (runs[0][1].get('nearest_prior') or {}).get('metrics', {}).get('DET_l')
+    near = (refs.get('nearest_prior') or {}).get('metrics', {}).get('DET_l')
     if near is not None:
         ax.axhline(near, color='0.5', ls=':', lw=1, label=f'nearest prior (val) {near:.3f}')
     ax.set_xlabel('step')

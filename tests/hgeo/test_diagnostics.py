@@ -421,3 +421,28 @@ def test_second_stage_scorer_fits_soft_targets_and_reports_the_models_own_det_l(
     assert set(report['DET_l']) == {'own', 'scorer', 'geometric_mean', 'ranked_by_distance'}
     assert all(0.0 <= v['mean'] <= 1.0 for v in report['DET_l'].values())
     assert report['DET_l']['scorer']['minus_own']['verdict'] == 'no detectable difference'  # one seed: no interval
+
+
+def test_compare_curves_draws_the_seeds_of_one_label_as_their_mean(tmp_path):
+    cc = _benchmark('compare_curves')
+
+    def run(val, train, refs=False):
+        d = {'points': [{'step': s, 'val': {'DET_l': v, 'TOP_ll': 0.0, 'OLS': 0.0}, 'train': {'DET_l': t}}
+                        for s, v, t in zip((0, 10, 20), val, train)], 'median_step_seconds': 0.5}
+        if refs:
+            d['constant'] = {'best': {'DET_l': 0.03}}
+        return d
+
+    a0, a1 = run([0.0, 0.1, 0.3], [0.0, 0.2, 0.4]), run([0.0, 0.3, 0.5], [0.0, 0.4, 0.6])
+    b = run([0.0, 0.2, 0.2], [0.0, 0.1, 0.1], refs=True)
+    runs = [('a', a0), ('b', b), ('a', a1)]
+    assert list(cc.arms(runs)) == ['a', 'b'] and len(cc.arms(runs)['a']) == 2
+    steps, lo, mean, hi = cc.curve([a0, a1], 'val')
+    assert steps == [0, 10, 20] and lo == [0.0, 0.1, 0.3] and hi == [0.0, 0.3, 0.5]
+    assert mean == pytest.approx([0.0, 0.2, 0.4])
+    a1['points'] = a1['points'][:2]  # a run stopped early: only the steps every run has
+    assert cc.curve([a0, a1], 'train')[0] == [0, 10]
+    out = tmp_path / 'cmp.png'
+    cc.figure(runs, out)
+    assert out.stat().st_size > 0
+    assert cc.table(runs).count('\n') == 2 + 5 - 1  # header, rule, one row per run and step > 0
